@@ -1,0 +1,12 @@
+"""GridResponder: a cyber-physical optimal response engine for power grids.
+
+Layers (one-way imports, see ``docs/architecture.md``): ``cases`` → ``grid`` → ``env`` →
+``agents``; ``cyber`` → ``fusion`` → ``assess``; ``rid``; ``respond`` on top; ``hmi`` and
+``cli`` at the edge.
+"""
+
+import logging
+
+__version__ = "0.1.0"
+
+logging.getLogger(__name__).addHandler(logging.NullHandler())

@@ -1,0 +1,1 @@
+"""GridResponder agents layer."""

@@ -1,0 +1,52 @@
+"""The ``gridresponder`` command line. The only place that prints."""
+
+from __future__ import annotations
+
+import logging
+import sys
+
+import typer
+
+from gridresponder.errors import InputError
+
+app = typer.Typer(
+    name="gridresponder",
+    help="Cyber-physical optimal response engine for power grids.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+
+def _register() -> None:
+    """Attach the sub-commands (kept in one place so the order of --help is stable)."""
+    from gridresponder.cli import commands_grid
+
+    commands_grid.register(app)
+
+
+def main() -> None:
+    """Entry point: run the app; bad input is one line on stderr and exit code 2."""
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    _register()
+    try:
+        app(standalone_mode=False)
+    except InputError as exc:
+        typer.echo(f"error: {exc}", err=True)
+        sys.exit(2)
+    except typer.Exit as exc:
+        sys.exit(exc.exit_code)
+    except typer.Abort:
+        typer.echo("aborted", err=True)
+        sys.exit(130)
+    except Exception as exc:  # click usage errors
+        import click
+
+        if isinstance(exc, click.exceptions.ClickException):
+            typer.echo(f"error: {exc.format_message()}", err=True)
+            sys.exit(2)
+        raise
+
+
+if __name__ == "__main__":
+    main()

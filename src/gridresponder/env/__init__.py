@@ -1,0 +1,1 @@
+"""GridResponder env layer."""

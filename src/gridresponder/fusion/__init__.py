@@ -1,0 +1,1 @@
+"""GridResponder fusion layer."""
