@@ -1,1 +1,20 @@
-"""GridResponder cases layer."""
+"""Cases: the paper's augmented WSCC-9 and IEEE-24 systems, load profiles and scenarios."""
+
+from gridresponder.cases.augment import Battery, Capacitor, Devices, Oltc, augment
+from gridresponder.cases.registry import Case, case_from_spec, case_names, load_case
+from gridresponder.cases.spec import CaseSpec, load_spec, parse_spec
+
+__all__ = [
+    "Battery",
+    "Capacitor",
+    "Case",
+    "CaseSpec",
+    "Devices",
+    "Oltc",
+    "augment",
+    "case_from_spec",
+    "case_names",
+    "load_case",
+    "load_spec",
+    "parse_spec",
+]

@@ -1,0 +1,265 @@
+"""The inner-loop AC power-flow engine, on a lightsim2grid ``GridModel``.
+
+Built once per case, then ``solve(setpoints)`` changes only what differs from the last solve
+and runs a warm-started Newton-Raphson (8 µs on case9, 15 µs on case24 for the solve itself).
+
+lightsim2grid 1.2 quirks handled here:
+
+* it ignores a pandapower shunt's ``step`` and drops out-of-service shunts from their bus, so
+  the model is converted with every capacitor in service and then switched with
+  ``deactivate_shunt`` / ``reactivate_shunt``;
+* it ignores a transformer's off-nominal ``vn_hv_kv / vn_lv_kv`` and the pandapower tap, so every
+  transformer ratio is computed here (pandapower's formula) and set with ``change_ratio_trafo``;
+* a pandapower-created transformer needs ``tap_phase_shifter = False`` (the augmentation sets it);
+* it raises on some infeasible topologies (an islanded bus): that is a diverged solve here.
+"""
+
+from __future__ import annotations
+
+import logging
+import warnings
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from gridresponder.cases import Case
+from gridresponder.grid.results import BranchInfo, PowerFlowResult
+from gridresponder.grid.setpoints import Setpoints, validate_setpoints
+
+logger = logging.getLogger(__name__)
+
+_SQRT3 = float(np.sqrt(3.0))
+
+
+def branch_info(case: Case) -> BranchInfo:
+    """The case's branch table: in-order lines, then transformers, with readable names."""
+    net = case.net
+    names: list[str] = []
+    fb: list[int] = []
+    tb: list[int] = []
+    kind: list[str] = []
+    idx: list[int] = []
+    for i, row in net.line.iterrows():
+        f, t = int(row.from_bus) + 1, int(row.to_bus) + 1
+        names.append(f"Line {f}-{t}")
+        fb.append(f)
+        tb.append(t)
+        kind.append("line")
+        idx.append(int(i))
+    for i, row in net.trafo.iterrows():
+        h, lo = int(row.hv_bus) + 1, int(row.lv_bus) + 1
+        name = row["name"] if isinstance(row["name"], str) and row["name"] else f"Transformer {h}-{lo}"
+        names.append(name)
+        fb.append(h)
+        tb.append(lo)
+        kind.append("trafo")
+        idx.append(int(i))
+    return BranchInfo(
+        tuple(names), np.array(fb, dtype=np.int64), np.array(tb, dtype=np.int64), tuple(kind),
+        np.array(idx, dtype=np.int64),
+    )
+
+
+def trafo_base_ratios(case: Case) -> npt.NDArray[np.float64]:
+    """(n_trafo,) off-nominal ratio of every transformer at tap position 0 (HV side)."""
+    net = case.net
+    t = net.trafo
+    vn = net.bus.vn_kv
+    return np.asarray(
+        (t.vn_hv_kv.to_numpy() / vn.loc[t.hv_bus].to_numpy())
+        / (t.vn_lv_kv.to_numpy() / vn.loc[t.lv_bus].to_numpy()),
+        dtype=float,
+    )
+
+
+class PowerFlow:
+    """Warm-started AC power flow of one case.
+
+    Args:
+        case: the augmented case; its network is converted once.
+        tol_pu: Newton-Raphson mismatch tolerance, p.u.
+        max_iter: iteration cap; not converging within it is a diverged solve.
+        validate: check every setpoint against the case (shapes, tap ranges); switch off only
+            in a hot loop whose inputs are already validated.
+    """
+
+    def __init__(
+        self, case: Case, *, tol_pu: float = 1e-10, max_iter: int = 30, validate: bool = True
+    ) -> None:
+        from lightsim2grid.gridmodel import init_from_pandapower
+
+        self.case = case
+        self.tol_pu = tol_pu
+        self.max_iter = max_iter
+        self.validate = validate
+        net = case.copy_net()
+        net.shunt["in_service"] = True
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            self._gm: Any = init_from_pandapower(net)
+        ref = case.net
+        self._cap_pos = np.array(
+            [ref.shunt.index.get_loc(c.shunt_index) for c in case.capacitors], dtype=np.int64
+        )
+        for pos in self._cap_pos:
+            self._gm.deactivate_shunt(int(pos))
+        for pos in np.flatnonzero(~ref.shunt.in_service.to_numpy(dtype=bool)):
+            if pos not in self._cap_pos:
+                self._gm.deactivate_shunt(int(pos))
+        self._oltc_pos = np.array(
+            [ref.trafo.index.get_loc(o.trafo_index) for o in case.oltcs], dtype=np.int64
+        )
+        self._oltc_step = np.array([o.step_percent / 100 for o in case.oltcs])
+        self._ratio0 = trafo_base_ratios(case)
+        for k, r in enumerate(self._ratio0):
+            self._gm.change_ratio_trafo(k, float(r))
+        self._bat_pos = np.array(
+            [ref.storage.index.get_loc(b.storage_index) for b in case.batteries], dtype=np.int64
+        )
+        self.branches = branch_info(case)
+        self.bus_numbers = case.bus_numbers
+        self._n_line = len(ref.line)
+        self._line_rating_ka = (ref.line.max_i_ka * ref.line.df * ref.line.parallel).to_numpy()
+        self._trafo_sn_mva = (ref.trafo.sn_mva * ref.trafo.parallel).to_numpy()
+        self._trafo_vn_hv = ref.trafo.vn_hv_kv.to_numpy()
+        self._trafo_vn_lv = ref.trafo.vn_lv_kv.to_numpy()
+        self._pos = {
+            "line": {int(i): k for k, i in enumerate(ref.line.index)},
+            "trafo": {int(i): k for k, i in enumerate(ref.trafo.index)},
+            "gen": {int(i): k for k, i in enumerate(ref.gen.index)},
+            "load": {int(i): k for k, i in enumerate(ref.load.index)},
+        }
+        self._base_gen_in_service = ref.gen.in_service.to_numpy(dtype=bool)
+        # lightsim2grid 1.2 converts out-of-service elements as connected: switch them off.
+        for table, off in (("line", self._gm.deactivate_powerline), ("trafo", self._gm.deactivate_trafo),
+                           ("gen", self._gm.deactivate_gen), ("load", self._gm.deactivate_load),
+                           ("storage", self._gm.deactivate_storage)):
+            for pos in np.flatnonzero(~ref[table].in_service.to_numpy(dtype=bool)):
+                off(int(pos))
+        self._v_init = self._flat_start()
+        self._v_warm = self._v_init.copy()
+        self._applied = Setpoints.neutral(case)
+        self._applied_load_in = np.ones(len(ref.load), dtype=bool)
+        self.n_solves = 0
+
+    def _flat_start(self) -> npt.NDArray[np.complex128]:
+        v = np.ones(self._gm.total_bus(), dtype=np.complex128)
+        net = self.case.net
+        for table in ("gen", "ext_grid"):
+            t = net[table]
+            on = t.in_service.to_numpy(dtype=bool)
+            v[t.bus.to_numpy()[on]] = t.vm_pu.to_numpy()[on]
+        return v
+
+    # -- applying setpoints --------------------------------------------------------------
+    def _apply(self, sp: Setpoints) -> None:
+        gm, old = self._gm, self._applied
+        for k in np.flatnonzero(sp.tap_pos != old.tap_pos):
+            pos = int(self._oltc_pos[k])
+            ratio = self._ratio0[pos] * (1.0 + float(sp.tap_pos[k]) * self._oltc_step[k])
+            gm.change_ratio_trafo(pos, ratio)
+        for k in np.flatnonzero(sp.cap_on != old.cap_on):
+            pos = int(self._cap_pos[k])
+            (gm.reactivate_shunt if sp.cap_on[k] else gm.deactivate_shunt)(pos)
+        for k in np.flatnonzero(sp.battery_p_mw != old.battery_p_mw):
+            gm.change_p_storage(int(self._bat_pos[k]), -float(sp.battery_p_mw[k]))
+        for k in np.flatnonzero(sp.battery_q_mvar != old.battery_q_mvar):
+            gm.change_q_storage(int(self._bat_pos[k]), -float(sp.battery_q_mvar[k]))
+        for k in np.flatnonzero(sp.load_p_mw != old.load_p_mw):
+            gm.change_p_load(int(k), float(sp.load_p_mw[k]))
+        for k in np.flatnonzero(sp.load_q_mvar != old.load_q_mvar):
+            gm.change_q_load(int(k), float(sp.load_q_mvar[k]))
+        for k in np.flatnonzero(sp.gen_p_mw != old.gen_p_mw):
+            gm.change_p_gen(int(k), float(sp.gen_p_mw[k]))
+        if sp.outages != old.outages:
+            self._apply_outages(old.outages, sp.outages)
+        self._applied = sp
+
+    def _apply_outages(self, old: frozenset[tuple[str, int]], new: frozenset[tuple[str, int]]) -> None:
+        gm = self._gm
+        act = {"line": gm.deactivate_powerline, "trafo": gm.deactivate_trafo,
+               "gen": gm.deactivate_gen, "load": gm.deactivate_load}
+        react = {"line": gm.reactivate_powerline, "trafo": gm.reactivate_trafo,
+                 "gen": gm.reactivate_gen, "load": gm.reactivate_load}
+        for element, idx in old - new:
+            pos = self._pos[element][idx]
+            if element == "gen" and not self._base_gen_in_service[pos]:
+                continue
+            react[element](pos)
+            if element == "load":
+                self._applied_load_in[pos] = True
+        for element, idx in new - old:
+            pos = self._pos[element][idx]
+            act[element](pos)
+            if element == "load":
+                self._applied_load_in[pos] = False
+        self._v_warm = self._v_init.copy()
+
+    # -- solving -------------------------------------------------------------------------
+    def solve(self, sp: Setpoints) -> PowerFlowResult:
+        """Apply ``sp`` and solve; a non-converged solve returns ``converged=False``.
+
+        Raises:
+            InputError: invalid setpoints (only when ``validate`` is on).
+        """
+        if self.validate:
+            validate_setpoints(self.case, sp)
+        self._apply(sp)
+        self.n_solves += 1
+        try:
+            v = self._gm.ac_pf(self._v_warm, self.max_iter, self.tol_pu)
+        except Exception as exc:  # lightsim2grid raises on e.g. an islanded bus
+            logger.debug("power flow failed: %s", exc)
+            v = np.empty(0, dtype=np.complex128)
+        if v.size == 0 or not np.all(np.isfinite(v)):
+            self._v_warm = self._v_init.copy()
+            return self._diverged(sp)
+        self._v_warm = v
+        return self._result(v, sp)
+
+    def _diverged(self, sp: Setpoints) -> PowerFlowResult:
+        nb, nbr = len(self.bus_numbers), len(self.branches.names)
+        nan_b, nan_br = np.full(nb, np.nan), np.full(nbr, np.nan)
+        return PowerFlowResult(
+            False, nan_b, nan_b.copy(), nan_br, nan_br.copy(), nan_br.copy(), nan_br.copy(),
+            float("nan"), self._load_mw(sp), self.branches, self.bus_numbers,
+            np.full(nb, np.nan, dtype=np.complex128),
+        )
+
+    def _load_mw(self, sp: Setpoints) -> float:
+        return float(sp.load_p_mw[self._applied_load_in].sum())
+
+    def _result(self, v: npt.NDArray[np.complex128], sp: Setpoints) -> PowerFlowResult:
+        gm = self._gm
+        lp1, lq1, _, la1 = gm.get_line_res1()
+        lp2, _, _, la2 = gm.get_line_res2()
+        tp1, tq1, _, ta1 = gm.get_trafo_res1()
+        tp2, _, _, ta2 = gm.get_trafo_res2()
+        i_line = np.maximum(la1, la2)
+        i_trafo = np.maximum(ta1, ta2)
+        load_line = 100.0 * i_line / self._line_rating_ka
+        load_trafo = (
+            100.0 * _SQRT3
+            * np.maximum(ta1 * self._trafo_vn_hv, ta2 * self._trafo_vn_lv)
+            / self._trafo_sn_mva
+        )
+        losses = float(lp1.sum() + lp2.sum() + tp1.sum() + tp2.sum())
+        return PowerFlowResult(
+            True,
+            np.abs(v),
+            np.degrees(np.angle(v)),
+            np.concatenate([i_line, i_trafo]),
+            np.concatenate([load_line, load_trafo]),
+            np.concatenate([lp1, tp1]),
+            np.concatenate([lq1, tq1]),
+            losses,
+            self._load_mw(sp),
+            self.branches,
+            self.bus_numbers,
+            v.copy(),
+        )
+
+    def reset_warm_start(self) -> None:
+        """Forget the last solution (the next solve starts flat)."""
+        self._v_warm = self._v_init.copy()
