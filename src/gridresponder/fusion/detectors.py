@@ -1,0 +1,217 @@
+"""Engine-mode detectors evaluated with grouped cross-validation (DNP3.md §D.4).
+
+* ``hgb``: a supervised :class:`~sklearn.ensemble.HistGradientBoostingClassifier`
+  (``class_weight="balanced"``), probability of *unstable*, threshold 0.5 by default.
+* ``isolation_forest``: an :class:`~sklearn.ensemble.IsolationForest` novelty detector fitted
+  on the stable (label 0) training rows only; anomaly score = ``-score_samples``; a state is
+  flagged when its score exceeds the ``if_quantile`` quantile of the training stable scores.
+
+Both see the same preprocessing, fitted on each training fold only: log1p(RTT), standardise,
+PCA (95 %, cap 50) over the physical columns, the cyber columns passed through unrotated
+(a one-column RTT carries little variance and the 95 % rule could otherwise drop it).
+
+Splits come from :class:`~sklearn.model_selection.StratifiedGroupKFold` over ``group`` (the
+scenario-day), so no scenario-day ever sits in both a training and a test fold; the scores
+are computed once on the pooled out-of-fold predictions.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+import pandas as pd
+from sklearn.ensemble import HistGradientBoostingClassifier, IsolationForest
+from sklearn.model_selection import StratifiedGroupKFold
+
+from gridresponder.errors import InputError
+from gridresponder.fusion.features import FeatureSpec, feature_matrix
+from gridresponder.fusion.metrics import average_precision, precision_recall_f1
+from gridresponder.fusion.preprocess import Preprocessor, fit_preprocessor
+
+logger = logging.getLogger(__name__)
+
+DETECTORS: tuple[str, ...] = ("hgb", "isolation_forest")
+
+
+@dataclass(frozen=True, slots=True)
+class DetectorConfig:
+    """Settings of the engine-mode detectors.
+
+    Attributes:
+        n_splits: grouped CV folds (lowered to the number of groups).
+        threshold: HGB probability at or above which a state is called unstable.
+        use_pca: PCA over the physical columns before the model.
+        with_timeout_flag: the cyber-physical set also gets ``rtt_timed_out``.
+        hgb_max_iter: boosting iterations.
+        hgb_learning_rate: boosting learning rate.
+        if_n_estimators: isolation trees.
+        if_quantile: training-stable score quantile used as the novelty threshold.
+    """
+
+    n_splits: int = 5
+    threshold: float = 0.5
+    use_pca: bool = True
+    with_timeout_flag: bool = True
+    hgb_max_iter: int = 200
+    hgb_learning_rate: float = 0.1
+    if_n_estimators: int = 200
+    if_quantile: float = 0.99
+
+    def __post_init__(self) -> None:
+        if self.n_splits < 2:
+            raise InputError(f"grouped CV needs n_splits >= 2, got {self.n_splits}")
+        if not 0.0 < self.threshold < 1.0 or not 0.0 < self.if_quantile < 1.0:
+            raise InputError("threshold and if_quantile must lie in (0, 1)")
+
+
+@dataclass(frozen=True, slots=True)
+class DetectorScores:
+    """Out-of-fold scores of one detector on one feature set (unstable class).
+
+    Attributes:
+        precision: eq. (1) precision.
+        recall: eq. (1) recall.
+        f1: eq. (1) F1.
+        pr_auc: average precision of the continuous score.
+        n_splits: folds used.
+    """
+
+    precision: float
+    recall: float
+    f1: float
+    pr_auc: float
+    n_splits: int
+
+    def to_dict(self) -> dict[str, float]:
+        """``{"precision", "recall", "f1", "pr_auc"}``."""
+        return {
+            "precision": self.precision,
+            "recall": self.recall,
+            "f1": self.f1,
+            "pr_auc": self.pr_auc,
+        }
+
+
+def grouped_splits(
+    groups: npt.ArrayLike, labels: npt.ArrayLike, *, n_splits: int, seed: int
+) -> tuple[tuple[npt.NDArray[np.intp], npt.NDArray[np.intp]], ...]:
+    """Grouped, stratified folds: no group in both train and test of a fold.
+
+    Args:
+        groups: (n,) group ids (scenario-days).
+        labels: (n,) labels 0/1 (stratification target).
+        n_splits: wanted folds; lowered to the number of groups.
+        seed: shuffles the groups.
+
+    Returns:
+        One ``(train_index, test_index)`` pair per fold.
+    """
+    g = np.asarray(groups).reshape(-1)
+    y = np.asarray(labels).reshape(-1)
+    n_groups = np.unique(g).size
+    if n_groups < 2:
+        raise InputError(f"grouped CV needs at least 2 groups, got {n_groups}")
+    k = min(n_splits, n_groups)
+    cv = StratifiedGroupKFold(n_splits=k, shuffle=True, random_state=seed)
+    return tuple((tr, te) for tr, te in cv.split(np.zeros(y.size), y, g))
+
+
+def _fit_pre(
+    x: npt.NDArray[np.float64],
+    spec: FeatureSpec,
+    cols: tuple[str, ...],
+    cfg: DetectorConfig,
+    seed: int,
+) -> Preprocessor:
+    passthrough = tuple(c for c in cols if c in spec.cyber_columns + spec.flag_columns)
+    return fit_preprocessor(x, cols, use_pca=cfg.use_pca, passthrough=passthrough, seed=seed)
+
+
+def fit_hgb(
+    z: npt.NDArray[np.float64], y: npt.NDArray[np.int64], *, cfg: DetectorConfig, seed: int
+) -> HistGradientBoostingClassifier | float:
+    """Fit the HGB model; a single-class training set gives that class's constant probability."""
+    if np.unique(y).size < 2:
+        logger.warning("HGB training fold has one class only; predicting it constantly")
+        return float(y[0])
+    model = HistGradientBoostingClassifier(
+        max_iter=cfg.hgb_max_iter,
+        learning_rate=cfg.hgb_learning_rate,
+        class_weight="balanced",
+        early_stopping=False,
+        random_state=seed,
+    )
+    return model.fit(z, y)
+
+
+def hgb_probability(
+    model: HistGradientBoostingClassifier | float, z: npt.NDArray[np.float64]
+) -> npt.NDArray[np.float64]:
+    """(n,) probability of unstable from :func:`fit_hgb`'s model."""
+    if isinstance(model, float):
+        return np.full(z.shape[0], model)
+    return np.asarray(model.predict_proba(z)[:, 1], dtype=np.float64)
+
+
+def _fold_seed(seed: int, fold: int) -> int:
+    return int(np.random.default_rng([seed, fold]).integers(0, 2**31 - 1))
+
+
+def evaluate_detector(
+    df: pd.DataFrame,
+    spec: FeatureSpec,
+    detector: str,
+    mode: str,
+    *,
+    seed: int,
+    config: DetectorConfig | None = None,
+) -> DetectorScores:
+    """Grouped-CV scores of one detector on one feature set.
+
+    Args:
+        df: a validated feature table.
+        spec: its feature spec.
+        detector: ``"hgb"`` or ``"isolation_forest"``.
+        mode: ``"physical"`` (no RTT) or ``"cyber_physical"`` (with RTT).
+        seed: seeds the folds and the models.
+        config: detector settings.
+    """
+    cfg = config or DetectorConfig()
+    if detector not in DETECTORS:
+        msg = f"unknown detector {detector!r} ({', '.join(DETECTORS)})"
+        raise InputError(msg)
+    cols = spec.columns_for(mode, with_timeout_flag=cfg.with_timeout_flag)
+    x = feature_matrix(df, cols)
+    y = df["label"].to_numpy(np.int64)
+    splits = grouped_splits(df["group"].to_numpy(), y, n_splits=cfg.n_splits, seed=seed)
+    score = np.zeros(y.size)
+    flagged = np.zeros(y.size, dtype=np.int64)
+    for fold, (tr, te) in enumerate(splits):
+        fseed = _fold_seed(seed, fold)
+        if detector == "hgb":
+            pre = _fit_pre(x[tr], spec, cols, cfg, fseed)
+            model = fit_hgb(pre.transform(x[tr]), y[tr], cfg=cfg, seed=fseed)
+            prob = hgb_probability(model, pre.transform(x[te]))
+            score[te] = prob
+            flagged[te] = (prob >= cfg.threshold).astype(np.int64)
+            continue
+        normal = tr[y[tr] == 0]
+        if normal.size < 2:
+            raise InputError(f"fold {fold} has fewer than 2 stable training rows")
+        pre = _fit_pre(x[normal], spec, cols, cfg, fseed)
+        forest = IsolationForest(n_estimators=cfg.if_n_estimators, random_state=fseed)
+        forest.fit(pre.transform(x[normal]))
+        train_score = -forest.score_samples(pre.transform(x[normal]))
+        cut = float(np.quantile(train_score, cfg.if_quantile))
+        test_score = -forest.score_samples(pre.transform(x[te]))
+        score[te] = test_score
+        flagged[te] = (test_score > cut).astype(np.int64)
+    s = precision_recall_f1(y, flagged)
+    ap = average_precision(y, score)
+    logger.info(
+        "%s/%s: F1 %.3f, PR-AUC %.3f over %d grouped folds", detector, mode, s.f1, ap, len(splits)
+    )
+    return DetectorScores(s.precision, s.recall, s.f1, ap, len(splits))

@@ -1,0 +1,26 @@
+"""Shared fixtures for the fusion tests: small synthetic tables with a known structure."""
+
+from __future__ import annotations
+
+import pandas as pd
+import pytest
+
+from gridresponder.fusion.features import FeatureSpec
+from gridresponder.fusion.synthetic import make_synthetic_table
+
+
+@pytest.fixture(scope="session")
+def spec24() -> FeatureSpec:
+    return FeatureSpec.from_counts(24, 38)
+
+
+@pytest.fixture(scope="session")
+def table(spec24: FeatureSpec) -> pd.DataFrame:
+    """288 rows, 12 scenario-days, strong physical sag: well separable."""
+    return make_synthetic_table(spec=spec24, n_days=4, physical_shift_pu=0.08, seed=3)
+
+
+@pytest.fixture(scope="session")
+def rtt_only_table(spec24: FeatureSpec) -> pd.DataFrame:
+    """No physical signal at all: only the RTT tells unstable from stable."""
+    return make_synthetic_table(spec=spec24, n_days=4, physical_shift_pu=0.0, seed=4)
