@@ -24,13 +24,10 @@ import numpy as np
 import numpy.typing as npt
 
 from gridresponder.cases import Case
-from gridresponder.grid.results import BranchInfo, PowerFlowResult
+from gridresponder.grid.results import BranchInfo, BranchRaw, PowerFlowResult
 from gridresponder.grid.setpoints import Setpoints, validate_setpoints
 
 logger = logging.getLogger(__name__)
-
-_SQRT3 = float(np.sqrt(3.0))
-
 
 def branch_info(case: Case) -> BranchInfo:
     """The case's branch table: in-order lines, then transformers, with readable names."""
@@ -153,48 +150,37 @@ class PowerFlow:
         return v
 
     # -- applying setpoints --------------------------------------------------------------
+    @staticmethod
+    def _changed(new: npt.NDArray[Any], old: npt.NDArray[Any]) -> list[int]:
+        """Indices where two small arrays differ (Python lists beat numpy below ~50 items)."""
+        return [k for k, (a, b) in enumerate(zip(new.tolist(), old.tolist(), strict=True)) if a != b]
+
     def _apply(self, sp: Setpoints) -> None:
         gm, old = self._gm, self._applied
-        for k in np.flatnonzero(sp.tap_pos != old.tap_pos):
+        for k in self._changed(sp.tap_pos, old.tap_pos):
             pos = int(self._oltc_pos[k])
             ratio = self._ratio0[pos] * (1.0 + float(sp.tap_pos[k]) * self._oltc_step[k])
-            gm.change_ratio_trafo(pos, ratio)
-        for k in np.flatnonzero(sp.cap_on != old.cap_on):
+            gm.change_ratio_trafo(pos, float(ratio))
+        for k in self._changed(sp.cap_on, old.cap_on):
             pos = int(self._cap_pos[k])
             (gm.reactivate_shunt if sp.cap_on[k] else gm.deactivate_shunt)(pos)
-        for k in np.flatnonzero(sp.battery_p_mw != old.battery_p_mw):
+        for k in self._changed(sp.battery_p_mw, old.battery_p_mw):
             gm.change_p_storage(int(self._bat_pos[k]), -float(sp.battery_p_mw[k]))
-        for k in np.flatnonzero(sp.battery_q_mvar != old.battery_q_mvar):
+        for k in self._changed(sp.battery_q_mvar, old.battery_q_mvar):
             gm.change_q_storage(int(self._bat_pos[k]), -float(sp.battery_q_mvar[k]))
-        for k in np.flatnonzero(sp.load_p_mw != old.load_p_mw):
-            gm.change_p_load(int(k), float(sp.load_p_mw[k]))
-        for k in np.flatnonzero(sp.load_q_mvar != old.load_q_mvar):
-            gm.change_q_load(int(k), float(sp.load_q_mvar[k]))
-        for k in np.flatnonzero(sp.gen_p_mw != old.gen_p_mw):
-            gm.change_p_gen(int(k), float(sp.gen_p_mw[k]))
+        load_p, old_p = sp.load_p_mw.tolist(), old.load_p_mw.tolist()
+        for k, (a, b) in enumerate(zip(load_p, old_p, strict=True)):
+            if a != b:
+                gm.change_p_load(k, a)
+        load_q, old_q = sp.load_q_mvar.tolist(), old.load_q_mvar.tolist()
+        for k, (a, b) in enumerate(zip(load_q, old_q, strict=True)):
+            if a != b:
+                gm.change_q_load(k, a)
+        for k in self._changed(sp.gen_p_mw, old.gen_p_mw):
+            gm.change_p_gen(k, float(sp.gen_p_mw[k]))
         if sp.outages != old.outages:
             self._apply_outages(old.outages, sp.outages)
         self._applied = sp
-
-    def _apply_outages(self, old: frozenset[tuple[str, int]], new: frozenset[tuple[str, int]]) -> None:
-        gm = self._gm
-        act = {"line": gm.deactivate_powerline, "trafo": gm.deactivate_trafo,
-               "gen": gm.deactivate_gen, "load": gm.deactivate_load}
-        react = {"line": gm.reactivate_powerline, "trafo": gm.reactivate_trafo,
-                 "gen": gm.reactivate_gen, "load": gm.reactivate_load}
-        for element, idx in old - new:
-            pos = self._pos[element][idx]
-            if element == "gen" and not self._base_gen_in_service[pos]:
-                continue
-            react[element](pos)
-            if element == "load":
-                self._applied_load_in[pos] = True
-        for element, idx in new - old:
-            pos = self._pos[element][idx]
-            act[element](pos)
-            if element == "load":
-                self._applied_load_in[pos] = False
-        self._v_warm = self._v_init.copy()
 
     # -- solving -------------------------------------------------------------------------
     def solve(self, sp: Setpoints) -> PowerFlowResult:
@@ -219,15 +205,16 @@ class PowerFlow:
         return self._result(v, sp)
 
     def _diverged(self, sp: Setpoints) -> PowerFlowResult:
-        nb, nbr = len(self.bus_numbers), len(self.branches.names)
-        nan_b, nan_br = np.full(nb, np.nan), np.full(nbr, np.nan)
+        nb = len(self.bus_numbers)
+        nan_v = np.full(nb, np.nan + 0j)
         return PowerFlowResult(
-            False, nan_b, nan_b.copy(), nan_br, nan_br.copy(), nan_br.copy(), nan_br.copy(),
-            float("nan"), self._load_mw(sp), self.branches, self.bus_numbers,
-            np.full(nb, np.nan, dtype=np.complex128),
+            False, nan_v, np.full(nb, np.nan), float("nan"), self._load_mw(sp), self.branches,
+            self.bus_numbers,
         )
 
     def _load_mw(self, sp: Setpoints) -> float:
+        if not sp.outages:
+            return float(sp.load_p_mw.sum())
         return float(sp.load_p_mw[self._applied_load_in].sum())
 
     def _result(self, v: npt.NDArray[np.complex128], sp: Setpoints) -> PowerFlowResult:
@@ -236,28 +223,16 @@ class PowerFlow:
         lp2, _, _, la2 = gm.get_line_res2()
         tp1, tq1, _, ta1 = gm.get_trafo_res1()
         tp2, _, _, ta2 = gm.get_trafo_res2()
-        i_line = np.maximum(la1, la2)
-        i_trafo = np.maximum(ta1, ta2)
-        load_line = 100.0 * i_line / self._line_rating_ka
-        load_trafo = (
-            100.0 * _SQRT3
-            * np.maximum(ta1 * self._trafo_vn_hv, ta2 * self._trafo_vn_lv)
-            / self._trafo_sn_mva
+        p1 = np.concatenate([lp1, tp1])
+        p2 = np.concatenate([lp2, tp2])
+        raw = BranchRaw(
+            p1, np.concatenate([lq1, tq1]), np.concatenate([la1, ta1]), p2,
+            np.concatenate([la2, ta2]), self._n_line, self._line_rating_ka,
+            self._trafo_sn_mva, self._trafo_vn_hv, self._trafo_vn_lv,
         )
-        losses = float(lp1.sum() + lp2.sum() + tp1.sum() + tp2.sum())
+        losses = float((p1 + p2).sum())
         return PowerFlowResult(
-            True,
-            np.abs(v),
-            np.degrees(np.angle(v)),
-            np.concatenate([i_line, i_trafo]),
-            np.concatenate([load_line, load_trafo]),
-            np.concatenate([lp1, tp1]),
-            np.concatenate([lq1, tq1]),
-            losses,
-            self._load_mw(sp),
-            self.branches,
-            self.bus_numbers,
-            v.copy(),
+            True, v, np.abs(v), losses, self._load_mw(sp), self.branches, self.bus_numbers, raw
         )
 
     def reset_warm_start(self) -> None:

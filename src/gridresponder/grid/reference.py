@@ -49,29 +49,30 @@ def solve_reference(case: Case, sp: Setpoints, *, tol_mva: float = 1e-9) -> Powe
     try:
         pp.runpp(net, tolerance_mva=tol_mva, numba=False, init="flat", max_iteration=30)
     except pp.LoadflowNotConverged:
-        nan_b, nan_br = np.full(nb, np.nan), np.full(len(info.names), np.nan)
         load = float(net.load.p_mw[net.load.in_service].sum())
         return PowerFlowResult(
-            False, nan_b, nan_b.copy(), nan_br, nan_br.copy(), nan_br.copy(), nan_br.copy(),
-            float("nan"), load, info, case.bus_numbers, np.full(nb, np.nan, dtype=complex),
+            False, np.full(nb, np.nan + 0j), np.full(nb, np.nan), float("nan"), load, info,
+            case.bus_numbers,
         )
     rl, rt = net.res_line, net.res_trafo
     vm = net.res_bus.vm_pu.to_numpy(dtype=float)
     va = net.res_bus.va_degree.to_numpy(dtype=float)
     i_ka = np.concatenate([np.maximum(rl.i_from_ka, rl.i_to_ka), np.maximum(rt.i_hv_ka, rt.i_lv_ka)])
+    branch_values = {
+        "i_ka": np.nan_to_num(i_ka),
+        "loading_percent": np.nan_to_num(np.concatenate([rl.loading_percent, rt.loading_percent])),
+        "p_from_mw": np.nan_to_num(np.concatenate([rl.p_from_mw, rt.p_hv_mw])),
+        "q_from_mvar": np.nan_to_num(np.concatenate([rl.q_from_mvar, rt.q_hv_mvar])),
+    }
     return PowerFlowResult(
         True,
+        vm * np.exp(1j * np.radians(va)),
         vm,
-        va,
-        np.nan_to_num(i_ka),
-        np.nan_to_num(np.concatenate([rl.loading_percent, rt.loading_percent])),
-        np.nan_to_num(np.concatenate([rl.p_from_mw, rt.p_hv_mw])),
-        np.nan_to_num(np.concatenate([rl.q_from_mvar, rt.q_hv_mvar])),
         float(np.nansum(rl.pl_mw) + np.nansum(rt.pl_mw)),
         float(net.load.p_mw[net.load.in_service].sum()),
         info,
         case.bus_numbers,
-        vm * np.exp(1j * np.radians(va)),
+        branch_values=branch_values,
     )
 
 

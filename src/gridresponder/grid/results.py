@@ -29,36 +29,106 @@ class BranchInfo:
 
 
 @dataclass(frozen=True, slots=True)
+class BranchRaw:
+    """Raw per-end branch results as lightsim2grid returns them (lines, then transformers).
+
+    Attributes:
+        p1_mw, q1_mvar, a1_ka: from / HV end active power, reactive power and current.
+        p2_mw, a2_ka: to / LV end active power and current.
+        rating_ka: (n_line,) line thermal rating, kA.
+        trafo_sn_mva, trafo_vn_hv_kv, trafo_vn_lv_kv: (n_trafo,) transformer ratings.
+    """
+
+    p1_mw: npt.NDArray[np.float64]
+    q1_mvar: npt.NDArray[np.float64]
+    a1_ka: npt.NDArray[np.float64]
+    p2_mw: npt.NDArray[np.float64]
+    a2_ka: npt.NDArray[np.float64]
+    n_line: int
+    rating_ka: npt.NDArray[np.float64]
+    trafo_sn_mva: npt.NDArray[np.float64]
+    trafo_vn_hv_kv: npt.NDArray[np.float64]
+    trafo_vn_lv_kv: npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
 class PowerFlowResult:
     """One AC power-flow solution. When ``converged`` is False every array is NaN.
 
+    Branch quantities are computed on first access (the env's hot path needs only voltages
+    and losses).
+
     Attributes:
         converged: the Newton-Raphson solve met its tolerance.
+        v: (n_bus,) complex voltages, p.u. (for warm starts and sensitivities).
         vm_pu: (n_bus,) voltage magnitudes, p.u.
-        va_degree: (n_bus,) voltage angles, degrees (slack at its set angle).
-        i_ka: (n_branch,) branch current, the larger of the two ends, kA.
-        loading_percent: (n_branch,) current as % of the rating (pandapower's definition).
-        p_from_mw: (n_branch,) active power entering at the from / HV end, MW.
-        q_from_mvar: (n_branch,) reactive power entering at the from / HV end, MVAr.
         losses_mw: total active losses in branches, MW.
         load_mw: total active demand of in-service loads, MW.
-        branches: the static branch table the arrays refer to.
+        branches: the static branch table the branch arrays refer to.
         bus_numbers: (n_bus,) 1-based bus numbers.
-        v: (n_bus,) complex voltages (for warm starts and sensitivities), p.u.
+        raw: per-end branch results, or None when computed from a reference solver.
     """
 
     converged: bool
+    v: npt.NDArray[np.complex128]
     vm_pu: npt.NDArray[np.float64]
-    va_degree: npt.NDArray[np.float64]
-    i_ka: npt.NDArray[np.float64]
-    loading_percent: npt.NDArray[np.float64]
-    p_from_mw: npt.NDArray[np.float64]
-    q_from_mvar: npt.NDArray[np.float64]
     losses_mw: float
     load_mw: float
     branches: BranchInfo
     bus_numbers: npt.NDArray[np.int64]
-    v: npt.NDArray[np.complex128]
+    raw: BranchRaw | None = None
+    branch_values: dict[str, npt.NDArray[np.float64]] | None = None
+
+    def _branch(self, key: str) -> npt.NDArray[np.float64]:
+        if self.branch_values is not None:
+            return self.branch_values[key]
+        cache = self.__dict__.setdefault("_cache", {})
+        if key not in cache:
+            cache.update(self._compute_branch())
+        return cache[key]  # type: ignore[no-any-return]
+
+    def _compute_branch(self) -> dict[str, npt.NDArray[np.float64]]:
+        n = len(self.branches.names)
+        if not self.converged or self.raw is None:
+            nan = np.full(n, np.nan)
+            return {k: nan for k in ("i_ka", "loading_percent", "p_from_mw", "q_from_mvar")}
+        r, nl = self.raw, self.raw.n_line
+        i_ka = np.maximum(r.a1_ka, r.a2_ka)
+        loading = np.empty(n)
+        loading[:nl] = 100.0 * i_ka[:nl] / r.rating_ka
+        loading[nl:] = (
+            100.0
+            * np.sqrt(3.0)
+            * np.maximum(r.a1_ka[nl:] * r.trafo_vn_hv_kv, r.a2_ka[nl:] * r.trafo_vn_lv_kv)
+            / r.trafo_sn_mva
+        )
+        return {"i_ka": i_ka, "loading_percent": loading, "p_from_mw": r.p1_mw,
+                "q_from_mvar": r.q1_mvar}
+
+    @property
+    def va_degree(self) -> npt.NDArray[np.float64]:
+        """(n_bus,) voltage angles, degrees."""
+        return np.degrees(np.angle(self.v)) if self.converged else np.full(len(self.v), np.nan)
+
+    @property
+    def i_ka(self) -> npt.NDArray[np.float64]:
+        """(n_branch,) branch current, the larger of the two ends, kA."""
+        return self._branch("i_ka")
+
+    @property
+    def loading_percent(self) -> npt.NDArray[np.float64]:
+        """(n_branch,) current as % of rating (pandapower's definition for lines and trafos)."""
+        return self._branch("loading_percent")
+
+    @property
+    def p_from_mw(self) -> npt.NDArray[np.float64]:
+        """(n_branch,) active power entering at the from / HV end, MW."""
+        return self._branch("p_from_mw")
+
+    @property
+    def q_from_mvar(self) -> npt.NDArray[np.float64]:
+        """(n_branch,) reactive power entering at the from / HV end, MVAr."""
+        return self._branch("q_from_mvar")
 
     def violations(self, vm_min_pu: float, vm_max_pu: float, tol_pu: float = 1e-6) -> int:
         """Number of buses outside ``[vm_min_pu, vm_max_pu]`` (beyond ``tol_pu``).

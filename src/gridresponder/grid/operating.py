@@ -1,0 +1,68 @@
+"""The operating point of an hour: a day's profile and a scenario applied to the base case.
+
+Generation follows load: every dispatchable unit's active power is scaled by the same system
+multiplier as the loads (the slack balances the rest), so light-load hours do not push the
+whole surplus through the slack's lines.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from gridresponder.cases import Case
+from gridresponder.cases.profiles import DayProfile
+from gridresponder.cases.scenarios import ResolvedScenario
+
+
+@dataclass(frozen=True, slots=True)
+class HourConditions:
+    """Everything about an hour that the controls do not set.
+
+    Attributes:
+        load_p_mw: (n_load,) active demand.
+        load_q_mvar: (n_load,) reactive demand (constant power factor per load).
+        gen_p_mw: (n_gen,) dispatch of ``net.gen`` rows.
+        outages: elements out of service this hour.
+        unreachable: devices under DoS this hour.
+        injections: device → value forced by a malicious command this hour.
+    """
+
+    load_p_mw: npt.NDArray[np.float64]
+    load_q_mvar: npt.NDArray[np.float64]
+    gen_p_mw: npt.NDArray[np.float64]
+    outages: frozenset[tuple[str, int]]
+    unreachable: frozenset[str]
+    injections: dict[str, float]
+
+
+class DayConditions:
+    """All 24 :class:`HourConditions` of one day, precomputed.
+
+    Args:
+        case: the case.
+        profile: the day's load multipliers.
+        scenario: the resolved scenario (outages, load losses, DoS, injections).
+    """
+
+    def __init__(self, case: Case, profile: DayProfile, scenario: ResolvedScenario) -> None:
+        net = case.net
+        p0 = net.load.p_mw.to_numpy(dtype=float)
+        q0 = net.load.q_mvar.to_numpy(dtype=float)
+        g0 = net.gen.p_mw.to_numpy(dtype=float)
+        self.hours: tuple[HourConditions, ...] = tuple(
+            HourConditions(
+                load_p_mw=p0 * profile.load_scale(h) * scenario.load_factor[h],
+                load_q_mvar=q0 * profile.load_scale(h) * scenario.load_factor[h],
+                gen_p_mw=g0 * profile.multiplier[h],
+                outages=scenario.outages[h],
+                unreachable=scenario.unreachable[h],
+                injections=scenario.injections[h],
+            )
+            for h in range(24)
+        )
+
+    def __getitem__(self, hour: int) -> HourConditions:
+        return self.hours[hour]
