@@ -19,7 +19,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial.distance import squareform
 
-from gridresponder.rid.roles import preprocess
+from gridresponder.rid.lu import preprocess
 
 Axis = Literal["controllers", "states"]
 Linkage = Literal["single", "complete", "average"]

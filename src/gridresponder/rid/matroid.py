@@ -18,7 +18,7 @@ from itertools import combinations
 import numpy as np
 from numpy.typing import NDArray
 
-from gridresponder.rid.roles import preprocess, resolve_tolerances
+from gridresponder.rid.lu import preprocess, resolve_tolerances
 
 
 @dataclass(frozen=True)
