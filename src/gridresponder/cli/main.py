@@ -20,9 +20,10 @@ app = typer.Typer(
 
 def _register() -> None:
     """Attach the sub-commands (kept in one place so the order of --help is stable)."""
-    from gridresponder.cli import commands_grid
+    from gridresponder.cli import commands_bench, commands_grid
 
     commands_grid.register(app)
+    commands_bench.register(app)
 
 
 def main() -> None:

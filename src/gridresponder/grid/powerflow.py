@@ -182,6 +182,28 @@ class PowerFlow:
             self._apply_outages(old.outages, sp.outages)
         self._applied = sp
 
+    def _apply_outages(
+        self, old: frozenset[tuple[str, int]], new: frozenset[tuple[str, int]]
+    ) -> None:
+        gm = self._gm
+        act = {"line": gm.deactivate_powerline, "trafo": gm.deactivate_trafo,
+               "gen": gm.deactivate_gen, "load": gm.deactivate_load}
+        react = {"line": gm.reactivate_powerline, "trafo": gm.reactivate_trafo,
+                 "gen": gm.reactivate_gen, "load": gm.reactivate_load}
+        for element, idx in old - new:
+            pos = self._pos[element][idx]
+            if element == "gen" and not self._base_gen_in_service[pos]:
+                continue
+            react[element](pos)
+            if element == "load":
+                self._applied_load_in[pos] = True
+        for element, idx in new - old:
+            pos = self._pos[element][idx]
+            act[element](pos)
+            if element == "load":
+                self._applied_load_in[pos] = False
+        self._v_warm = self._v_init.copy()
+
     # -- solving -------------------------------------------------------------------------
     def solve(self, sp: Setpoints) -> PowerFlowResult:
         """Apply ``sp`` and solve; a non-converged solve returns ``converged=False``.
@@ -234,6 +256,12 @@ class PowerFlow:
         return PowerFlowResult(
             True, v, np.abs(v), losses, self._load_mw(sp), self.branches, self.bus_numbers, raw
         )
+
+    @staticmethod
+    def branch_names(case: Case) -> dict[tuple[str, int], str]:
+        """``(element, pandapower index)`` → branch name, for every line and transformer."""
+        info = branch_info(case)
+        return {(k, int(i)): n for k, i, n in zip(info.kind, info.index, info.names, strict=True)}
 
     def reset_warm_start(self) -> None:
         """Forget the last solution (the next solve starts flat)."""
