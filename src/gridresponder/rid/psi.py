@@ -11,6 +11,7 @@ columns per p.u.; flow rows in MW (from end, signed), voltage rows in p.u.
 from __future__ import annotations
 
 import logging
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -23,7 +24,7 @@ from gridresponder.rid.sensitivity import (
     JacobianFactor,
     OperatingPoint,
     dsbr_dv,
-    dybus_dtap,
+    dy_dtap_entries,
     factorize,
     injection_rhs,
     pf_rows,
@@ -145,51 +146,81 @@ def overloaded_branches(op: OperatingPoint, threshold: float = 1.0) -> IntArray:
     return np.flatnonzero(branch_loading(op) > threshold).astype(np.int64)
 
 
+def _by_kind(items: Sequence[Controller | State], kinds: tuple[str, ...]) -> dict[str, IntArray]:
+    return {
+        k: np.array([i for i, it in enumerate(items) if it.kind == k], dtype=np.int64)
+        for k in kinds
+    }
+
+
 def _rhs(fac: JacobianFactor, ctrls: list[Controller]) -> sp.csc_matrix:
-    cols = []
-    for c in ctrls:
-        idx = np.array([c.index], dtype=np.int64)
-        if c.kind == "p":
-            col = injection_rhs(fac, idx, "p") / fac.op.sn_mva
-        elif c.kind == "q":
-            col = injection_rhs(fac, idx, "q") / fac.op.sn_mva
-        elif c.kind == "tap":
-            col = tap_rhs(fac, idx)
+    """RHS block B (nx, n), one batched kernel call per controller kind."""
+    n = len(ctrls)
+    if n == 0:
+        return sp.csc_matrix((fac.nx, 0))
+    idx = np.array([c.index for c in ctrls], dtype=np.int64)
+    step = np.array([c.step for c in ctrls], dtype=float)
+    blocks, order = [], []
+    for kind, pos in _by_kind(ctrls, CONTROLLER_KINDS).items():
+        if pos.size == 0:
+            continue
+        if kind in ("p", "q"):
+            blk = injection_rhs(fac, idx[pos], kind) / fac.op.sn_mva
+        elif kind == "tap":
+            blk = tap_rhs(fac, idx[pos])
         else:
-            col = vset_rhs(fac, idx)
-        cols.append(col * c.step)
-    return sp.csc_matrix(sp.hstack(cols)) if cols else sp.csc_matrix((fac.nx, 0))
+            blk = vset_rhs(fac, idx[pos])
+        blocks.append(blk)
+        order.append(pos)
+    B = sp.csc_matrix(sp.hstack(blocks))
+    perm = np.empty(n, dtype=np.int64)
+    perm[np.concatenate(order)] = np.arange(n)
+    return sp.csc_matrix(B[:, perm] @ sp.diags(step))
 
 
 def _rows(fac: JacobianFactor, sts: list[State]) -> sp.csr_matrix:
-    rows = []
-    for s in sts:
-        idx = np.array([s.index], dtype=np.int64)
-        if s.kind == "v":
-            rows.append(vm_rows(fac, idx))
-        else:
-            rows.append(pf_rows(fac, idx) * fac.op.sn_mva)
-    return sp.csr_matrix(sp.vstack(rows)) if rows else sp.csr_matrix((0, fac.nx))
+    """Output block C (m, nx): |V| selectors and MW from-end flow rows."""
+    m = len(sts)
+    if m == 0:
+        return sp.csr_matrix((0, fac.nx))
+    idx = np.array([s.index for s in sts], dtype=np.int64)
+    blocks, order = [], []
+    for kind, pos in _by_kind(sts, STATE_KINDS).items():
+        if pos.size == 0:
+            continue
+        blk = vm_rows(fac, idx[pos]) if kind == "v" else pf_rows(fac, idx[pos]) * fac.op.sn_mva
+        blocks.append(blk)
+        order.append(pos)
+    C = sp.csr_matrix(sp.vstack(blocks))
+    perm = np.empty(m, dtype=np.int64)
+    perm[np.concatenate(order)] = np.arange(m)
+    return sp.csr_matrix(C[perm])
 
 
 def _direct(op: OperatingPoint, sts: list[State], ctrls: list[Controller]) -> FloatArray:
-    """Direct terms D: a flow's own tap, a V-set on a flow, a V-set bus's own |V|."""
+    """Direct terms D (m, n): a V-set bus's own |V|, V-set on flows, a flow's own tap."""
     D = np.zeros((len(sts), len(ctrls)))
-    need_flow = any(s.kind == "flow" for s in sts)
-    dsf_dvm = dsbr_dv(op)[1] if need_flow else None
-    yf = op.yf_yt()[0] if need_flow else None
-    for i, s in enumerate(sts):
-        for j, c in enumerate(ctrls):
-            if s.kind == "v" and c.kind == "vset" and s.index == c.index:
-                D[i, j] = c.step
-            elif s.kind == "flow" and c.kind == "vset" and dsf_dvm is not None:
-                D[i, j] = dsf_dvm[s.index, c.index].real * op.sn_mva * c.step
-            elif s.kind == "flow" and c.kind == "tap" and s.index == c.index and yf is not None:
-                dy = dybus_dtap(op, c.index)
-                f = int(op.f_bus[s.index])
-                dsf = op.v[f] * np.conj((dy[f] @ op.v)[0])
-                D[i, j] = float(np.real(dsf)) * op.sn_mva * c.step
-    return D
+    if not sts or not ctrls:
+        return D
+    sk = np.array([s.kind for s in sts])
+    si = np.array([s.index for s in sts], dtype=np.int64)
+    ck = np.array([c.kind for c in ctrls])
+    ci = np.array([c.index for c in ctrls], dtype=np.int64)
+    step = np.array([c.step for c in ctrls], dtype=float)
+    vs = (sk == "v")[:, None] & (ck == "vset")[None, :] & (si[:, None] == ci[None, :])
+    D[vs] = 1.0
+    fl, vset, tap = np.flatnonzero(sk == "flow"), np.flatnonzero(ck == "vset"), ck == "tap"
+    if fl.size and vset.size:
+        dsf_dvm = dsbr_dv(op)[1]
+        D[np.ix_(fl, vset)] = np.asarray(dsf_dvm[si[fl]][:, ci[vset]].real.todense()) * op.sn_mva
+    own = (sk == "flow")[:, None] & tap[None, :] & (si[:, None] == ci[None, :])
+    if own.any():
+        rr, cc = np.nonzero(own)
+        dff, dft, _ = dy_dtap_entries(op, ci[cc])
+        f, t = op.f_bus[ci[cc]], op.t_bus[ci[cc]]
+        dsf = op.v[f] * np.conj(dff * op.v[f] + dft * op.v[t])
+        D[rr, cc] = np.real(dsf) * op.sn_mva
+    return D * step[None, :]
 
 
 def build_psi(

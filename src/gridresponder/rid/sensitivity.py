@@ -45,6 +45,8 @@ __all__ = [
     "dvdq_schur",
     "dvdtap",
     "dvdvset",
+    "dsbus_dtap",
+    "dy_dtap_entries",
     "dybus_dtap",
     "factorize",
     "injection_rhs",
@@ -87,32 +89,48 @@ def vset_rhs(fac: JacobianFactor, buses: IntArray) -> sp.csc_matrix:
     return sp.csc_matrix(-_mismatch_rows(fac, ds_dvm[:, np.asarray(buses, dtype=np.int64)]))
 
 
-def dybus_dtap(op: OperatingPoint, branch: int) -> sp.csr_matrix:
-    r"""∂Ybus/∂τ for one branch, csr shape (nb, nb).
+def dy_dtap_entries(
+    op: OperatingPoint, branches: IntArray
+) -> tuple[ComplexArray, ComplexArray, ComplexArray]:
+    r"""Nonzero entries of ∂Ybus/∂τ per branch: (dY_ff, dY_ft, dY_tf), each shape (k,).
 
-    ``∂Y_ff/∂τ = −2 Y_tt/τ³``, ``∂Y_ft/∂τ = y_s/(τ² e^{−jφ})``, ``∂Y_tf/∂τ = y_s/(τ² e^{jφ})``.
+    ``∂Y_ff/∂τ = −2 Y_tt/τ³``, ``∂Y_ft/∂τ = y_s/(τ² e^{−jφ})``, ``∂Y_tf/∂τ = y_s/(τ² e^{jφ})``,
+    ``∂Y_tt/∂τ = 0``.
     """
-    k = int(branch)
-    g = 0.0 if op.g_charging is None else float(op.g_charging[k])
-    stat = float(op.in_service[k])
+    k = np.asarray(branches, dtype=np.int64)
+    g = np.zeros(k.size) if op.g_charging is None else op.g_charging[k]
+    stat = op.in_service[k].astype(float)
     ys = stat * op.y_series[k]
     ytt = ys + stat * (g + 1j * op.b_charging[k]) / 2
-    tau, phi = float(op.tap_ratio[k]), float(op.shift_rad[k])
-    f, t = int(op.f_bus[k]), int(op.t_bus[k])
-    vals = [-2 * ytt / tau**3, ys / (tau**2 * np.exp(-1j * phi)), ys / (tau**2 * np.exp(1j * phi))]
+    tau, phi = op.tap_ratio[k], op.shift_rad[k]
+    return -2 * ytt / tau**3, ys / (tau**2 * np.exp(-1j * phi)), ys / (tau**2 * np.exp(1j * phi))
+
+
+def dybus_dtap(op: OperatingPoint, branch: int) -> sp.csr_matrix:
+    """∂Ybus/∂τ for one branch, csr complex shape (nb, nb)."""
+    dff, dft, dtf = dy_dtap_entries(op, np.array([branch]))
+    f, t = int(op.f_bus[branch]), int(op.t_bus[branch])
+    vals = np.concatenate([dff, dft, dtf])
     return sp.csr_matrix((vals, ([f, f, t], [f, t, f])), shape=(op.nb, op.nb))
+
+
+def dsbus_dtap(op: OperatingPoint, branches: IntArray) -> sp.csc_matrix:
+    """∂S_bus/∂τ = diag(V) conj(∂Y/∂τ V) for each branch, csc complex shape (nb, k)."""
+    k = np.asarray(branches, dtype=np.int64)
+    dff, dft, dtf = dy_dtap_entries(op, k)
+    f, t, v = op.f_bus[k], op.t_bus[k], op.v
+    ds_f = v[f] * np.conj(dff * v[f] + dft * v[t])
+    ds_t = v[t] * np.conj(dtf * v[f])
+    cols = np.arange(k.size)
+    return sp.csc_matrix(
+        (np.concatenate([ds_f, ds_t]), (np.concatenate([f, t]), np.concatenate([cols, cols]))),
+        shape=(op.nb, k.size),
+    )
 
 
 def tap_rhs(fac: JacobianFactor, branches: IntArray) -> sp.csc_matrix:
     r"""RHS ``−∂F/∂τ = −[Re, Im] diag(V) conj(∂Y/∂τ V)`` per branch, shape (nx, k) per ratio."""
-    op = fac.op
-    cols = []
-    for k in np.asarray(branches, dtype=np.int64):
-        dy = dybus_dtap(op, int(k))
-        cols.append(op.v * np.conj(dy @ op.v))
-    if not cols:
-        return sp.csc_matrix((fac.nx, 0))
-    return sp.csc_matrix(-_mismatch_rows(fac, np.column_stack(cols)))
+    return sp.csc_matrix(-_mismatch_rows(fac, dsbus_dtap(fac.op, branches)))
 
 
 def vm_rows(fac: JacobianFactor, buses: IntArray) -> sp.csr_matrix:
