@@ -6,6 +6,10 @@ The CRC is appended to the data low byte first.
 
 from __future__ import annotations
 
+import struct
+
+import numpy as np
+
 
 def _make_table() -> tuple[int, ...]:
     table = []
@@ -40,3 +44,27 @@ def crc_bytes(data: bytes | bytearray | memoryview) -> bytes:
     """The two CRC octets of ``data`` in wire order (low byte first)."""
     crc = crc16_dnp(data)
     return bytes((crc & 0xFF, crc >> 8))
+
+
+def _make_table16() -> list[int]:
+    """Table for two octets at a time: T16[x] = 16 zero-bit shifts of register x."""
+    t8 = np.array(_TABLE, dtype=np.uint32)
+    x = np.arange(65536, dtype=np.uint32)
+    y = t8[x & 0xFF] ^ (x >> 8)
+    return (t8[y & 0xFF] ^ (y >> 8)).tolist()
+
+
+_TABLE16 = _make_table16()
+_WORDS = [struct.Struct(f"<{n}H") for n in range(9)]
+
+
+def crc16_dnp_fast(data: bytes | bytearray | memoryview) -> int:
+    """Same as :func:`crc16_dnp`, two octets per table lookup (for blocks of ≤ 16 octets)."""
+    n = len(data)
+    crc = 0
+    t16 = _TABLE16
+    for w in _WORDS[n >> 1].unpack_from(data):
+        crc = t16[crc ^ w]
+    if n & 1:
+        crc = _TABLE[(crc ^ data[n - 1]) & 0xFF] ^ (crc >> 8)
+    return ~crc & 0xFFFF

@@ -10,7 +10,7 @@ import struct
 from dataclasses import dataclass
 from enum import IntEnum
 
-from gridresponder.cyber.dnp3.crc import _TABLE, crc16_dnp
+from gridresponder.cyber.dnp3.crc import crc16_dnp_fast
 from gridresponder.cyber.dnp3.errors import (
     BadCrc,
     BadLength,
@@ -139,20 +139,13 @@ def encode_frame(control: int, destination: int, source: int, user_data: bytes =
     if n > MAX_USER_DATA:
         msg = f"link user data is {n} octets; the maximum is {MAX_USER_DATA}"
         raise BadLength(msg)
-    table = _TABLE
     out = bytearray(_HDR.pack(START, n + 5, control, destination, source))
-    crc = 0
-    for b in out:
-        crc = table[(crc ^ b) & 0xFF] ^ (crc >> 8)
-    crc = ~crc & 0xFFFF
+    crc = crc16_dnp_fast(out)
     out.append(crc & 0xFF)
     out.append(crc >> 8)
     for i in range(0, n, BLOCK):
         block = user_data[i : i + BLOCK]
-        crc = 0
-        for b in block:
-            crc = table[(crc ^ b) & 0xFF] ^ (crc >> 8)
-        crc = ~crc & 0xFFFF
+        crc = crc16_dnp_fast(block)
         out += block
         out.append(crc & 0xFF)
         out.append(crc >> 8)
@@ -164,7 +157,7 @@ def _check_header(buf: bytes | bytearray | memoryview) -> int:
     if buf[0] != 0x05 or buf[1] != 0x64:
         msg = f"bad start octets {bytes(buf[0:2]).hex(' ')}; expected 05 64"
         raise BadStart(msg)
-    crc = crc16_dnp(buf[0:8])
+    crc = crc16_dnp_fast(buf[0:8])
     got = buf[8] | (buf[9] << 8)
     if crc != got:
         msg = f"bad link header CRC {got:#06x}; computed {crc:#06x}"
@@ -178,17 +171,13 @@ def _check_header(buf: bytes | bytearray | memoryview) -> int:
 
 def _decode_body(buf: bytes | bytearray | memoryview, n_user: int) -> bytes:
     """User data from the CRC-protected blocks starting at ``buf[10]``."""
-    table = _TABLE
     out = bytearray()
     pos = HEADER_SIZE
     remaining = n_user
     while remaining > 0:
         size = BLOCK if remaining > BLOCK else remaining
         block = buf[pos : pos + size]
-        crc = 0
-        for b in block:
-            crc = table[(crc ^ b) & 0xFF] ^ (crc >> 8)
-        crc = ~crc & 0xFFFF
+        crc = crc16_dnp_fast(block)
         got = buf[pos + size] | (buf[pos + size + 1] << 8)
         if crc != got:
             msg = f"bad link data-block CRC {got:#06x} at offset {pos}; computed {crc:#06x}"
@@ -305,3 +294,31 @@ class LinkStreamParser:
         self.bytes_discarded += n
         self.errors += 1
         out.append(BadStart(f"discarded {n} octets: {why}"))
+
+
+_DECODED: dict[bytes, LinkFrame] = {}
+_ENCODED: dict[tuple[int, int, int, bytes], bytes] = {}
+_CACHE_MAX = 4096
+
+
+def decode_frame_cached(data: bytes) -> LinkFrame:
+    """:func:`decode_frame` memoised on the exact octets (pure function; bounded cache)."""
+    f = _DECODED.get(data)
+    if f is None:
+        f = decode_frame(data)
+        if len(_DECODED) >= _CACHE_MAX:
+            _DECODED.clear()
+        _DECODED[data] = f
+    return f
+
+
+def encode_frame_cached(control: int, destination: int, source: int, user_data: bytes) -> bytes:
+    """:func:`encode_frame` memoised on its arguments (bounded cache)."""
+    key = (control, destination, source, user_data)
+    f = _ENCODED.get(key)
+    if f is None:
+        f = encode_frame(control, destination, source, user_data)
+        if len(_ENCODED) >= _CACHE_MAX:
+            _ENCODED.clear()
+        _ENCODED[key] = f
+    return f

@@ -100,6 +100,10 @@ class Reassembler:
             TransportError: a non-FIR segment without a fragment in progress, a sequence gap,
                 or a fragment larger than ``max_apdu``. The partial fragment is discarded.
         """
+        if user_data and user_data[0] & 0xC0 == 0xC0 and not self._parts:
+            if len(user_data) - 1 > self.max_apdu:
+                raise TransportError("transport fragment exceeds max APDU size")
+            return user_data[1:]  # single-segment fragment (the common case)
         seg = decode_segment(user_data)
         if seg.fir:
             if seg.fin:

@@ -1,0 +1,384 @@
+"""Discrete-event model of the SCADA network that carries the real DNP3 frames.
+
+Topology (per :func:`build_topology`): control centre = SCADA master + CC switch + WAN router
+(3 nodes); per substation = router, firewall, switch, RTU/outstation (4 nodes); one IED node per
+field device behind its RTU. WSCC-9 (3 substations, 6 devices): 3 + 4·3 + 6 = **21 nodes**.
+An attacker node, when an attack needs one, hangs off the WAN router (node 22).
+
+Links are full duplex with propagation latency, Gaussian jitter, bandwidth (serialisation of
+the real frame size) , a FIFO queue limit and Gilbert–Elliott loss. Delivery is computed
+analytically per traversal rather than per byte: a path's fixed latency and per-octet time are
+pre-summed, jitter is one Gaussian draw per traversal (variances add), queueing is tracked on
+the path's bottleneck link (busy-until time), and only lossy or flooded links are visited hop by
+hop. A lost segment is retransmitted TCP-style after an RTO of 1 s that doubles (RFC 6298),
+which gives the multi-second tails measured under DoS (DNP3.md §C.2). All randomness comes from
+one ``np.random.Generator`` (drawn in blocks for speed).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from gridresponder.cyber.points import PointMap
+from gridresponder.errors import InputError
+
+NodeRole = Literal["master", "switch", "router", "firewall", "rtu", "ied", "attacker"]
+
+
+@dataclass(frozen=True, slots=True)
+class GilbertElliott:
+    """Two-state bursty loss (netem ``gemodel p r 1-h 1-k``).
+
+    Attributes:
+        p_good_to_bad: per-packet probability of entering the bad state.
+        p_bad_to_good: per-packet probability of leaving it.
+        loss_good: loss probability in the good state.
+        loss_bad: loss probability in the bad state.
+    """
+
+    p_good_to_bad: float = 0.0
+    p_bad_to_good: float = 1.0
+    loss_good: float = 0.0
+    loss_bad: float = 1.0
+
+    @property
+    def lossless(self) -> bool:
+        """True when no packet can ever be lost."""
+        return self.loss_good == 0.0 and (self.p_good_to_bad == 0.0 or self.loss_bad == 0.0)
+
+
+@dataclass(frozen=True, slots=True)
+class LinkParams:
+    """One full-duplex link.
+
+    Attributes:
+        latency_s: one-way propagation + processing delay, s.
+        jitter_s: standard deviation of a Gaussian jitter, s (delay clipped at ≥ 0).
+        bandwidth_bps: bit rate, bit/s.
+        queue_limit_pkts: FIFO length; a frame arriving to a full queue is dropped.
+        loss: Gilbert–Elliott loss model.
+    """
+
+    latency_s: float = 0.0005
+    jitter_s: float = 0.0001
+    bandwidth_bps: float = 100e6
+    queue_limit_pkts: int = 256
+    loss: GilbertElliott = field(default_factory=GilbertElliott)
+
+
+#: Substation WAN access link: ~5 ms one way, 10 Mbit/s (DNP3.md §C.5, RTT ~15 ms).
+WAN_LINK = LinkParams(latency_s=0.005, jitter_s=0.0015, bandwidth_bps=10e6, queue_limit_pkts=200)
+#: LAN hop inside a substation or the control centre.
+LAN_LINK = LinkParams()
+
+
+@dataclass(frozen=True, slots=True)
+class Node:
+    """A network node; ``ip`` is used in IDS alerts."""
+
+    name: str
+    role: NodeRole
+    ip: str
+    substation: str | None = None
+
+
+@dataclass(frozen=True)
+class Topology:
+    """Nodes, links and the route tree of the SCADA network."""
+
+    nodes: tuple[Node, ...]
+    links: tuple[tuple[str, str, LinkParams], ...]
+    master: str
+    rtu_of: dict[str, str]  # outstation name → RTU node name
+    ip_of: dict[str, str] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.ip_of.update({n.name: n.ip for n in self.nodes})
+
+    def path(self, src: str, dst: str) -> list[tuple[str, str]]:
+        """Directed hops from ``src`` to ``dst`` (BFS over the link graph)."""
+        adj: dict[str, list[str]] = {n.name: [] for n in self.nodes}
+        for a, b, _ in self.links:
+            adj[a].append(b)
+            adj[b].append(a)
+        if src not in adj or dst not in adj:
+            raise InputError(f"no node {src!r} or {dst!r} in the topology")
+        prev: dict[str, str | None] = {src: None}
+        todo = deque([src])
+        while todo:
+            u = todo.popleft()
+            for v in adj[u]:
+                if v not in prev:
+                    prev[v] = u
+                    todo.append(v)
+        if dst not in prev:
+            raise InputError(f"no route from {src!r} to {dst!r}")
+        hops = []
+        node = dst
+        back = prev[node]
+        while back is not None:
+            hops.append((back, node))
+            node, back = back, prev[back]
+        return hops[::-1]
+
+
+def build_topology(
+    pmap: PointMap,
+    *,
+    wan: LinkParams = WAN_LINK,
+    lan: LinkParams = LAN_LINK,
+    attacker: bool = True,
+) -> Topology:
+    """The control-centre / WAN / substation network for a point map (see module docstring)."""
+    nodes = [
+        Node("scada-master", "master", "10.0.0.10"),
+        Node("cc-switch", "switch", "10.0.0.2"),
+        Node("wan-router", "router", "10.0.0.1"),
+    ]
+    links: list[tuple[str, str, LinkParams]] = [
+        ("scada-master", "cc-switch", lan),
+        ("cc-switch", "wan-router", lan),
+    ]
+    rtu_of = {}
+    for k, om in enumerate(pmap.outstations, start=1):
+        s = om.name
+        net = f"10.0.{k}"
+        names = (f"{s}-router", f"{s}-firewall", f"{s}-switch", f"{s}-rtu")
+        roles: tuple[NodeRole, ...] = ("router", "firewall", "switch", "rtu")
+        for j, (name, role) in enumerate(zip(names, roles, strict=True), start=1):
+            nodes.append(Node(name, role, f"{net}.{j if role != 'rtu' else 10}", s))
+        links += [
+            ("wan-router", names[0], wan),
+            (names[0], names[1], lan),
+            (names[1], names[2], lan),
+            (names[2], names[3], lan),
+        ]
+        for i, dev in enumerate(om.devices, start=1):
+            ied = f"{s}-ied-{dev.name}"
+            nodes.append(Node(ied, "ied", f"{net}.{100 + i}", s))
+            links.append((names[3], ied, lan))
+        rtu_of[s] = names[3]
+    if attacker:
+        nodes.append(Node("attacker", "attacker", "10.0.0.66"))
+        links.append(("attacker", "wan-router", lan))
+    return Topology(tuple(nodes), tuple(links), "scada-master", rtu_of)
+
+
+@dataclass(frozen=True, slots=True)
+class Flood:
+    """A flooding (DoS) load on one directed link.
+
+    Attributes:
+        flood_multiple: offered flood traffic / link capacity; drop probability at the full
+            tail-drop queue is 1 − 1/multiple (≥ 1 means overloaded).
+        delay_modes_s: queueing delays of the two buffer-occupancy modes, s.
+        mode_weights: probability of each mode.
+        delay_sd_s: Gaussian spread around each mode, s.
+    """
+
+    flood_multiple: float = 1.0695
+    delay_modes_s: tuple[float, float] = (0.113, 0.148)
+    mode_weights: tuple[float, float] = (0.64, 0.36)
+    delay_sd_s: float = 0.0015
+
+    @property
+    def drop_probability(self) -> float:
+        """Tail-drop probability of a frame entering the flooded queue."""
+        return max(0.0, 1.0 - 1.0 / self.flood_multiple) if self.flood_multiple > 0 else 0.0
+
+
+class _Link:
+    __slots__ = ("busy_until", "flood", "ge_bad", "key", "params", "sec_per_octet")
+
+    def __init__(self, key: tuple[str, str], params: LinkParams) -> None:
+        self.key = key
+        self.params = params
+        self.sec_per_octet = 8.0 / params.bandwidth_bps
+        self.busy_until = 0.0
+        self.ge_bad = False
+        self.flood: Flood | None = None
+
+
+class _Path:
+    __slots__ = ("bottleneck", "jitter_sd", "latency", "links", "sec_per_octet", "simple")
+
+    def __init__(self, links: list[_Link]) -> None:
+        self.links = links
+        self.latency = sum(lk.params.latency_s for lk in links)
+        self.sec_per_octet = sum(lk.sec_per_octet for lk in links)
+        self.jitter_sd = math.sqrt(sum(lk.params.jitter_s**2 for lk in links))
+        self.bottleneck = max(links, key=lambda lk: lk.sec_per_octet)
+        self.simple = True
+
+    def refresh(self) -> None:
+        self.simple = all(lk.flood is None and lk.params.loss.lossless for lk in self.links)
+
+
+#: Igbe et al. DoS calibration (DNP3.md §C.2): RTT modes ≈128 / 163 ms on a 15 ms WAN and
+#: 6.5 % of transactions with a retransmission (≈3 s tail).
+CALIBRATED_FLOOD = Flood()
+#: A saturating flood (50× link rate): 98 % drop, so most transactions time out.
+SEVERE_FLOOD = Flood(flood_multiple=50.0)
+
+
+class _Rand:
+    """Block-drawn uniforms and standard normals from one Generator (fast scalar access)."""
+
+    __slots__ = ("_i", "_j", "_n", "_normals", "_rng", "_uniforms")
+
+    def __init__(self, rng: np.random.Generator, n: int = 4096) -> None:
+        self._rng = rng
+        self._n = n
+        self._uniforms: list[float] = rng.random(n).tolist()
+        self._normals: list[float] = rng.standard_normal(n).tolist()
+        self._i = 0
+        self._j = 0
+
+    def uniform(self) -> float:
+        i = self._i
+        if i >= self._n:
+            self._uniforms = self._rng.random(self._n).tolist()
+            i = 0
+        self._i = i + 1
+        return self._uniforms[i]
+
+    def normal(self) -> float:
+        j = self._j
+        if j >= self._n:
+            self._normals = self._rng.standard_normal(self._n).tolist()
+            j = 0
+        self._j = j + 1
+        return self._normals[j]
+
+
+class SimNetwork:
+    """Delivery times of frames over a :class:`Topology`.
+
+    Args:
+        topology: nodes and links.
+        rng: the only source of randomness.
+        rto_initial_s: first TCP retransmission timeout, s (doubles per retry). 3 s (RFC 2988
+            initial RTO) reproduces the ≈3 s tail cluster of the Igbe DoS data.
+        max_tcp_retries: retransmissions before TCP gives up on a segment.
+    """
+
+    def __init__(
+        self,
+        topology: Topology,
+        rng: np.random.Generator,
+        *,
+        rto_initial_s: float = 3.0,
+        max_tcp_retries: int = 5,
+    ) -> None:
+        self.topology = topology
+        self.rto_initial_s = rto_initial_s
+        self.max_tcp_retries = max_tcp_retries
+        self._rand = _Rand(rng)
+        self._links: dict[tuple[str, str], _Link] = {}
+        for a, b, params in topology.links:
+            self._links[(a, b)] = _Link((a, b), params)
+            self._links[(b, a)] = _Link((b, a), params)
+        self._paths: dict[tuple[str, str], _Path] = {}
+        self.frames_sent = 0
+        self.frames_lost = 0
+        self.octets_sent = 0
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """Idle every link, clear floods and reseed."""
+        self._rand = _Rand(rng)
+        for lk in self._links.values():
+            lk.busy_until = 0.0
+            lk.ge_bad = False
+            lk.flood = None
+        for p in self._paths.values():
+            p.refresh()
+        self.frames_sent = self.frames_lost = self.octets_sent = 0
+
+    def _path(self, src: str, dst: str) -> _Path:
+        p = self._paths.get((src, dst))
+        if p is None:
+            p = _Path([self._links[h] for h in self.topology.path(src, dst)])
+            p.refresh()
+            self._paths[(src, dst)] = p
+        return p
+
+    def set_flood(self, a: str, b: str, flood: Flood | None) -> None:
+        """Put (or with None remove) a flood on the directed link a → b."""
+        lk = self._links.get((a, b))
+        if lk is None:
+            raise InputError(f"no link {a!r} -> {b!r}")
+        lk.flood = flood
+        for p in self._paths.values():
+            p.refresh()
+
+    def flooded_links(self) -> list[tuple[str, str]]:
+        """Directed links currently flooded."""
+        return [k for k, lk in self._links.items() if lk.flood is not None]
+
+    def transmit(self, src: str, dst: str, size_octets: int, t_s: float) -> float | None:
+        """Arrival time at ``dst`` of a frame sent at ``t_s`` (None: TCP gave up).
+
+        Args:
+            src: sending node.
+            dst: receiving node.
+            size_octets: frame size on the wire (from the real encoded bytes).
+            t_s: send time, s.
+        """
+        path = self._path(src, dst)
+        self.frames_sent += 1
+        self.octets_sent += size_octets
+        if path.simple:
+            return self._simple(path, size_octets, t_s)
+        t = t_s
+        rto = self.rto_initial_s
+        for _ in range(self.max_tcp_retries + 1):
+            arrival = self._hops(path, size_octets, t)
+            if arrival is not None:
+                return arrival
+            self.frames_lost += 1
+            t += rto
+            rto *= 2.0
+        return None
+
+    def _simple(self, path: _Path, size: int, t: float) -> float | None:
+        bn = path.bottleneck
+        tx = size * bn.sec_per_octet
+        start = t if t > bn.busy_until else bn.busy_until
+        if tx > 0 and (start - t) / tx > bn.params.queue_limit_pkts:
+            self.frames_lost += 1
+            return None
+        bn.busy_until = start + tx
+        delay = path.latency + size * path.sec_per_octet + self._rand.normal() * path.jitter_sd
+        floor = 0.1 * path.latency
+        return start + (delay if delay > floor else floor)
+
+    def _hops(self, path: _Path, size: int, t: float) -> float | None:
+        rand = self._rand
+        for lk in path.links:
+            ge = lk.params.loss
+            if not ge.lossless:
+                if lk.ge_bad:
+                    if rand.uniform() < ge.p_bad_to_good:
+                        lk.ge_bad = False
+                elif rand.uniform() < ge.p_good_to_bad:
+                    lk.ge_bad = True
+                if rand.uniform() < (ge.loss_bad if lk.ge_bad else ge.loss_good):
+                    return None
+            fl = lk.flood
+            if fl is not None:
+                if rand.uniform() < fl.drop_probability:
+                    return None
+                mode = 0 if rand.uniform() < fl.mode_weights[0] else 1
+                t += max(0.0, fl.delay_modes_s[mode] + fl.delay_sd_s * rand.normal())
+            tx = size * lk.sec_per_octet
+            start = t if t > lk.busy_until else lk.busy_until
+            if tx > 0 and (start - t) / tx > lk.params.queue_limit_pkts:
+                return None
+            lk.busy_until = start + tx
+            t = start + tx + max(0.0, lk.params.latency_s + lk.params.jitter_s * rand.normal())
+        return t

@@ -1,0 +1,427 @@
+"""Sans-IO DNP3 outstation: bytes (or link frames) in, response frames out.
+
+The outstation holds a :class:`~gridresponder.cyber.points.OutstationMap` database and answers
+READ (class 0 / integrity polls, or a group's static data), DIRECT_OPERATE, SELECT/OPERATE
+(select timeout 10 s), WRITE g80v1 (clear DEVICE_RESTART), and at link level ACKs
+RESET_LINK_STATES / TEST_LINK_STATES and answers REQUEST_LINK_STATUS. Any other function gets
+IIN2 NO_FUNC_CODE_SUPPORT. Commands go to ``on_command(device, point, value)`` so the owner
+(the grid simulator) changes the physics. It executes commands from any source address (an
+injected command is an attack the IDS must see, not something the outstation can tell).
+"""
+
+from __future__ import annotations
+
+import logging
+import struct
+from collections import Counter, OrderedDict
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass, field, replace
+
+from gridresponder.cyber.dnp3.app import IIN1, IIN2, FunctionCode, decode_apdu
+from gridresponder.cyber.dnp3.errors import Dnp3DecodeError
+from gridresponder.cyber.dnp3.link import (
+    BROADCAST_ADDRESSES,
+    LinkFrame,
+    LinkStreamParser,
+    PrimaryFunction,
+    decode_frame_cached,
+    encode_frame,
+    encode_frame_cached,
+)
+from gridresponder.cyber.dnp3.objects import (
+    AnalogOutput,
+    CommandStatus,
+    Crob,
+    IinBit,
+    ObjectBlock,
+    Point,
+    encode_block,
+)
+from gridresponder.cyber.dnp3.transport import Reassembler, segment_apdu
+from gridresponder.cyber.points import OutstationMap, PointDef
+
+log = logging.getLogger(__name__)
+
+#: (device, point, value) → status of the command.
+CommandHandler = Callable[[str, str, float], CommandStatus]
+
+_CTRL_RESPONSE = 0x44  # PRM | UNCONFIRMED_USER_DATA, DIR = 0
+_CTRL_ACK = 0x00
+_CTRL_LINK_STATUS = 0x0B
+_COMMAND_FCS = frozenset({0x03, 0x04, 0x05, 0x06})
+_SUPPORTED = frozenset({0x00, 0x01, 0x02, 0x03, 0x04, 0x05, 0x06})
+
+
+@dataclass
+class OutstationStats:
+    """Counters of an outstation (mutable; read them, do not rely on identity)."""
+
+    frames_in: int = 0
+    frames_ignored: int = 0
+    requests: int = 0
+    responses: int = 0
+    commands_applied: int = 0
+    decode_errors: Counter[str] = field(default_factory=Counter)
+
+    @property
+    def total_decode_errors(self) -> int:
+        """All decode errors together."""
+        return sum(self.decode_errors.values())
+
+
+@dataclass(frozen=True, slots=True)
+class CommandEvent:
+    """A command the outstation executed (for logs, the IDS and tests)."""
+
+    time_s: float
+    source: int
+    function: int
+    device: str
+    point: str
+    value: float
+    status: int
+
+
+class Outstation:
+    """One DNP3 outstation (sans-IO).
+
+    Args:
+        omap: the outstation's points and address.
+        on_command: called for every operated point; returns the command status. Default:
+            accept and write the value into the database (status / set-point readback).
+        select_timeout_s: SELECT arms for this long (opendnp3 default 10 s).
+        max_apdu: largest fragment accepted, octets.
+    """
+
+    def __init__(
+        self,
+        omap: OutstationMap,
+        *,
+        on_command: CommandHandler | None = None,
+        select_timeout_s: float = 10.0,
+        max_apdu: int = 2048,
+    ) -> None:
+        self.map = omap
+        self.address = omap.address
+        self.on_command = on_command
+        self.select_timeout_s = select_timeout_s
+        self.max_apdu = max_apdu
+        self.stats = OutstationStats()
+        self.errors: list[tuple[float, Dnp3DecodeError]] = []
+        self.commands: list[CommandEvent] = []
+        self.restart = True
+        self._ai = [0.0] * len(omap.ai)
+        self._ai_flags = [0x01] * len(omap.ai)
+        self._bi = [False] * len(omap.bi)
+        self._ao = [0.0] * len(omap.ao)
+        self._ai_index = {(p.device, p.point): p.index for p in omap.ai}
+        self._bi_index = {(p.device, p.point): p.index for p in omap.bi}
+        self._ao_index = {(p.device, p.point): p.index for p in omap.ao}
+        n_ai, n_bi = len(omap.ai), len(omap.bi)
+        self._ai_struct = struct.Struct("<" + "Bf" * n_ai)
+        self._ai_head = _range_head(30, 5, n_ai)
+        self._bi_head = _range_head(1, 2, n_bi)
+        self._tseq = 0
+        self._reasm: dict[int, Reassembler] = {}
+        self._parsers: dict[object, LinkStreamParser] = {}
+        self._selected: tuple[int, int, bytes, float] | None = None  # src, seq, objs, time
+        self._apdu_cache: OrderedDict[bytes, tuple[int, int, tuple[ObjectBlock, ...]]] = (
+            OrderedDict()
+        )
+
+    # ---- database ---------------------------------------------------------------------------
+
+    def update(self, device: str, point: str, value: float) -> bool:
+        """Set one measured value; returns False when the outstation has no such point."""
+        i = self._ai_index.get((device, point))
+        if i is not None:
+            self._ai[i] = float(value)
+            hit = True
+        else:
+            hit = False
+        j = self._bi_index.get((device, point))
+        if j is not None:
+            self._bi[j] = bool(value >= 0.5)
+            hit = True
+        return hit
+
+    def update_many(self, truth: Mapping[str, Mapping[str, float]]) -> None:
+        """Set many measured values: device → point → value (unknown points are skipped)."""
+        ai_index, bi_index, ai, bi = self._ai_index, self._bi_index, self._ai, self._bi
+        for device, points in truth.items():
+            for point, value in points.items():
+                key = (device, point)
+                i = ai_index.get(key)
+                if i is not None:
+                    ai[i] = value
+                j = bi_index.get(key)
+                if j is not None:
+                    bi[j] = value >= 0.5
+
+    def update_device(self, device: str, points: Mapping[str, float]) -> None:
+        """Set one device's measured values (unknown points are skipped)."""
+        ai_index, bi_index = self._ai_index, self._bi_index
+        for point, value in points.items():
+            key = (device, point)
+            i = ai_index.get(key)
+            if i is not None:
+                self._ai[i] = value
+            else:
+                j = bi_index.get(key)
+                if j is not None:
+                    self._bi[j] = value >= 0.5
+
+    def values(self) -> dict[str, dict[str, float]]:
+        """The database as device → point → value (analog and binary inputs)."""
+        out: dict[str, dict[str, float]] = {}
+        for p in self.map.ai:
+            out.setdefault(p.device, {})[p.point] = self._ai[p.index]
+        for p in self.map.bi:
+            out.setdefault(p.device, {})[p.point] = float(self._bi[p.index])
+        return out
+
+    # ---- byte / frame entry points ----------------------------------------------------------
+
+    def handle_bytes(self, data: bytes, now_s: float, peer: object = None) -> list[bytes]:
+        """Feed stream octets from ``peer`` (one parser per peer); returns frames to send."""
+        parser = self._parsers.get(peer)
+        if parser is None:
+            parser = self._parsers[peer] = LinkStreamParser()
+        out: list[bytes] = []
+        for item in parser.feed(data):
+            if isinstance(item, LinkFrame):
+                out += self.handle_frame(item, now_s)
+            else:
+                self._error(item, now_s)
+        return out
+
+    def handle_datagram(self, frame: bytes, now_s: float) -> list[bytes]:
+        """Process exactly one frame's octets (simulated network delivers whole frames)."""
+        try:
+            lf = decode_frame_cached(frame)
+        except Dnp3DecodeError as exc:
+            self._error(exc, now_s)
+            return []
+        return self.handle_frame(lf, now_s)
+
+    def forget_peer(self, peer: object) -> None:
+        """Drop the stream parser of a closed connection."""
+        self._parsers.pop(peer, None)
+
+    def handle_frame(self, frame: LinkFrame, now_s: float) -> list[bytes]:
+        """Process one decoded link frame; returns the response frames (maybe none)."""
+        self.stats.frames_in += 1
+        dest = frame.destination
+        if dest != self.address and dest not in BROADCAST_ADDRESSES:
+            self.stats.frames_ignored += 1
+            return []
+        if not frame.prm:
+            self.stats.frames_ignored += 1
+            return []
+        fn = frame.function
+        src = frame.source
+        if fn == PrimaryFunction.RESET_LINK_STATES or fn == PrimaryFunction.TEST_LINK_STATES:
+            return [encode_frame(_CTRL_ACK, src, self.address)]
+        if fn == PrimaryFunction.REQUEST_LINK_STATUS:
+            return [encode_frame(_CTRL_LINK_STATUS, src, self.address)]
+        out: list[bytes] = []
+        if fn == PrimaryFunction.CONFIRMED_USER_DATA:
+            out.append(encode_frame(_CTRL_ACK, src, self.address))
+        elif fn != PrimaryFunction.UNCONFIRMED_USER_DATA:
+            self.stats.frames_ignored += 1
+            return []
+        reasm = self._reasm.get(src)
+        if reasm is None:
+            reasm = self._reasm[src] = Reassembler(self.max_apdu)
+        try:
+            apdu = reasm.push(frame.user_data)
+        except Dnp3DecodeError as exc:
+            self._error(exc, now_s)
+            return out
+        if apdu is None:
+            return out
+        response = self.handle_apdu(apdu, src, now_s, broadcast=dest in BROADCAST_ADDRESSES)
+        if response is not None:
+            out += self._frames(response, src, cache=apdu[1] != FunctionCode.READ)
+        return out
+
+    def _frames(self, apdu: bytes, dest: int, *, cache: bool = False) -> list[bytes]:
+        chunks = segment_apdu(apdu, self._tseq)
+        self._tseq = (self._tseq + len(chunks)) & 0x3F
+        self.stats.responses += 1
+        enc = encode_frame_cached if cache else encode_frame
+        return [enc(_CTRL_RESPONSE, dest, self.address, c) for c in chunks]
+
+    def _error(self, exc: Dnp3DecodeError, now_s: float) -> None:
+        self.stats.decode_errors[type(exc).__name__] += 1
+        self.errors.append((now_s, exc))
+        if len(self.errors) > 1000:
+            del self.errors[:500]
+        log.debug("outstation %d: %s", self.address, exc)
+
+    # ---- application layer ------------------------------------------------------------------
+
+    def _decode(self, apdu: bytes) -> tuple[int, int, tuple[ObjectBlock, ...]]:
+        """Decode (cached: identical requests such as polls decode once)."""
+        hit = self._apdu_cache.get(apdu)
+        if hit is not None:
+            return hit
+        a = decode_apdu(apdu)
+        res = (a.control.to_byte(), a.function, a.objects)
+        self._apdu_cache[apdu] = res
+        if len(self._apdu_cache) > 256:
+            self._apdu_cache.popitem(last=False)
+        return res
+
+    def handle_apdu(
+        self, apdu: bytes, source: int, now_s: float, *, broadcast: bool = False
+    ) -> bytes | None:
+        """Process one request fragment; returns the response fragment (None: no response)."""
+        if len(apdu) >= 2 and apdu[1] not in _SUPPORTED:
+            self.stats.requests += 1
+            seq = apdu[0] & 0x0F
+            return self._response(seq, b"", IIN2.NO_FUNC_CODE_SUPPORT)
+        try:
+            ac, fc, objects = self._decode(apdu)
+        except Dnp3DecodeError as exc:
+            self._error(exc, now_s)
+            if len(apdu) >= 2:
+                return self._response(apdu[0] & 0x0F, b"", IIN2.PARAMETER_ERROR)
+            return None
+        self.stats.requests += 1
+        seq = ac & 0x0F
+        if fc == FunctionCode.CONFIRM:
+            return None
+        if fc == FunctionCode.READ:
+            return self._read(seq, objects)
+        if fc == FunctionCode.WRITE:
+            return self._write(seq, objects)
+        body = apdu[2:]
+        if fc == FunctionCode.SELECT:
+            self._selected = (source, seq, body, now_s)
+            statuses = [self._check(p) for blk in objects for p in blk.points]
+            return self._response(seq, _echo(objects, iter(statuses)), 0)
+        if fc == FunctionCode.OPERATE:
+            sel = self._selected
+            self._selected = None
+            ok = (
+                sel is not None
+                and sel[0] == source
+                and sel[1] == ((seq - 1) & 0x0F)
+                and sel[2] == body
+                and now_s - sel[3] <= self.select_timeout_s
+            )
+            if not ok:
+                statuses = [CommandStatus.NO_SELECT for blk in objects for _ in blk.points]
+                return self._response(seq, _echo(objects, iter(statuses)), 0)
+        statuses = [self._operate(p, source, fc, now_s) for blk in objects for p in blk.points]
+        if fc == FunctionCode.DIRECT_OPERATE_NR or broadcast:
+            return None
+        if not any(statuses) and all(
+            getattr(p, "status", 0) == 0 for b in objects for p in b.points
+        ):
+            return self._response(seq, body, 0)  # the echo of all-SUCCESS is the request body
+        return self._response(seq, _echo(objects, iter(statuses)), 0)
+
+    def _response(self, seq: int, objects: bytes, iin2: int) -> bytes:
+        iin1 = IIN1.DEVICE_RESTART if self.restart else 0
+        head = bytes((0xC0 | (seq & 0x0F), FunctionCode.RESPONSE, iin1, iin2))
+        return head + objects
+
+    def static_objects(self) -> bytes:
+        """Class-0 object data: all binary inputs (g1v2) and analog inputs (g30v5)."""
+        out = b""
+        if self._bi:
+            out += self._bi_head + bytes(0x81 if v else 0x01 for v in self._bi)
+        if self._ai:
+            flat: list[float] = []
+            for f, v in zip(self._ai_flags, self._ai, strict=True):
+                flat.append(f)
+                flat.append(v)
+            out += self._ai_head + self._ai_struct.pack(*flat)
+        return out
+
+    def _read(self, seq: int, objects: tuple[ObjectBlock, ...]) -> bytes:
+        data = b""
+        iin2 = 0
+        for blk in objects:
+            g, v = blk.header.group, blk.header.variation
+            if g == 60 and v in (2, 3, 4):
+                continue  # no event buffers: class 1–3 polls return nothing
+            if g == 60 and v == 1:
+                data += self.static_objects()
+            elif g == 30 and v in (0, 5) and blk.header.qualifier == 0x06:
+                if self._ai:
+                    flat = [
+                        x for f, a in zip(self._ai_flags, self._ai, strict=True) for x in (f, a)
+                    ]
+                    data += self._ai_head + self._ai_struct.pack(*flat)
+            elif g == 1 and v in (0, 2) and blk.header.qualifier == 0x06:
+                if self._bi:
+                    data += self._bi_head + bytes(0x81 if b else 0x01 for b in self._bi)
+            else:
+                iin2 |= IIN2.OBJECT_UNKNOWN
+        return self._response(seq, data, iin2)
+
+    def _write(self, seq: int, objects: tuple[ObjectBlock, ...]) -> bytes:
+        iin2 = 0
+        for blk in objects:
+            for p in blk.points:
+                if isinstance(p, IinBit) and p.index == 7 and not p.value:
+                    self.restart = False
+                else:
+                    iin2 |= IIN2.PARAMETER_ERROR
+            if not blk.points:
+                iin2 |= IIN2.OBJECT_UNKNOWN
+        return self._response(seq, b"", iin2)
+
+    def _target(self, p: Point) -> PointDef | None:
+        if isinstance(p, Crob):
+            return self.map.crob[p.index] if p.index < len(self.map.crob) else None
+        if isinstance(p, AnalogOutput):
+            return self.map.ao[p.index] if p.index < len(self.map.ao) else None
+        return None
+
+    def _check(self, p: Point) -> CommandStatus:
+        return CommandStatus.SUCCESS if self._target(p) is not None else CommandStatus.NOT_SUPPORTED
+
+    def _operate(self, p: Point, source: int, fc: int, now_s: float) -> CommandStatus:
+        target = self._target(p)
+        if target is None:
+            return CommandStatus.NOT_SUPPORTED
+        value = (1.0 if p.closes else 0.0) if isinstance(p, Crob) else float(p.value)  # type: ignore[union-attr]
+        if self.on_command is not None:
+            status = CommandStatus(self.on_command(target.device, target.point, value))
+        else:
+            status = CommandStatus.SUCCESS
+        if status == CommandStatus.SUCCESS:
+            self.stats.commands_applied += 1
+            if isinstance(p, AnalogOutput):
+                self._ao[p.index] = value
+            self.update(target.device, target.point, value)
+        self.commands.append(
+            CommandEvent(now_s, source, fc, target.device, target.point, value, int(status))
+        )
+        if len(self.commands) > 1000:
+            del self.commands[:500]
+        return status
+
+
+def _range_head(group: int, variation: int, n: int) -> bytes:
+    if n == 0:
+        return b""
+    if n <= 256:
+        return bytes((group, variation, 0x00, 0, n - 1))
+    return bytes((group, variation, 0x01)) + struct.pack("<HH", 0, n - 1)
+
+
+def _echo(objects: tuple[ObjectBlock, ...], statuses: Iterator[CommandStatus]) -> bytes:
+    """Re-encode command objects with the status octet filled in (one status per point)."""
+    out = b""
+    for blk in objects:
+        pts: list[Point] = []
+        for p in blk.points:
+            st = int(next(statuses))
+            pts.append(replace(p, status=st) if isinstance(p, Crob | AnalogOutput) else p)
+        out += encode_block(ObjectBlock(blk.header, tuple(pts)))
+    return out
