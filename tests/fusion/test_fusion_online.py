@@ -10,6 +10,7 @@ from gridresponder.fusion.features import feature_matrix
 from gridresponder.fusion.online import OnlineDetector, bench_online
 
 FAST = DetectorConfig(hgb_max_iter=80)
+BALANCED = DetectorConfig(hgb_max_iter=10, hgb_balanced=True)
 
 
 @pytest.fixture(scope="module")
@@ -59,3 +60,9 @@ def test_physical_mode_and_benchmark(table: pd.DataFrame) -> None:
     assert "rtt_ms" not in det.columns
     us = bench_online(det, feature_matrix(table, det.columns)[:20], repeats=1)
     assert us > 0.0  # timing is reported, never asserted
+
+
+def test_balanced_option_fits(table: pd.DataFrame) -> None:
+    det = OnlineDetector.fit(table[table["scenario"] == "uc1"], seed=0, config=BALANCED)
+    assert det.trees is not None
+    assert det.score(feature_matrix(table, det.columns)[0])[0] >= 0.0
