@@ -136,8 +136,9 @@ class PowerFlow:
                 off(int(pos))
         self._v_init = self._flat_start()
         self._v_warm = self._v_init.copy()
-        self._applied = Setpoints.neutral(case)
+        self._init_applied()
         self._applied_load_in = np.ones(len(ref.load), dtype=bool)
+        self._islanded = False
         self.n_solves = 0
 
     def _flat_start(self) -> npt.NDArray[np.complex128]:
@@ -150,37 +151,84 @@ class PowerFlow:
         return v
 
     # -- applying setpoints --------------------------------------------------------------
-    @staticmethod
-    def _changed(new: npt.NDArray[Any], old: npt.NDArray[Any]) -> list[int]:
-        """Indices where two small arrays differ (Python lists beat numpy below ~50 items)."""
-        return [k for k, (a, b) in enumerate(zip(new.tolist(), old.tolist(), strict=True)) if a != b]
+    # The applied state is kept as Python lists: below ~50 items, list comparison and
+    # iteration beat numpy, and the hot loop (``solve_lean``) never builds an array.
+    def _init_applied(self) -> None:
+        sp = Setpoints.neutral(self.case)
+        self._a_tap: list[int] = sp.tap_pos.tolist()
+        self._a_cap: list[bool] = sp.cap_on.tolist()
+        self._a_bp: list[float] = sp.battery_p_mw.tolist()
+        self._a_bq: list[float] = sp.battery_q_mvar.tolist()
+        self._a_lp: list[float] = sp.load_p_mw.tolist()
+        self._a_lq: list[float] = sp.load_q_mvar.tolist()
+        self._a_gp: list[float] = sp.gen_p_mw.tolist()
+        self._a_out: frozenset[tuple[str, int]] = frozenset()
+        self._ratio0_l: list[float] = self._ratio0.tolist()
+        self._oltc_pos_l: list[int] = self._oltc_pos.tolist()
+        self._oltc_step_l: list[float] = self._oltc_step.tolist()
+        self._cap_pos_l: list[int] = self._cap_pos.tolist()
+        self._bat_pos_l: list[int] = self._bat_pos.tolist()
+
+    def _apply_lists(
+        self,
+        tap: list[int],
+        cap: list[bool],
+        bp: list[float],
+        bq: list[float],
+        lp: list[float],
+        lq: list[float],
+        gp: list[float],
+        outages: frozenset[tuple[str, int]],
+    ) -> None:
+        """Push to the grid model only what differs from the last applied setpoints."""
+        gm = self._gm
+        if tap != self._a_tap:
+            r0, pos_l, step_l = self._ratio0_l, self._oltc_pos_l, self._oltc_step_l
+            for k, (a, b) in enumerate(zip(tap, self._a_tap, strict=True)):
+                if a != b:
+                    pos = pos_l[k]
+                    gm.change_ratio_trafo(pos, r0[pos] * (1.0 + float(a) * step_l[k]))
+            self._a_tap = list(tap)
+        if cap != self._a_cap:
+            for k, (a, b) in enumerate(zip(cap, self._a_cap, strict=True)):
+                if a != b:
+                    (gm.reactivate_shunt if a else gm.deactivate_shunt)(self._cap_pos_l[k])
+            self._a_cap = list(cap)
+        if bp != self._a_bp:
+            for k, (a, b) in enumerate(zip(bp, self._a_bp, strict=True)):
+                if a != b:
+                    gm.change_p_storage(self._bat_pos_l[k], -float(a))
+            self._a_bp = list(bp)
+        if bq != self._a_bq:
+            for k, (a, b) in enumerate(zip(bq, self._a_bq, strict=True)):
+                if a != b:
+                    gm.change_q_storage(self._bat_pos_l[k], -float(a))
+            self._a_bq = list(bq)
+        if lp != self._a_lp:
+            for k, (a, b) in enumerate(zip(lp, self._a_lp, strict=True)):
+                if a != b:
+                    gm.change_p_load(k, a)
+            self._a_lp = list(lp)
+        if lq != self._a_lq:
+            for k, (a, b) in enumerate(zip(lq, self._a_lq, strict=True)):
+                if a != b:
+                    gm.change_q_load(k, a)
+            self._a_lq = list(lq)
+        if gp != self._a_gp:
+            for k, (a, b) in enumerate(zip(gp, self._a_gp, strict=True)):
+                if a != b:
+                    gm.change_p_gen(k, float(a))
+            self._a_gp = list(gp)
+        if outages != self._a_out:
+            self._apply_outages(self._a_out, outages)
+            self._a_out = outages
 
     def _apply(self, sp: Setpoints) -> None:
-        gm, old = self._gm, self._applied
-        for k in self._changed(sp.tap_pos, old.tap_pos):
-            pos = int(self._oltc_pos[k])
-            ratio = self._ratio0[pos] * (1.0 + float(sp.tap_pos[k]) * self._oltc_step[k])
-            gm.change_ratio_trafo(pos, float(ratio))
-        for k in self._changed(sp.cap_on, old.cap_on):
-            pos = int(self._cap_pos[k])
-            (gm.reactivate_shunt if sp.cap_on[k] else gm.deactivate_shunt)(pos)
-        for k in self._changed(sp.battery_p_mw, old.battery_p_mw):
-            gm.change_p_storage(int(self._bat_pos[k]), -float(sp.battery_p_mw[k]))
-        for k in self._changed(sp.battery_q_mvar, old.battery_q_mvar):
-            gm.change_q_storage(int(self._bat_pos[k]), -float(sp.battery_q_mvar[k]))
-        load_p, old_p = sp.load_p_mw.tolist(), old.load_p_mw.tolist()
-        for k, (a, b) in enumerate(zip(load_p, old_p, strict=True)):
-            if a != b:
-                gm.change_p_load(k, a)
-        load_q, old_q = sp.load_q_mvar.tolist(), old.load_q_mvar.tolist()
-        for k, (a, b) in enumerate(zip(load_q, old_q, strict=True)):
-            if a != b:
-                gm.change_q_load(k, a)
-        for k in self._changed(sp.gen_p_mw, old.gen_p_mw):
-            gm.change_p_gen(k, float(sp.gen_p_mw[k]))
-        if sp.outages != old.outages:
-            self._apply_outages(old.outages, sp.outages)
-        self._applied = sp
+        self._apply_lists(
+            sp.tap_pos.tolist(), sp.cap_on.tolist(), sp.battery_p_mw.tolist(),
+            sp.battery_q_mvar.tolist(), sp.load_p_mw.tolist(), sp.load_q_mvar.tolist(),
+            sp.gen_p_mw.tolist(), sp.outages,
+        )
 
     def _apply_outages(
         self, old: frozenset[tuple[str, int]], new: frozenset[tuple[str, int]]
@@ -203,6 +251,29 @@ class PowerFlow:
             if element == "load":
                 self._applied_load_in[pos] = False
         self._v_warm = self._v_init.copy()
+        self._islanded = self._is_islanded(new)
+
+    def _is_islanded(self, outages: frozenset[tuple[str, int]]) -> bool:
+        """Does this outage set split the network into several energized islands?"""
+        if not any(e in ("line", "trafo") for e, _ in outages):
+            return False
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+
+        net = self.case.net
+        rows, cols = [], []
+        for table, a, b in (("line", "from_bus", "to_bus"), ("trafo", "hv_bus", "lv_bus")):
+            t = net[table]
+            on = t.in_service.to_numpy(dtype=bool).copy()
+            for element, idx in outages:
+                if element == table:
+                    on[self._pos[table][idx]] = False
+            rows += t[a].to_numpy()[on].tolist()
+            cols += t[b].to_numpy()[on].tolist()
+        n = len(net.bus)
+        graph = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
+        n_comp, _ = connected_components(graph, directed=False)
+        return bool(n_comp > 1)
 
     # -- solving -------------------------------------------------------------------------
     def solve(self, sp: Setpoints) -> PowerFlowResult:
@@ -215,6 +286,8 @@ class PowerFlow:
             validate_setpoints(self.case, sp)
         self._apply(sp)
         self.n_solves += 1
+        if self._islanded:
+            return self._diverged(sp, islanded=True)
         try:
             v = self._gm.ac_pf(self._v_warm, self.max_iter, self.tol_pu)
         except Exception as exc:  # lightsim2grid raises on e.g. an islanded bus
@@ -226,12 +299,12 @@ class PowerFlow:
         self._v_warm = v
         return self._result(v, sp)
 
-    def _diverged(self, sp: Setpoints) -> PowerFlowResult:
+    def _diverged(self, sp: Setpoints, *, islanded: bool = False) -> PowerFlowResult:
         nb = len(self.bus_numbers)
         nan_v = np.full(nb, np.nan + 0j)
         return PowerFlowResult(
             False, nan_v, np.full(nb, np.nan), float("nan"), self._load_mw(sp), self.branches,
-            self.bus_numbers,
+            self.bus_numbers, islanded=islanded,
         )
 
     def _load_mw(self, sp: Setpoints) -> float:

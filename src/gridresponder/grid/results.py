@@ -67,6 +67,8 @@ class PowerFlowResult:
         branches: the static branch table the branch arrays refer to.
         bus_numbers: (n_bus,) 1-based bus numbers.
         raw: per-end branch results, or None when computed from a reference solver.
+        branch_values: precomputed branch arrays (reference solver) instead of ``raw``.
+        islanded: not solved because the outages split the network into islands.
     """
 
     converged: bool
@@ -78,6 +80,7 @@ class PowerFlowResult:
     bus_numbers: npt.NDArray[np.int64]
     raw: BranchRaw | None = None
     branch_values: dict[str, npt.NDArray[np.float64]] | None = None
+    islanded: bool = False
 
     def _branch(self, key: str) -> npt.NDArray[np.float64]:
         if self.branch_values is not None:
