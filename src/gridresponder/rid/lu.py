@@ -158,26 +158,39 @@ def lu_rank_revealing(A: NDArray[np.float64], rtol: float, pivoting: str = "comp
     """
     if pivoting not in ("complete", "partial"):
         raise ValueError(f"unknown pivoting {pivoting!r}")
+    nz = np.any(A != 0.0, axis=1) if A.shape[1] else np.zeros(A.shape[0], dtype=bool)
+    if not nz.all():
+        # zero rows never pivot and get zero multipliers: eliminate the rest, append them
+        sub = _lu(A[nz], rtol * (float(np.max(np.abs(A))) if A.size else 0.0), pivoting)
+        rows = np.flatnonzero(nz)
+        rp = np.concatenate([rows[sub.rp], np.flatnonzero(~nz)]).astype(np.int64)
+        L = np.vstack([sub.L_F, np.zeros((int((~nz).sum()), sub.rank))])
+        return LUFactors(sub.rank, rp, sub.cp, L, sub.U_F, sub.pivot_cols)
+    return _lu(A, rtol * (float(np.max(np.abs(A))) if A.size else 0.0), pivoting)
+
+
+def _lu(A: NDArray[np.float64], tol: float, pivoting: str) -> LUFactors:
+    """Elimination on A (no zero rows needed) with absolute pivot tolerance ``tol``."""
     n, m = A.shape
     W = np.array(A, dtype=np.float64, copy=True)
     rp = np.arange(n, dtype=np.int64)
     cp = np.arange(m, dtype=np.int64)
     kmax = min(n, m)
     L = np.zeros((n, kmax))
-    tol = rtol * (float(np.max(np.abs(W))) if W.size else 0.0)
     pivot_cols: list[int] = []
     r = 0
     col = 0
     while r < kmax and col < m:
         if pivoting == "complete":
             sub = np.abs(W[r:, r:])
-            mx = float(sub.max())
+            rmax = sub.max(axis=1)
+            mx = float(rmax.max())
             if mx <= tol or mx == 0.0:
                 break
-            cand = sub >= mx * (1.0 - _TIE_RTOL)
-            rows = np.flatnonzero(cand.any(axis=1))
+            thr = mx * (1.0 - _TIE_RTOL)
+            rows = np.flatnonzero(rmax >= thr)
             i_rel = int(rows[np.argmin(rp[r + rows])])
-            cols = np.flatnonzero(cand[i_rel])
+            cols = np.flatnonzero(sub[i_rel] >= thr)
             j_rel = int(cols[np.argmin(cp[r + cols])])
             i, j = r + i_rel, r + j_rel
             if j != r:

@@ -1,0 +1,42 @@
+"""Scale benchmark: a quick case118 variant in the normal suite, PEGASE marked slow."""
+
+from __future__ import annotations
+
+import pandapower as pp
+import pandapower.networks as pn
+import pytest
+
+from gridresponder.rid.bench import bench_case, bench_rid, candidate_controllers, worst_buses
+from gridresponder.rid.from_pandapower import operating_point_from_pandapower
+from gridresponder.rid.matroid import matroid_roles
+from gridresponder.rid.psi import build_psi
+from gridresponder.rid.roles import roles
+
+
+def test_bench_case118_quick() -> None:
+    res = bench_case("case118", n_states=300, mode="exact")
+    assert res.n_controllers > 50
+    assert 0 < res.rank <= res.n_states
+    assert res.total_s < 5.0
+
+
+def test_case118_roles_agree_with_matroid() -> None:
+    net = pn.case118()
+    pp.runpp(net, enforce_q_lims=True, numba=False)
+    op = operating_point_from_pandapower(net)
+    P = build_psi(op, candidate_controllers(net, op), worst_buses(op, 300))
+    comp = roles(P.psi)
+    assert comp.critical == matroid_roles(P.psi).critical
+    assert comp.critical == roles(P.psi, pivoting="partial").critical
+
+
+def test_bench_unknown_case() -> None:
+    with pytest.raises(ValueError):
+        bench_case("case_does_not_exist")
+
+
+@pytest.mark.slow
+def test_bench_pegase_under_10s() -> None:
+    for res in bench_rid(("case2869pegase", "case9241pegase"), mode="exact"):
+        assert res.n_states == 300
+        assert res.total_s < 10.0, res
