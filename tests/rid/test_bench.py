@@ -20,14 +20,22 @@ def test_bench_case118_quick() -> None:
     assert res.total_s < 5.0
 
 
-def test_case118_roles_agree_with_matroid() -> None:
+def test_case118_roles_practical_mode() -> None:
+    """Full-network AC Ψ: exact mode is ill-posed (graded spectrum), practical is stable.
+
+    In practical mode the P–W zero test (ztol = 1e-3 on Ĉ) is coarser than the §5 rank test,
+    so every matroid coloop is P–W critical, and complete / partial pivoting agree.
+    """
     net = pn.case118()
     pp.runpp(net, enforce_q_lims=True, numba=False)
     op = operating_point_from_pandapower(net)
     P = build_psi(op, candidate_controllers(net, op), worst_buses(op, 300))
-    comp = roles(P.psi)
-    assert comp.critical == matroid_roles(P.psi).critical
-    assert comp.critical == roles(P.psi, pivoting="partial").critical
+    comp = roles(P.psi, mode="practical")
+    part = roles(P.psi, mode="practical", pivoting="partial")
+    mat = matroid_roles(P.psi, mode="practical")
+    assert comp.rank == part.rank == mat.rank
+    assert comp.critical == part.critical
+    assert set(mat.critical) <= set(comp.critical)
 
 
 def test_bench_unknown_case() -> None:
