@@ -350,9 +350,9 @@ class SimNetwork:
         tx = size * bn.sec_per_octet
         start = t if t > bn.busy_until else bn.busy_until
         if tx > 0 and (start - t) / tx > bn.params.queue_limit_pkts:
-            self.frames_lost += 1
-            return None
-        bn.busy_until = start + tx
+            start = t  # busy_until was set by a later (retransmitted) frame: no FIFO order
+        else:
+            bn.busy_until = start + tx
         delay = path.latency + size * path.sec_per_octet + self._rand.normal() * path.jitter_sd
         floor = 0.1 * path.latency
         return start + (delay if delay > floor else floor)
@@ -378,7 +378,8 @@ class SimNetwork:
             tx = size * lk.sec_per_octet
             start = t if t > lk.busy_until else lk.busy_until
             if tx > 0 and (start - t) / tx > lk.params.queue_limit_pkts:
-                return None
-            lk.busy_until = start + tx
+                start = t  # a later-sent frame moved busy_until: out of FIFO order
+            else:
+                lk.busy_until = start + tx
             t = start + tx + max(0.0, lk.params.latency_s + lk.params.jitter_s * rand.normal())
         return t
