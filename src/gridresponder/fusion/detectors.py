@@ -28,6 +28,7 @@ import numpy.typing as npt
 import pandas as pd
 from sklearn.ensemble import HistGradientBoostingClassifier, IsolationForest
 from sklearn.model_selection import StratifiedGroupKFold
+from threadpoolctl import threadpool_limits
 
 from gridresponder.errors import InputError
 from gridresponder.fusion.features import FeatureSpec, feature_matrix
@@ -51,6 +52,9 @@ class DetectorConfig:
         hgb_max_iter: boosting iterations.
         hgb_learning_rate: boosting learning rate.
         hgb_balanced: ``class_weight="balanced"`` (slow, see the module docstring).
+        n_threads: OpenMP/BLAS threads while fitting (``threadpool_limits``). 1 by default:
+            on a shared 2-core machine a 200-iteration HGB fit on 5,000 x 52 took 7.5 s
+            with 2 OpenMP threads and 0.6 s with 1 (measured); None leaves the default.
         if_n_estimators: isolation trees.
         if_quantile: training-stable score quantile used as the novelty threshold.
     """
@@ -62,6 +66,7 @@ class DetectorConfig:
     hgb_max_iter: int = 200
     hgb_learning_rate: float = 0.1
     hgb_balanced: bool = False
+    n_threads: int | None = 1
     if_n_estimators: int = 200
     if_quantile: float = 0.99
 
@@ -165,6 +170,42 @@ def _fold_seed(seed: int, fold: int) -> int:
     return int(np.random.default_rng([seed, fold]).integers(0, 2**31 - 1))
 
 
+def _run_fold(
+    detector: str,
+    fold: int,
+    tr: npt.NDArray[np.intp],
+    te: npt.NDArray[np.intp],
+    x: npt.NDArray[np.float64],
+    y: npt.NDArray[np.int64],
+    spec: FeatureSpec,
+    cols: tuple[str, ...],
+    cfg: DetectorConfig,
+    seed: int,
+    score: npt.NDArray[np.float64],
+    flagged: npt.NDArray[np.int64],
+) -> None:
+    """Fit one fold's detector on ``tr`` and write its test scores/flags at ``te``."""
+    fseed = _fold_seed(seed, fold)
+    if detector == "hgb":
+        pre = _fit_pre(x[tr], spec, cols, cfg, fseed)
+        model = fit_hgb(pre.transform(x[tr]), y[tr], cfg=cfg, seed=fseed)
+        prob = hgb_probability(model, pre.transform(x[te]))
+        score[te] = prob
+        flagged[te] = (prob >= cfg.threshold).astype(np.int64)
+        return
+    normal = tr[y[tr] == 0]
+    if normal.size < 2:
+        raise InputError(f"fold {fold} has fewer than 2 stable training rows")
+    pre = _fit_pre(x[normal], spec, cols, cfg, fseed)
+    forest = IsolationForest(n_estimators=cfg.if_n_estimators, random_state=fseed)
+    forest.fit(pre.transform(x[normal]))
+    train_score = -forest.score_samples(pre.transform(x[normal]))
+    cut = float(np.quantile(train_score, cfg.if_quantile))
+    test_score = -forest.score_samples(pre.transform(x[te]))
+    score[te] = test_score
+    flagged[te] = (test_score > cut).astype(np.int64)
+
+
 def evaluate_detector(
     df: pd.DataFrame,
     spec: FeatureSpec,
@@ -194,26 +235,9 @@ def evaluate_detector(
     splits = grouped_splits(df["group"].to_numpy(), y, n_splits=cfg.n_splits, seed=seed)
     score = np.zeros(y.size)
     flagged = np.zeros(y.size, dtype=np.int64)
-    for fold, (tr, te) in enumerate(splits):
-        fseed = _fold_seed(seed, fold)
-        if detector == "hgb":
-            pre = _fit_pre(x[tr], spec, cols, cfg, fseed)
-            model = fit_hgb(pre.transform(x[tr]), y[tr], cfg=cfg, seed=fseed)
-            prob = hgb_probability(model, pre.transform(x[te]))
-            score[te] = prob
-            flagged[te] = (prob >= cfg.threshold).astype(np.int64)
-            continue
-        normal = tr[y[tr] == 0]
-        if normal.size < 2:
-            raise InputError(f"fold {fold} has fewer than 2 stable training rows")
-        pre = _fit_pre(x[normal], spec, cols, cfg, fseed)
-        forest = IsolationForest(n_estimators=cfg.if_n_estimators, random_state=fseed)
-        forest.fit(pre.transform(x[normal]))
-        train_score = -forest.score_samples(pre.transform(x[normal]))
-        cut = float(np.quantile(train_score, cfg.if_quantile))
-        test_score = -forest.score_samples(pre.transform(x[te]))
-        score[te] = test_score
-        flagged[te] = (test_score > cut).astype(np.int64)
+    with threadpool_limits(limits=cfg.n_threads):
+        for fold, (tr, te) in enumerate(splits):
+            _run_fold(detector, fold, tr, te, x, y, spec, cols, cfg, seed, score, flagged)
     s = precision_recall_f1(y, flagged)
     ap = average_precision(y, score)
     logger.info(

@@ -20,6 +20,7 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 from sklearn.ensemble import HistGradientBoostingClassifier
+from threadpoolctl import threadpool_limits
 
 from gridresponder.errors import InputError
 from gridresponder.fusion.detectors import DetectorConfig, fit_hgb, hgb_probability
@@ -147,7 +148,8 @@ class OnlineDetector:
         y = df["label"].to_numpy(np.int64)
         passthrough = tuple(c for c in cols if c in spec.cyber_columns + spec.flag_columns)
         pre = fit_preprocessor(x, cols, use_pca=cfg.use_pca, passthrough=passthrough, seed=seed)
-        model = fit_hgb(pre.transform(x), y, cfg=cfg, seed=seed)
+        with threadpool_limits(limits=cfg.n_threads):
+            model = fit_hgb(pre.transform(x), y, cfg=cfg, seed=seed)
         trees = None if isinstance(model, float) else compile_trees(model)
         logger.info("online detector fitted on %d rows, %d inputs", len(df), pre.n_outputs)
         return cls(cols, pre, model, cfg.threshold, trees)

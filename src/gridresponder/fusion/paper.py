@@ -28,6 +28,7 @@ import numpy.typing as npt
 import openTSNE
 import pandas as pd
 from sklearn.cluster import HDBSCAN, KMeans
+from threadpoolctl import threadpool_limits
 
 from gridresponder.errors import InputError
 from gridresponder.fusion.features import FeatureSpec, feature_matrix
@@ -52,7 +53,7 @@ class PaperConfig:
         max_components: PCA component cap.
         clusterer: ``"kmeans"`` (k = 2) or ``"hdbscan"``.
         hdbscan_min_cluster_size: HDBSCAN ``min_cluster_size``.
-        n_jobs: openTSNE threads.
+        n_jobs: openTSNE threads, and the OpenMP/BLAS thread limit for PCA and k-means.
     """
 
     perplexity: float = 30.0
@@ -241,8 +242,10 @@ def run_paper_mode(
     cfg = config or PaperConfig()
     columns = spec.columns_for(mode)
     labels = df["label"].to_numpy(np.int64)
-    paper_map, emb, perplexity = embed(feature_matrix(df, columns), columns, seed=seed, config=cfg)
-    clusters = cluster_map(emb, seed=seed, config=cfg)
+    with threadpool_limits(limits=cfg.n_jobs):
+        x = feature_matrix(df, columns)
+        paper_map, emb, perplexity = embed(x, columns, seed=seed, config=cfg)
+        clusters = cluster_map(emb, seed=seed, config=cfg)
     _, predicted = majority_mapping(clusters, labels)
     scores = precision_recall_f1(labels, predicted)
     pre = paper_map.preprocessor
