@@ -6,7 +6,7 @@ measurement through a :class:`CommChannel`. Three implementations share this con
 * :class:`IdealChannel` — every command is delivered, telemetry is fresh, RTT is constant.
 * :class:`DosChannel` — devices under a denial-of-service attack cannot be commanded (they hold
   their last setpoint) and their telemetry goes stale; RTT is the timeout.
-* the DNP3 channel (``gridresponder.cyber.dnp3``) — real frames over a simulated network.
+* :class:`~gridresponder.cyber.sim_channel.Dnp3Channel` — real DNP3 frames over a simulated network.
 
 Devices are named as everywhere else in GridResponder (``"Battery 1"``, ``"Capacitor 2"``,
 ``"OLTC 1-4"``). Points are device quantities named with units (``"p_mw"``, ``"vm_pu"``,
