@@ -13,9 +13,8 @@ from __future__ import annotations
 
 import logging
 import struct
-from collections import Counter, OrderedDict
-from collections.abc import Callable, Iterator, Mapping
-from dataclasses import dataclass, field, replace
+from collections import OrderedDict
+from collections.abc import Callable, Mapping
 
 from gridresponder.cyber.dnp3.app import IIN1, IIN2, FunctionCode, decode_apdu
 from gridresponder.cyber.dnp3.errors import Dnp3DecodeError
@@ -35,9 +34,14 @@ from gridresponder.cyber.dnp3.objects import (
     IinBit,
     ObjectBlock,
     Point,
-    encode_block,
 )
 from gridresponder.cyber.dnp3.transport import Reassembler, segment_apdu
+from gridresponder.cyber.outstation_parts import (  # noqa: E402
+    CommandEvent,
+    OutstationStats,
+    _echo,
+    _range_head,
+)
 from gridresponder.cyber.points import OutstationMap, PointDef
 
 log = logging.getLogger(__name__)
@@ -50,36 +54,6 @@ _CTRL_ACK = 0x00
 _CTRL_LINK_STATUS = 0x0B
 _COMMAND_FCS = frozenset({0x03, 0x04, 0x05, 0x06})
 _SUPPORTED = frozenset({0x00, 0x01, 0x02, 0x03, 0x04, 0x05, 0x06})
-
-
-@dataclass
-class OutstationStats:
-    """Counters of an outstation (mutable; read them, do not rely on identity)."""
-
-    frames_in: int = 0
-    frames_ignored: int = 0
-    requests: int = 0
-    responses: int = 0
-    commands_applied: int = 0
-    decode_errors: Counter[str] = field(default_factory=Counter)
-
-    @property
-    def total_decode_errors(self) -> int:
-        """All decode errors together."""
-        return sum(self.decode_errors.values())
-
-
-@dataclass(frozen=True, slots=True)
-class CommandEvent:
-    """A command the outstation executed (for logs, the IDS and tests)."""
-
-    time_s: float
-    source: int
-    function: int
-    device: str
-    point: str
-    value: float
-    status: int
 
 
 class Outstation:
@@ -405,23 +379,3 @@ class Outstation:
         if len(self.commands) > 1000:
             del self.commands[:500]
         return status
-
-
-def _range_head(group: int, variation: int, n: int) -> bytes:
-    if n == 0:
-        return b""
-    if n <= 256:
-        return bytes((group, variation, 0x00, 0, n - 1))
-    return bytes((group, variation, 0x01)) + struct.pack("<HH", 0, n - 1)
-
-
-def _echo(objects: tuple[ObjectBlock, ...], statuses: Iterator[CommandStatus]) -> bytes:
-    """Re-encode command objects with the status octet filled in (one status per point)."""
-    out = b""
-    for blk in objects:
-        pts: list[Point] = []
-        for p in blk.points:
-            st = int(next(statuses))
-            pts.append(replace(p, status=st) if isinstance(p, Crob | AnalogOutput) else p)
-        out += encode_block(ObjectBlock(blk.header, tuple(pts)))
-    return out
