@@ -20,15 +20,24 @@ def test_wscc9_device_placement():
     assert not net.gen.loc[net.gen.bus == 2, "in_service"].any()
     (bat,) = case.batteries
     assert (bat.name, bat.bus, net.storage.at[bat.storage_index, "bus"]) == ("Battery 1", 3, 2)
-    caps = {c.name: (c.bus, net.shunt.at[c.shunt_index, "bus"], net.shunt.at[c.shunt_index, "q_mvar"])
-            for c in case.capacitors}
+    caps = {
+        c.name: (c.bus, net.shunt.at[c.shunt_index, "bus"], net.shunt.at[c.shunt_index, "q_mvar"])
+        for c in case.capacitors
+    }
     assert caps == {"Capacitor 1": (7, 6, -4.0), "Capacitor 2": (9, 8, -4.0)}
-    pairs = {o.name: (int(net.trafo.at[o.trafo_index, "hv_bus"]) + 1,
-                      int(net.trafo.at[o.trafo_index, "lv_bus"]) + 1) for o in case.oltcs}
+    pairs = {
+        o.name: (
+            int(net.trafo.at[o.trafo_index, "hv_bus"]) + 1,
+            int(net.trafo.at[o.trafo_index, "lv_bus"]) + 1,
+        )
+        for o in case.oltcs
+    }
     assert pairs == {"OLTC 1-4": (4, 1), "OLTC 2-8": (8, 2), "OLTC 3-6": (6, 3)}
     assert all(o.positions == 33 and o.step_percent == 0.625 for o in case.oltcs)
     # the generator branches are no longer lines
-    line_pairs = {tuple(sorted((int(r.from_bus) + 1, int(r.to_bus) + 1))) for _, r in net.line.iterrows()}
+    line_pairs = {
+        tuple(sorted((int(r.from_bus) + 1, int(r.to_bus) + 1))) for _, r in net.line.iterrows()
+    }
     assert not line_pairs & {(1, 4), (2, 8), (3, 6)}
 
 
@@ -46,7 +55,9 @@ def test_wscc9_conversion_keeps_the_physics():
     np.testing.assert_allclose(mine.res_bus.va_degree, ref.res_bus.va_degree, atol=1e-7)
 
 
-@pytest.mark.parametrize(("name", "battery_buses"), [("ieee24", [2, 6, 21, 22]), ("ieee24-rid", [2, 13, 21, 22])])
+@pytest.mark.parametrize(
+    ("name", "battery_buses"), [("ieee24", [2, 6, 21, 22]), ("ieee24-rid", [2, 13, 21, 22])]
+)
 def test_ieee24_device_placement(name, battery_buses):
     case = load_case(name)
     assert [c.bus for c in case.capacitors] == [6, 7, 10, 11, 11, 13, 14, 15, 16, 19]

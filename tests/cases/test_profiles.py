@@ -29,7 +29,9 @@ def test_yearly_table_matches_published_figures():
     assert year[8, 3] == pytest.approx(53.1)
     # a summer Sunday (week 20, day index 7*19+6): 88.0 % × 75 % × 62 % at 06:00
     assert year[19 * 7 + 6, 6] == pytest.approx(88.0 * 75 * 62 / 1e4)
-    shipped = json.loads((resources.files("gridresponder.cases") / "data" / "rts79_load_model.json").read_text())
+    shipped = json.loads(
+        (resources.files("gridresponder.cases") / "data" / "rts79_load_model.json").read_text()
+    )
     assert len(shipped["weekly_peak_pct_of_annual"]) == 52
 
 
@@ -37,8 +39,17 @@ def test_normalization_and_seasons():
     all_days = np.array([normalized_day(d) for d in range(N_DAYS)])
     assert all_days.min() == pytest.approx(0.0) and all_days.max() == pytest.approx(1.0)
     assert [season_of_week(w) for w in (1, 8, 9, 17, 18, 30, 31, 43, 44, 52)] == [
-        "winter", "winter", "spring_fall", "spring_fall", "summer", "summer",
-        "spring_fall", "spring_fall", "winter", "winter"]
+        "winter",
+        "winter",
+        "spring_fall",
+        "spring_fall",
+        "summer",
+        "summer",
+        "spring_fall",
+        "spring_fall",
+        "winter",
+        "winter",
+    ]
     with pytest.raises(InputError, match="day must be in 0..363"):
         normalized_day(364)
 
@@ -64,7 +75,9 @@ def test_wscc9_winter_weekday_violates_without_control():
     over = under = hours = 0
     for h in range(24):
         hc = cond[h]
-        r = pf.solve(base.with_(load_p_mw=hc.load_p_mw, load_q_mvar=hc.load_q_mvar, gen_p_mw=hc.gen_p_mw))
+        r = pf.solve(
+            base.with_(load_p_mw=hc.load_p_mw, load_q_mvar=hc.load_q_mvar, gen_p_mw=hc.gen_p_mw)
+        )
         hours += r.violations(0.95, 1.05) > 0
         over += r.vm_pu.max() > 1.05 + 1e-6
         under += r.vm_pu.min() < 0.95 - 1e-6

@@ -47,8 +47,12 @@ def test_generic_augment_on_case14(tmp_path):
         ),
         ({**MINIMAL, "oltc": [{"name": "T", "hv_bus": 4, "lv_bus": 7, "positions": 32}]}, "odd"),
         (
-            {**MINIMAL, "battery": [{"name": "B", "bus": 3, "p_max_mw": 1, "e_max_mwh": 1,
-                                     "soc_init": 1.5}]},
+            {
+                **MINIMAL,
+                "battery": [
+                    {"name": "B", "bus": 3, "p_max_mw": 1, "e_max_mwh": 1, "soc_init": 1.5}
+                ],
+            },
             "soc_min ≤ soc_init ≤ soc_max",
         ),
     ],
@@ -61,7 +65,9 @@ def test_malformed_spec_is_one_line_error(raw, message):
 
 def test_device_on_missing_bus():
     spec = parse_spec({**MINIMAL, "capacitor": [{"name": "C", "bus": 99, "q_mvar": 1.0}]})
-    with pytest.raises(InputError, match=re.escape("C: bus 99 does not exist (the case has buses 1..14)")):
+    with pytest.raises(
+        InputError, match=re.escape("C: bus 99 does not exist (the case has buses 1..14)")
+    ):
         augment(pn.case14(), spec)
 
 

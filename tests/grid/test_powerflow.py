@@ -68,7 +68,9 @@ def test_losses_equal_injection_surplus():
     pf = PowerFlow(case)
     sp = Setpoints.neutral(case)
     r = pf.solve(sp)
-    ref_net = __import__("gridresponder.grid.reference", fromlist=["apply_to_net"]).apply_to_net(case, sp)
+    ref_net = __import__("gridresponder.grid.reference", fromlist=["apply_to_net"]).apply_to_net(
+        case, sp
+    )
     import pandapower as pp
 
     pp.runpp(ref_net, numba=False)
@@ -84,7 +86,9 @@ def test_divergence_is_data_not_exception():
     scale, converged = 1.0, True
     for _ in range(12):
         scale *= 1.5
-        r = pf.solve(base.with_(load_p_mw=base.load_p_mw * scale, load_q_mvar=base.load_q_mvar * scale))
+        r = pf.solve(
+            base.with_(load_p_mw=base.load_p_mw * scale, load_q_mvar=base.load_q_mvar * scale)
+        )
         converged = r.converged
         if not converged:
             break
@@ -97,7 +101,9 @@ def test_divergence_is_data_not_exception():
 def test_islanding_outage_is_a_diverged_result():
     case = load_case("wscc9")
     oltc = case.oltcs[0]
-    r = PowerFlow(case).solve(Setpoints.neutral(case).with_(outages=frozenset({("trafo", oltc.trafo_index)})))
+    r = PowerFlow(case).solve(
+        Setpoints.neutral(case).with_(outages=frozenset({("trafo", oltc.trafo_index)}))
+    )
     assert not r.converged and r.islanded
 
 
@@ -129,5 +135,7 @@ def test_to_dict_shape():
     d = PowerFlow(case).solve(Setpoints.neutral(case)).to_dict()
     assert set(d) == {"converged", "buses", "branches", "losses_mw", "load_mw"}
     assert [b["bus"] for b in d["buses"]] == list(range(1, 10))
-    assert {"name", "from_bus", "to_bus", "i_ka", "loading_percent", "p_from_mw"} == set(d["branches"][0])
+    assert {"name", "from_bus", "to_bus", "i_ka", "loading_percent", "p_from_mw"} == set(
+        d["branches"][0]
+    )
     assert {b["name"] for b in d["branches"]} >= {"OLTC 1-4", "OLTC 2-8", "OLTC 3-6"}

@@ -26,7 +26,9 @@ def test_screen_agrees_with_single_solves():
     results = {r.id: r for r in screen(case, order=1)}
     uc1 = results["OLTC 24-3"]
     (el,) = parse_contingency(case, "oltc 24-3")
-    r = PowerFlow(case).solve(base_setpoints(case, 1.0).with_(outages=frozenset({(el.element, el.index)})))
+    r = PowerFlow(case).solve(
+        base_setpoints(case, 1.0).with_(outages=frozenset({(el.element, el.index)}))
+    )
     assert uc1.vm_min_pu == pytest.approx(float(r.vm_pu.min()))
     assert uc1.violated_buses == int(((r.vm_pu < 0.95 - 1e-6) | (r.vm_pu > 1.05 + 1e-6)).sum())
 

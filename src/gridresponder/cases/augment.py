@@ -82,7 +82,11 @@ class Devices:
     @property
     def names(self) -> tuple[str, ...]:
         """All device names: capacitors, then OLTCs, then batteries."""
-        return tuple(d.name for d in (*self.capacitors, *self.oltcs, *self.batteries))
+        return (
+            tuple(c.name for c in self.capacitors)
+            + tuple(o.name for o in self.oltcs)
+            + tuple(b.name for b in self.batteries)
+        )
 
 
 def base_network(name: str) -> pp.pandapowerNet:
@@ -146,7 +150,10 @@ def _find_trafo(net: pp.pandapowerNet, hv: int, lv: int, name: str) -> int:
     t = net.trafo
     rows = t.index[((t.hv_bus == hv) & (t.lv_bus == lv)) | ((t.hv_bus == lv) & (t.lv_bus == hv))]
     if len(rows) != 1:
-        msg = f"{name}: expected one transformer between buses {hv + 1} and {lv + 1}, found {len(rows)}"
+        msg = (
+            f"{name}: expected one transformer between buses {hv + 1} and {lv + 1}, "
+            f"found {len(rows)}"
+        )
         raise InputError(msg)
     return int(rows[0])
 
@@ -196,7 +203,11 @@ def augment(net: pp.pandapowerNet, spec: CaseSpec) -> tuple[pp.pandapowerNet, De
     for o in spec.oltcs:
         hv = _bus_index(net, o.hv_bus, o.name)
         lv = _bus_index(net, o.lv_bus, o.name)
-        ti = _convert_line(net, hv, lv, o.name) if o.convert_line else _find_trafo(net, hv, lv, o.name)
+        ti = (
+            _convert_line(net, hv, lv, o.name)
+            if o.convert_line
+            else _find_trafo(net, hv, lv, o.name)
+        )
         row = net.trafo.loc[ti]
         if int(row.hv_bus) != hv:
             msg = f"{o.name}: bus {o.hv_bus} is the transformer's LV side, not its HV side"

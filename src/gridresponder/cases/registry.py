@@ -86,7 +86,9 @@ class Case:
 
 def case_names() -> tuple[str, ...]:
     """Names of the shipped cases."""
-    return tuple(sorted(p.name.removesuffix(".toml") for p in _DATA.iterdir() if p.name.endswith(".toml")))
+    return tuple(
+        sorted(p.name.removesuffix(".toml") for p in _DATA.iterdir() if p.name.endswith(".toml"))
+    )
 
 
 def case_from_spec(spec: CaseSpec) -> Case:

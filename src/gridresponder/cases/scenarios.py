@@ -98,7 +98,9 @@ class Scenario:
     @property
     def cyber(self) -> bool:
         """Does the scenario include a cyber event (DoS or malicious command)?"""
-        return any(isinstance(e, DeviceUnreachable | BreakerTrip | SetpointInjection) for e in self.events)
+        return any(
+            isinstance(e, DeviceUnreachable | BreakerTrip | SetpointInjection) for e in self.events
+        )
 
     @property
     def first_event_hour(self) -> int | None:
@@ -202,7 +204,7 @@ _LIBRARY: dict[str, dict[str, Scenario]] = {
     "dos-battery1": {
         "wscc9": Scenario(
             "dos-battery1",
-            "DoS on Battery 1's outstation from 06:00: the battery holds its setpoint, telemetry stale.",
+            "DoS on Battery 1's outstation from 06:00: it holds its setpoint, telemetry stale.",
             (DeviceUnreachable("Battery 1", _START),),
         )
     },
@@ -255,7 +257,9 @@ _LIBRARY: dict[str, dict[str, Scenario]] = {
 
 def scenario_names(case_name: str | None = None) -> tuple[str, ...]:
     """Predefined scenario names (for one case, or all)."""
-    names = ["normal"] + [n for n, by_case in _LIBRARY.items() if case_name is None or case_name in by_case]
+    names = ["normal"] + [
+        n for n, by_case in _LIBRARY.items() if case_name is None or case_name in by_case
+    ]
     return tuple(names)
 
 

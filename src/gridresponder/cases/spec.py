@@ -112,7 +112,7 @@ class CaseSpec:
     substations: tuple[tuple[str, tuple[int, ...]], ...] = ()
 
 
-def _build(cls: type, raw: dict[str, Any], where: str) -> Any:
+def _build(cls: Any, raw: dict[str, Any], where: str) -> Any:
     names = set(cls.__dataclass_fields__)
     unknown = sorted(set(raw) - names)
     if unknown:
@@ -179,7 +179,11 @@ def parse_spec(raw: dict[str, Any], source: str = "spec") -> CaseSpec:
 
 def validate_spec(spec: CaseSpec) -> None:
     """Check ranges and uniqueness that do not need the network (bus checks come later)."""
-    names = [d.name for d in (*spec.capacitors, *spec.oltcs, *spec.batteries)]
+    names = (
+        [c.name for c in spec.capacitors]
+        + [o.name for o in spec.oltcs]
+        + [b.name for b in spec.batteries]
+    )
     dupes = sorted({n for n in names if names.count(n) > 1})
     if dupes:
         msg = f"{spec.name}: duplicate device name(s) {', '.join(dupes)}"

@@ -8,8 +8,9 @@ import typer
 
 from gridresponder.cli._common import console, print_json
 
-bench_app = typer.Typer(help="Benchmarks; each prints its figures (--json: one JSON object).",
-                        no_args_is_help=True)
+bench_app = typer.Typer(
+    help="Benchmarks; each prints its figures (--json: one JSON object).", no_args_is_help=True
+)
 
 
 @bench_app.command("powerflow")
@@ -32,8 +33,10 @@ def bench_powerflow(
     if json_out:
         print_json(res.to_dict())
     else:
-        console.print(f"engine {res.engine_us:.1f} µs, pandapower {res.pandapower_us:.0f} µs, "
-                      f"speedup ×{res.speedup:.0f} (max |Δvm| {res.max_dvm_pu:.1e} pu)")
+        console.print(
+            f"engine {res.engine_us:.1f} µs, pandapower {res.pandapower_us:.0f} µs, "
+            f"speedup ×{res.speedup:.0f} (max |Δvm| {res.max_dvm_pu:.1e} pu)"
+        )
 
 
 def register(app: typer.Typer) -> None:

@@ -40,12 +40,12 @@ def main() -> None:
     except typer.Abort:
         typer.echo("aborted", err=True)
         sys.exit(130)
-    except Exception as exc:  # click usage errors
-        import click
-
-        if isinstance(exc, click.exceptions.ClickException):
-            typer.echo(f"error: {exc.format_message()}", err=True)
-            sys.exit(2)
+    except Exception as exc:
+        # usage errors (typer vendors its own click: match the interface, not the class)
+        format_message = getattr(exc, "format_message", None)
+        if callable(format_message):
+            typer.echo(f"error: {' '.join(str(format_message()).split())}", err=True)
+            sys.exit(int(getattr(exc, "exit_code", 2)) or 2)
         raise
 
 

@@ -91,6 +91,4 @@ def bench_powerflow(
         for a, b in zip(results[:m], refs, strict=True)
         if a.converged and b.converged
     )
-    return PowerFlowBench(
-        engine_us, pandapower_us, pandapower_us / engine_us, n_engine, m, dvm
-    )
+    return PowerFlowBench(engine_us, pandapower_us, pandapower_us / engine_us, n_engine, m, dvm)

@@ -20,7 +20,9 @@ from gridresponder.grid.setpoints import Setpoints
 logger = logging.getLogger(__name__)
 
 
-def apply_to_net(case: Case, sp: Setpoints, net: pp.pandapowerNet | None = None) -> pp.pandapowerNet:
+def apply_to_net(
+    case: Case, sp: Setpoints, net: pp.pandapowerNet | None = None
+) -> pp.pandapowerNet:
     """Write ``sp`` into (a copy of) the case's pandapower network."""
     net = case.copy_net() if net is None else net
     for o, pos in zip(case.oltcs, sp.tap_pos, strict=True):
@@ -51,13 +53,20 @@ def solve_reference(case: Case, sp: Setpoints, *, tol_mva: float = 1e-9) -> Powe
     except pp.LoadflowNotConverged:
         load = float(net.load.p_mw[net.load.in_service].sum())
         return PowerFlowResult(
-            False, np.full(nb, np.nan + 0j), np.full(nb, np.nan), float("nan"), load, info,
+            False,
+            np.full(nb, np.nan + 0j),
+            np.full(nb, np.nan),
+            float("nan"),
+            load,
+            info,
             case.bus_numbers,
         )
     rl, rt = net.res_line, net.res_trafo
     vm = net.res_bus.vm_pu.to_numpy(dtype=float)
     va = net.res_bus.va_degree.to_numpy(dtype=float)
-    i_ka = np.concatenate([np.maximum(rl.i_from_ka, rl.i_to_ka), np.maximum(rt.i_hv_ka, rt.i_lv_ka)])
+    i_ka = np.concatenate(
+        [np.maximum(rl.i_from_ka, rl.i_to_ka), np.maximum(rt.i_hv_ka, rt.i_lv_ka)]
+    )
     branch_values = {
         "i_ka": np.nan_to_num(i_ka),
         "loading_percent": np.nan_to_num(np.concatenate([rl.loading_percent, rt.loading_percent])),

@@ -105,8 +105,12 @@ class PowerFlowResult:
             * np.maximum(r.a1_ka[nl:] * r.trafo_vn_hv_kv, r.a2_ka[nl:] * r.trafo_vn_lv_kv)
             / r.trafo_sn_mva
         )
-        return {"i_ka": i_ka, "loading_percent": loading, "p_from_mw": r.p1_mw,
-                "q_from_mvar": r.q1_mvar}
+        return {
+            "i_ka": i_ka,
+            "loading_percent": loading,
+            "p_from_mw": r.p1_mw,
+            "q_from_mvar": r.q1_mvar,
+        }
 
     @property
     def va_degree(self) -> npt.NDArray[np.float64]:

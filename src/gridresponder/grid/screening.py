@@ -38,6 +38,7 @@ class ContingencyResult:
     id: str
     elements: tuple[OutageElement, ...]
     converged: bool
+    islanded: bool
     violation_sum_pu: float
     violated_buses: int
     overloads: int
@@ -46,9 +47,14 @@ class ContingencyResult:
     vm_max_pu: float
 
     def sort_key(self) -> tuple[int, float, int, int, str]:
-        """Most severe first."""
-        return (int(self.converged), -self.violation_sum_pu, -self.violated_buses,
-                -self.overloads, self.id)
+        """Most severe first (diverged or islanded, then by violation)."""
+        return (
+            int(self.converged),
+            -self.violation_sum_pu,
+            -self.violated_buses,
+            -self.overloads,
+            self.id,
+        )
 
     def to_dict(self) -> dict[str, object]:
         """JSON-friendly view (NaN → null)."""
@@ -60,6 +66,7 @@ class ContingencyResult:
             "id": self.id,
             "elements": [e.id for e in self.elements],
             "converged": self.converged,
+            "islanded": self.islanded,
             "violation_sum_pu": f(self.violation_sum_pu),
             "violated_buses": self.violated_buses,
             "overloads": self.overloads,
@@ -93,8 +100,10 @@ def parse_contingency(case: Case, cid: str) -> tuple[OutageElement, ...]:
     parts = [p.strip().lower() for p in cid.split("+") if p.strip()]
     missing = [p for p in parts if p not in by_id]
     if not parts or missing:
-        msg = f"unknown contingency '{cid}' for {case.name} (ids look like " \
-              f"'{next(iter(by_id.values())).id}'; see 'gridresponder contingencies')"
+        msg = (
+            f"unknown contingency '{cid}' for {case.name} (ids look like "
+            f"'{next(iter(by_id.values())).id}'; see 'gridresponder contingencies')"
+        )
         raise InputError(msg)
     return tuple(by_id[p] for p in parts)
 
@@ -165,15 +174,30 @@ def screen_combos(
             excess = np.maximum(vm - hi - 1e-6, 0) + np.maximum(lo - 1e-6 - vm, 0)
             load = r.loading_percent
             res = ContingencyResult(
-                "+".join(e.id for e in combo), combo, True, float(excess.sum()),
-                int(np.count_nonzero(excess)), int(np.count_nonzero(load > 100.0)),
-                float(load.max()), float(vm.min()), float(vm.max()),
+                "+".join(e.id for e in combo),
+                combo,
+                True,
+                False,
+                float(excess.sum()),
+                int(np.count_nonzero(excess)),
+                int(np.count_nonzero(load > 100.0)),
+                float(load.max()),
+                float(vm.min()),
+                float(vm.max()),
             )
         else:
             nan = float("nan")
             res = ContingencyResult(
-                "+".join(e.id for e in combo), combo, False, float("inf"), case.n_bus, 0,
-                nan, nan, nan,
+                "+".join(e.id for e in combo),
+                combo,
+                False,
+                r.islanded,
+                float("inf"),
+                case.n_bus,
+                0,
+                nan,
+                nan,
+                nan,
             )
         results.append(res)
         if progress is not None and (k % 64 == 63 or k == len(combos) - 1):

@@ -85,7 +85,9 @@ def validate_setpoints(case: Case, sp: Setpoints) -> None:
             raise InputError(msg)
     for element, idx in sp.outages:
         if element not in OUTAGE_ELEMENTS:
-            msg = f"outage of unknown element kind '{element}' (known: {', '.join(OUTAGE_ELEMENTS)})"
+            msg = (
+                f"outage of unknown element kind '{element}' (known: {', '.join(OUTAGE_ELEMENTS)})"
+            )
             raise InputError(msg)
         if idx not in net[element].index:
             msg = f"outage: no {element} with index {idx}"
