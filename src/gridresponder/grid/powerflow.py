@@ -29,6 +29,7 @@ from gridresponder.grid.setpoints import Setpoints, validate_setpoints
 
 logger = logging.getLogger(__name__)
 
+
 def branch_info(case: Case) -> BranchInfo:
     """The case's branch table: in-order lines, then transformers, with readable names."""
     net = case.net
@@ -46,14 +47,19 @@ def branch_info(case: Case) -> BranchInfo:
         idx.append(int(i))
     for i, row in net.trafo.iterrows():
         h, lo = int(row.hv_bus) + 1, int(row.lv_bus) + 1
-        name = row["name"] if isinstance(row["name"], str) and row["name"] else f"Transformer {h}-{lo}"
+        name = (
+            row["name"] if isinstance(row["name"], str) and row["name"] else f"Transformer {h}-{lo}"
+        )
         names.append(name)
         fb.append(h)
         tb.append(lo)
         kind.append("trafo")
         idx.append(int(i))
     return BranchInfo(
-        tuple(names), np.array(fb, dtype=np.int64), np.array(tb, dtype=np.int64), tuple(kind),
+        tuple(names),
+        np.array(fb, dtype=np.int64),
+        np.array(tb, dtype=np.int64),
+        tuple(kind),
         np.array(idx, dtype=np.int64),
     )
 
@@ -129,9 +135,13 @@ class PowerFlow:
         }
         self._base_gen_in_service = ref.gen.in_service.to_numpy(dtype=bool)
         # lightsim2grid 1.2 converts out-of-service elements as connected: switch them off.
-        for table, off in (("line", self._gm.deactivate_powerline), ("trafo", self._gm.deactivate_trafo),
-                           ("gen", self._gm.deactivate_gen), ("load", self._gm.deactivate_load),
-                           ("storage", self._gm.deactivate_storage)):
+        for table, off in (
+            ("line", self._gm.deactivate_powerline),
+            ("trafo", self._gm.deactivate_trafo),
+            ("gen", self._gm.deactivate_gen),
+            ("load", self._gm.deactivate_load),
+            ("storage", self._gm.deactivate_storage),
+        ):
             for pos in np.flatnonzero(~ref[table].in_service.to_numpy(dtype=bool)):
                 off(int(pos))
         self._v_init = self._flat_start()
@@ -139,6 +149,7 @@ class PowerFlow:
         self._init_applied()
         self._applied_load_in = np.ones(len(ref.load), dtype=bool)
         self._islanded = False
+        self._island_cache: dict[frozenset[tuple[str, int]], bool] = {}
         self.n_solves = 0
 
     def _flat_start(self) -> npt.NDArray[np.complex128]:
@@ -225,19 +236,32 @@ class PowerFlow:
 
     def _apply(self, sp: Setpoints) -> None:
         self._apply_lists(
-            sp.tap_pos.tolist(), sp.cap_on.tolist(), sp.battery_p_mw.tolist(),
-            sp.battery_q_mvar.tolist(), sp.load_p_mw.tolist(), sp.load_q_mvar.tolist(),
-            sp.gen_p_mw.tolist(), sp.outages,
+            sp.tap_pos.tolist(),
+            sp.cap_on.tolist(),
+            sp.battery_p_mw.tolist(),
+            sp.battery_q_mvar.tolist(),
+            sp.load_p_mw.tolist(),
+            sp.load_q_mvar.tolist(),
+            sp.gen_p_mw.tolist(),
+            sp.outages,
         )
 
     def _apply_outages(
         self, old: frozenset[tuple[str, int]], new: frozenset[tuple[str, int]]
     ) -> None:
         gm = self._gm
-        act = {"line": gm.deactivate_powerline, "trafo": gm.deactivate_trafo,
-               "gen": gm.deactivate_gen, "load": gm.deactivate_load}
-        react = {"line": gm.reactivate_powerline, "trafo": gm.reactivate_trafo,
-                 "gen": gm.reactivate_gen, "load": gm.reactivate_load}
+        act = {
+            "line": gm.deactivate_powerline,
+            "trafo": gm.deactivate_trafo,
+            "gen": gm.deactivate_gen,
+            "load": gm.deactivate_load,
+        }
+        react = {
+            "line": gm.reactivate_powerline,
+            "trafo": gm.reactivate_trafo,
+            "gen": gm.reactivate_gen,
+            "load": gm.reactivate_load,
+        }
         for element, idx in old - new:
             pos = self._pos[element][idx]
             if element == "gen" and not self._base_gen_in_service[pos]:
@@ -251,7 +275,9 @@ class PowerFlow:
             if element == "load":
                 self._applied_load_in[pos] = False
         self._v_warm = self._v_init.copy()
-        self._islanded = self._is_islanded(new)
+        if new not in self._island_cache:
+            self._island_cache[new] = self._is_islanded(new)
+        self._islanded = self._island_cache[new]
 
     def _is_islanded(self, outages: frozenset[tuple[str, int]]) -> bool:
         """Does this outage set split the network into several energized islands?"""
@@ -299,12 +325,74 @@ class PowerFlow:
         self._v_warm = v
         return self._result(v, sp)
 
+    def solve_lean(
+        self,
+        tap_pos: list[int],
+        cap_on: list[bool],
+        battery_p_mw: list[float],
+        battery_q_mvar: list[float],
+        load_p_mw: list[float],
+        load_q_mvar: list[float],
+        gen_p_mw: list[float],
+        outages: frozenset[tuple[str, int]] = frozenset(),
+    ) -> tuple[npt.NDArray[np.float64] | None, float]:
+        """The hot-loop solve: plain lists in, bus voltages and losses out (no validation).
+
+        Same model, warm start and loss formula as :meth:`solve` (the two can be interleaved
+        freely); it only skips building :class:`Setpoints` and :class:`PowerFlowResult`.
+        Arguments are the fields of :class:`Setpoints` as Python lists, same units and order;
+        the caller must not mutate them afterwards.
+
+        Returns:
+            ``(vm_pu, losses_mw)``: (n_bus,) voltage magnitudes in p.u. and total branch
+            losses in MW, or ``(None, nan)`` when the solve diverged (or the grid islanded).
+        """
+        self._apply_lists(
+            tap_pos,
+            cap_on,
+            battery_p_mw,
+            battery_q_mvar,
+            load_p_mw,
+            load_q_mvar,
+            gen_p_mw,
+            outages,
+        )
+        self.n_solves += 1
+        if self._islanded:
+            return None, float("nan")
+        try:
+            v = self._gm.ac_pf(self._v_warm, self.max_iter, self.tol_pu)
+        except Exception as exc:  # lightsim2grid raises on e.g. an islanded bus
+            logger.debug("power flow failed: %s", exc)
+            v = np.empty(0, dtype=np.complex128)
+        if v.size == 0 or not np.isfinite(v).all():
+            self._v_warm = self._v_init.copy()
+            return None, float("nan")
+        self._v_warm = v
+        gm = self._gm
+        p1 = np.concatenate([gm.get_line_res1()[0], gm.get_trafo_res1()[0]])
+        p2 = np.concatenate([gm.get_line_res2()[0], gm.get_trafo_res2()[0]])
+        return np.abs(v), float((p1 + p2).sum())
+
+    def load_mw(self) -> float:
+        """Total active demand of the in-service loads last applied, MW."""
+        if not self._a_out:
+            return sum(self._a_lp)
+        on = self._applied_load_in.tolist()
+        return sum(p for p, k in zip(self._a_lp, on, strict=True) if k)
+
     def _diverged(self, sp: Setpoints, *, islanded: bool = False) -> PowerFlowResult:
         nb = len(self.bus_numbers)
         nan_v = np.full(nb, np.nan + 0j)
         return PowerFlowResult(
-            False, nan_v, np.full(nb, np.nan), float("nan"), self._load_mw(sp), self.branches,
-            self.bus_numbers, islanded=islanded,
+            False,
+            nan_v,
+            np.full(nb, np.nan),
+            float("nan"),
+            self._load_mw(sp),
+            self.branches,
+            self.bus_numbers,
+            islanded=islanded,
         )
 
     def _load_mw(self, sp: Setpoints) -> float:
@@ -321,9 +409,16 @@ class PowerFlow:
         p1 = np.concatenate([lp1, tp1])
         p2 = np.concatenate([lp2, tp2])
         raw = BranchRaw(
-            p1, np.concatenate([lq1, tq1]), np.concatenate([la1, ta1]), p2,
-            np.concatenate([la2, ta2]), self._n_line, self._line_rating_ka,
-            self._trafo_sn_mva, self._trafo_vn_hv, self._trafo_vn_lv,
+            p1,
+            np.concatenate([lq1, tq1]),
+            np.concatenate([la1, ta1]),
+            p2,
+            np.concatenate([la2, ta2]),
+            self._n_line,
+            self._line_rating_ka,
+            self._trafo_sn_mva,
+            self._trafo_vn_hv,
+            self._trafo_vn_lv,
         )
         losses = float((p1 + p2).sum())
         return PowerFlowResult(
