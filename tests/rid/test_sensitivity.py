@@ -63,8 +63,19 @@ def test_operating_point_consistent(solved: pp.pandapowerNet) -> None:
     assert abs(yf - it["Yf"]).max() < 1e-12
     assert abs(yt - it["Yt"]).max() < 1e-12
     np.testing.assert_allclose(np.abs(op.v), solved.res_bus.vm_pu.to_numpy(), atol=1e-12)
-    # power-flow equations satisfied at the PQ buses (no load/gen change there)
+    # the power-flow equations hold at the operating point (P at pv∪pq, Q at pq)
+    s_calc = op.v * np.conj(op.ybus @ op.v)
+    mis = s_calc - it["Sbus"]
+    assert np.max(np.abs(mis.real[op.pvpq])) < 1e-9
+    assert np.max(np.abs(mis.imag[op.pq])) < 1e-9
     assert jacobian(op).shape[0] == op.pvpq.size + op.pq.size
+
+
+def test_case9_matches_matpower_solution() -> None:
+    net = pn.case9()
+    solve_pandapower(net)
+    matpower_vm = [1.0, 1.0, 1.0, 0.987, 0.975, 1.003, 0.986, 0.996, 0.958]  # runpf(case9)
+    np.testing.assert_allclose(net.res_bus.vm_pu.to_numpy(), matpower_vm, atol=6e-4)
 
 
 def test_schur_equals_full_jacobian_block(solved: pp.pandapowerNet) -> None:
@@ -176,3 +187,17 @@ def test_factor_reuse(solved: pp.pandapowerNet) -> None:
     op = operating_point_from_pandapower(solved)
     fac = factorize(op)
     np.testing.assert_allclose(dvdq(op, op.pq, op.pq, fac), dvdq(op, op.pq, op.pq))
+
+
+def test_bus_ids_with_non_contiguous_index() -> None:
+    net = pn.case9()
+    net.bus.index = net.bus.index + 100
+    for tab, cols in (("line", ["from_bus", "to_bus"]), ("load", ["bus"]), ("gen", ["bus"]),
+                      ("ext_grid", ["bus"])):  # fmt: skip
+        getattr(net, tab)[cols] += 100
+    solve_pandapower(net)
+    op = operating_point_from_pandapower(net)
+    assert sorted(op.bus_ids.tolist()) == list(range(100, 109))
+    np.testing.assert_allclose(
+        np.abs(op.v), net.res_bus.vm_pu.loc[op.bus_ids].to_numpy(), atol=1e-12
+    )

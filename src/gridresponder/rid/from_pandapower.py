@@ -53,13 +53,13 @@ def operating_point_from_pandapower(net: pp.pandapowerNet) -> OperatingPoint:
     lookup = np.asarray(net._pd2ppc_lookups["bus"])
     nb = it["bus"].shape[0]
     bus_ids = -np.ones(nb, dtype=np.int64)
-    valid = (lookup >= 0) & (lookup < nb)
-    pp_idx = np.arange(lookup.size)[valid]
-    # several pandapower buses may merge into one internal bus: keep the first
-    for pbus, ibus in sorted(zip(pp_idx.tolist(), lookup[valid].tolist(), strict=True)):
-        if bus_ids[ibus] < 0:
-            bus_ids[ibus] = pbus
-    bus_ids = np.asarray([net.bus.index[b] if b >= 0 else -1 for b in bus_ids], dtype=np.int64)
+    labels = np.sort(net.bus.index.to_numpy().astype(np.int64))
+    labels = labels[labels < lookup.size]
+    internal = lookup[labels]
+    ok = (internal >= 0) & (internal < nb)
+    # several pandapower buses may merge into one internal bus: keep the lowest label
+    for label, ibus in zip(labels[ok][::-1].tolist(), internal[ok][::-1].tolist(), strict=True):
+        bus_ids[ibus] = label
     return OperatingPoint(
         ybus=sp.csr_matrix(it["Ybus"]),
         v=np.asarray(it["V"], dtype=np.complex128),
