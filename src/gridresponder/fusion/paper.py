@@ -54,6 +54,10 @@ class PaperConfig:
         clusterer: ``"kmeans"`` (k = 2) or ``"hdbscan"``.
         hdbscan_min_cluster_size: HDBSCAN ``min_cluster_size``.
         n_jobs: openTSNE threads, and the OpenMP/BLAS thread limit for PCA and k-means.
+        gradient: openTSNE ``negative_gradient_method``; ``"auto"`` = Barnes-Hut below
+            20,000 rows, FFT above. Measured here (2 shared cores, numpy FFT): 5,000 x 87
+            BH 15.4 s vs FFT 18.2 s; 1,728 x 87 BH 7.2 s vs FFT 19.4 s (FFT has a large
+            fixed cost at these sizes; openTSNE's own "auto" picks FFT).
     """
 
     perplexity: float = 30.0
@@ -64,10 +68,14 @@ class PaperConfig:
     clusterer: Clusterer = "kmeans"
     hdbscan_min_cluster_size: int = 15
     n_jobs: int = 1
+    gradient: Literal["auto", "bh", "fft"] = "auto"
 
     def __post_init__(self) -> None:
         if self.perplexity <= 0 or self.n_iter < 1 or self.early_exaggeration_iter < 0:
             raise InputError("t-SNE needs perplexity > 0, n_iter >= 1, early_exaggeration >= 0")
+        if self.gradient not in ("auto", "bh", "fft"):
+            msg = f"unknown t-SNE gradient method {self.gradient!r} (auto, bh, fft)"
+            raise InputError(msg)
         if self.clusterer not in ("kmeans", "hdbscan"):
             msg = f"unknown clusterer {self.clusterer!r} (kmeans, hdbscan)"
             raise InputError(msg)
@@ -95,7 +103,8 @@ class PaperMap:
             (n, 2) map coordinates.
         """
         z = self.preprocessor.transform(x)
-        return np.asarray(self.embedding.transform(z), dtype=np.float64)
+        with threadpool_limits(limits=1):
+            return np.asarray(self.embedding.transform(z), dtype=np.float64)
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -183,9 +192,10 @@ def embed(
     if n < MIN_ROWS:
         msg = f"paper mode needs at least {MIN_ROWS} rows, got {n}"
         raise InputError(msg)
-    pre = fit_preprocessor(
-        arr, columns, variance=cfg.variance, max_components=cfg.max_components, seed=seed
-    )
+    with threadpool_limits(limits=cfg.n_jobs):
+        pre = fit_preprocessor(
+            arr, columns, variance=cfg.variance, max_components=cfg.max_components, seed=seed
+        )
     z = pre.transform(arr)
     perplexity = min(cfg.perplexity, (n - 1) / 3.0)
     if perplexity < cfg.perplexity:
@@ -201,9 +211,13 @@ def embed(
         random_state=seed,
         n_jobs=cfg.n_jobs,
         neighbors="exact" if n < 1000 else "auto",
+        negative_gradient_method=(
+            ("bh" if n < 20_000 else "fft") if cfg.gradient == "auto" else cfg.gradient
+        ),
         verbose=False,
     )
-    emb = tsne.fit(z)
+    with threadpool_limits(limits=cfg.n_jobs):
+        emb = tsne.fit(z)
     return PaperMap(pre, emb), np.asarray(emb, dtype=np.float64).copy(), float(perplexity)
 
 
@@ -212,12 +226,13 @@ def cluster_map(
 ) -> npt.NDArray[np.int64]:
     """Cluster a (n, 2) map: k-means k = 2 or HDBSCAN; returns (n,) cluster ids."""
     cfg = config or PaperConfig()
-    if cfg.clusterer == "kmeans":
-        km = KMeans(n_clusters=2, n_init=10, random_state=seed).fit(embedding)
-        return np.asarray(km.labels_, dtype=np.int64)
-    size = max(2, min(cfg.hdbscan_min_cluster_size, embedding.shape[0] // 2))
-    hd = HDBSCAN(min_cluster_size=size).fit(embedding)
-    return np.asarray(hd.labels_, dtype=np.int64)
+    with threadpool_limits(limits=cfg.n_jobs):
+        if cfg.clusterer == "kmeans":
+            km = KMeans(n_clusters=2, n_init=10, random_state=seed).fit(embedding)
+            return np.asarray(km.labels_, dtype=np.int64)
+        size = max(2, min(cfg.hdbscan_min_cluster_size, embedding.shape[0] // 2))
+        hd = HDBSCAN(min_cluster_size=size).fit(embedding)
+        return np.asarray(hd.labels_, dtype=np.int64)
 
 
 def run_paper_mode(
@@ -242,10 +257,9 @@ def run_paper_mode(
     cfg = config or PaperConfig()
     columns = spec.columns_for(mode)
     labels = df["label"].to_numpy(np.int64)
-    with threadpool_limits(limits=cfg.n_jobs):
-        x = feature_matrix(df, columns)
-        paper_map, emb, perplexity = embed(x, columns, seed=seed, config=cfg)
-        clusters = cluster_map(emb, seed=seed, config=cfg)
+    x = feature_matrix(df, columns)
+    paper_map, emb, perplexity = embed(x, columns, seed=seed, config=cfg)
+    clusters = cluster_map(emb, seed=seed, config=cfg)
     _, predicted = majority_mapping(clusters, labels)
     scores = precision_recall_f1(labels, predicted)
     pre = paper_map.preprocessor
