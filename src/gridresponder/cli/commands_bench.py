@@ -39,6 +39,59 @@ def bench_powerflow(
         )
 
 
+@bench_app.command("rid")
+def bench_rid(
+    mode: Annotated[str, typer.Option(help="practical or exact tolerances")] = "practical",
+    states: Annotated[int, typer.Option(help="worst buses monitored")] = 300,
+    case: Annotated[list[str] | None, typer.Option(help="pandapower case(s)")] = None,
+    json_out: Annotated[bool, typer.Option("--json")] = False,
+) -> None:
+    """Sensitivities + Peters–Wilkinson roles on large PEGASE cases (sparse factorizations)."""
+    import dataclasses
+
+    from gridresponder.errors import InputError
+    from gridresponder.rid.bench import bench_rid as run
+
+    if mode not in ("practical", "exact"):
+        msg = f"--mode must be practical or exact, got '{mode}'"
+        raise InputError(msg)
+    names = tuple(case) if case else ("case2869pegase", "case9241pegase")
+    results = run(names, n_states=states, mode=mode)
+    rows = [dataclasses.asdict(r) for r in results]
+    if json_out:
+        print_json({"mode": mode, "cases": rows})
+        return
+    for r in results:
+        console.print(
+            f"{r.case}: {r.n_controllers} controllers × {r.n_states} states, rank {r.rank}: "
+            f"sensitivities {r.sensitivity_s:.2f} s + roles {r.roles_s:.2f} s = {r.total_s:.2f} s"
+        )
+
+
+@bench_app.command("comms")
+def bench_comms(
+    steps: Annotated[int, typer.Option(help="simulated env steps per repeat")] = 2000,
+    repeats: Annotated[int, typer.Option(help="repeats (best is reported)")] = 3,
+    live_polls: Annotated[int, typer.Option(help="live loopback polls")] = 500,
+    seed: Annotated[int, typer.Option()] = 0,
+    json_out: Annotated[bool, typer.Option("--json")] = False,
+) -> None:
+    """Added cost per env step of the simulated DNP3 layer, and live loopback poll RTT."""
+    import dataclasses
+
+    from gridresponder.cyber.bench import bench_comms as run
+
+    res = run(n_steps=steps, repeats=repeats, n_live_polls=live_polls, seed=seed)
+    if json_out:
+        print_json(dataclasses.asdict(res))
+        return
+    console.print(
+        f"simulated DNP3: {res.us_per_step_wscc9:.0f} µs/step (wscc9), "
+        f"{res.us_per_step_ieee24:.0f} µs/step (ieee24); live RTT median "
+        f"{res.live_rtt_median_ms:.3f} ms, p95 {res.live_rtt_p95_ms:.3f} ms"
+    )
+
+
 def register(app: typer.Typer) -> None:
     """Attach ``bench``."""
     app.add_typer(bench_app, name="bench")

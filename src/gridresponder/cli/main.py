@@ -20,9 +20,18 @@ app = typer.Typer(
 
 def _register() -> None:
     """Attach the sub-commands (kept in one place so the order of --help is stable)."""
-    from gridresponder.cli import commands_bench, commands_grid
+    from gridresponder.cli import (
+        commands_bench,
+        commands_dnp3,
+        commands_fusion,
+        commands_grid,
+        commands_rid,
+    )
 
     commands_grid.register(app)
+    commands_rid.register(app)
+    commands_dnp3.register(app)
+    commands_fusion.register(app)
     commands_bench.register(app)
 
 
