@@ -78,3 +78,11 @@ def test_four_panel_png(report: FusionReport, tmp_path: Path) -> None:
         plot_paper_figure(report.paper_by_use_case, tmp_path / "fig.jpg")
     with pytest.raises(InputError):
         plot_paper_figure({}, tmp_path / "x.png")
+
+
+def test_bench_tsne_small() -> None:
+    from gridresponder.fusion.bench import bench_tsne
+
+    out = bench_tsne(150, config=FAST_TSNE)
+    assert out["n_rows"] == 150 and out["n_features"] == 87
+    assert out["tsne_s"] > 0 and out["online_us_per_row"] > 0  # reported, never asserted
