@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import logging
 import warnings
+from collections import deque
+from collections.abc import Callable, Iterable
 from typing import Any
 
 import numpy as np
@@ -28,6 +30,9 @@ from gridresponder.grid.results import BranchInfo, BranchRaw, PowerFlowResult
 from gridresponder.grid.setpoints import Setpoints, validate_setpoints
 
 logger = logging.getLogger(__name__)
+
+#: Run an iterator for its side effects at C speed (``map`` over grid-model setters).
+_consume: Callable[[Iterable[object]], None] = deque[object](maxlen=0).extend
 
 
 def branch_info(case: Case) -> BranchInfo:
@@ -167,7 +172,7 @@ class PowerFlow:
     def _init_applied(self) -> None:
         sp = Setpoints.neutral(self.case)
         self._a_tap: list[int] = sp.tap_pos.tolist()
-        self._a_cap: list[bool] = sp.cap_on.tolist()
+        self._a_cap: list[bool] | list[int] = sp.cap_on.tolist()
         self._a_bp: list[float] = sp.battery_p_mw.tolist()
         self._a_bq: list[float] = sp.battery_q_mvar.tolist()
         self._a_lp: list[float] = sp.load_p_mw.tolist()
@@ -179,11 +184,13 @@ class PowerFlow:
         self._oltc_step_l: list[float] = self._oltc_step.tolist()
         self._cap_pos_l: list[int] = self._cap_pos.tolist()
         self._bat_pos_l: list[int] = self._bat_pos.tolist()
+        self._load_pos_l: list[int] = list(range(len(self._a_lp)))
+        self._gen_pos_l: list[int] = list(range(len(self._a_gp)))
 
     def _apply_lists(
         self,
         tap: list[int],
-        cap: list[bool],
+        cap: list[bool] | list[int],
         bp: list[float],
         bq: list[float],
         lp: list[float],
@@ -191,44 +198,39 @@ class PowerFlow:
         gp: list[float],
         outages: frozenset[tuple[str, int]],
     ) -> None:
-        """Push to the grid model only what differs from the last applied setpoints."""
+        """Push to the grid model the setpoint groups that differ from the last applied ones.
+
+        A group that differs is written whole through ``map`` (the per-element loop runs in
+        C); rewriting an unchanged element sets the same value, so results are unaffected.
+        """
         gm = self._gm
         if tap != self._a_tap:
-            r0, pos_l, step_l = self._ratio0_l, self._oltc_pos_l, self._oltc_step_l
-            for k, (a, b) in enumerate(zip(tap, self._a_tap, strict=True)):
-                if a != b:
-                    pos = pos_l[k]
-                    gm.change_ratio_trafo(pos, r0[pos] * (1.0 + float(a) * step_l[k]))
+            r0, step_l, pos_l = self._ratio0_l, self._oltc_step_l, self._oltc_pos_l
+            ratios = [
+                r0[p] * (1.0 + float(t) * s) for p, t, s in zip(pos_l, tap, step_l, strict=True)
+            ]
+            _consume(map(gm.change_ratio_trafo, pos_l, ratios))
             self._a_tap = list(tap)
         if cap != self._a_cap:
+            pos_c = self._cap_pos_l
             for k, (a, b) in enumerate(zip(cap, self._a_cap, strict=True)):
                 if a != b:
-                    (gm.reactivate_shunt if a else gm.deactivate_shunt)(self._cap_pos_l[k])
+                    (gm.reactivate_shunt if a else gm.deactivate_shunt)(pos_c[k])
             self._a_cap = list(cap)
         if bp != self._a_bp:
-            for k, (a, b) in enumerate(zip(bp, self._a_bp, strict=True)):
-                if a != b:
-                    gm.change_p_storage(self._bat_pos_l[k], -float(a))
+            _consume(map(gm.change_p_storage, self._bat_pos_l, [-float(x) for x in bp]))
             self._a_bp = list(bp)
         if bq != self._a_bq:
-            for k, (a, b) in enumerate(zip(bq, self._a_bq, strict=True)):
-                if a != b:
-                    gm.change_q_storage(self._bat_pos_l[k], -float(a))
+            _consume(map(gm.change_q_storage, self._bat_pos_l, [-float(x) for x in bq]))
             self._a_bq = list(bq)
         if lp != self._a_lp:
-            for k, (a, b) in enumerate(zip(lp, self._a_lp, strict=True)):
-                if a != b:
-                    gm.change_p_load(k, a)
+            _consume(map(gm.change_p_load, self._load_pos_l, lp))
             self._a_lp = list(lp)
         if lq != self._a_lq:
-            for k, (a, b) in enumerate(zip(lq, self._a_lq, strict=True)):
-                if a != b:
-                    gm.change_q_load(k, a)
+            _consume(map(gm.change_q_load, self._load_pos_l, lq))
             self._a_lq = list(lq)
         if gp != self._a_gp:
-            for k, (a, b) in enumerate(zip(gp, self._a_gp, strict=True)):
-                if a != b:
-                    gm.change_p_gen(k, float(a))
+            _consume(map(gm.change_p_gen, self._gen_pos_l, [float(x) for x in gp]))
             self._a_gp = list(gp)
         if outages != self._a_out:
             self._apply_outages(self._a_out, outages)
@@ -328,7 +330,7 @@ class PowerFlow:
     def solve_lean(
         self,
         tap_pos: list[int],
-        cap_on: list[bool],
+        cap_on: list[bool] | list[int],
         battery_p_mw: list[float],
         battery_q_mvar: list[float],
         load_p_mw: list[float],

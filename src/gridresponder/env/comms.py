@@ -1,0 +1,152 @@
+"""Glue between the env and a :class:`~gridresponder.cyber.channel.CommChannel`.
+
+Every step the env sends one setpoint per device through the channel (a command that is not
+delivered leaves the device holding its last setpoint) and reads every device's telemetry back
+through it (value, age, RTT). :class:`CommsLink` keeps the per-device cyber state the
+observation shows (reachable, RTT, telemetry age) as plain lists.
+
+With an exact :class:`~gridresponder.cyber.channel.IdealChannel` the link takes a fast path
+with the same semantics (every command delivered, telemetry fresh, RTT constant) without
+building a ``CommandOutcome`` / ``Telemetry`` per device per step.
+
+Device telemetry points: capacitors ``status``; OLTCs ``tap_pos``; batteries ``soc`` and
+``p_mw``. Bus voltages are not device telemetry: the env reads them from the state estimator
+(assumed on a separate, unattacked network).
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+from collections.abc import Mapping, Sequence
+from typing import Literal
+
+import numpy as np
+
+from gridresponder.cases import Case
+from gridresponder.cyber.channel import CommChannel, DosChannel, IdealChannel
+from gridresponder.errors import InputError
+
+DeviceKind = Literal["capacitor", "oltc", "battery"]
+COMMS_NAMES = ("ideal", "dos", "dnp3")
+
+
+def device_table(case: Case) -> list[tuple[str, DeviceKind, str]]:
+    """``(device name, kind, outstation)`` for every device: capacitors, OLTCs, batteries.
+
+    The outstation is the device's substation when the case names one, else ``"RTU <bus>"``.
+    """
+    rows: list[tuple[str, DeviceKind, str]] = []
+
+    def station(bus: int) -> str:
+        return case.substation_of(bus) or f"RTU {bus}"
+
+    rows += [(c.name, "capacitor", station(c.bus)) for c in case.capacitors]
+    rows += [(o.name, "oltc", station(o.hv_bus)) for o in case.oltcs]
+    rows += [(b.name, "battery", station(b.bus)) for b in case.batteries]
+    return rows
+
+
+def make_channel(comms: str | CommChannel, case: Case) -> CommChannel:
+    """The channel named by ``comms`` (or ``comms`` itself when it is a channel).
+
+    ``"dnp3"`` imports ``gridresponder.cyber.Dnp3Channel`` only now, and builds it from
+    :func:`device_table`.
+
+    Raises:
+        InputError: an unknown name, or ``"dnp3"`` before the DNP3 channel exists.
+    """
+    if not isinstance(comms, str):
+        if not isinstance(comms, CommChannel):
+            msg = f"comms must be one of {COMMS_NAMES} or a CommChannel, got {type(comms).__name__}"
+            raise InputError(msg)
+        return comms
+    if comms == "ideal":
+        return IdealChannel()
+    if comms == "dos":
+        return DosChannel()
+    if comms == "dnp3":
+        cyber = importlib.import_module("gridresponder.cyber")
+        cls = getattr(cyber, "Dnp3Channel", None)
+        if cls is None:
+            msg = "comms='dnp3' needs gridresponder.cyber.Dnp3Channel, which is not available"
+            raise InputError(msg)
+        channel: CommChannel = cls(device_table(case))
+        return channel
+    msg = f"unknown comms '{comms}' (known: {', '.join(COMMS_NAMES)})"
+    raise InputError(msg)
+
+
+class CommsLink:
+    """Per-device cyber state over a channel, for one env.
+
+    Args:
+        channel: the channel (owned by this link from now on).
+        devices: device names in the env's order (capacitors, OLTCs, batteries).
+    """
+
+    def __init__(self, channel: CommChannel, devices: tuple[str, ...]) -> None:
+        self.channel = channel
+        self.devices = devices
+        self.fast = type(channel) is IdealChannel
+        n = len(devices)
+        self._all_delivered = [True] * n
+        self._attacked: frozenset[str] = frozenset()
+        self.reachable: list[float] = [1.0] * n
+        self.rtt_ms: list[float] = [0.0] * n
+        self.age_s: list[float] = [0.0] * n
+
+    def reset(self, rng: np.random.Generator, attacked: frozenset[str]) -> None:
+        """Start an episode with ``attacked`` devices under DoS from the first hour."""
+        self.channel.reset(self.devices, rng)
+        self._attacked = frozenset()
+        n = len(self.devices)
+        self.reachable = [1.0] * n
+        rtt = float(getattr(self.channel, "rtt_ms", 0.0)) if self.fast else 0.0
+        self.rtt_ms = [rtt] * n
+        self.age_s = [0.0] * n
+        self.set_attacked(attacked)
+
+    def set_attacked(self, devices: frozenset[str]) -> None:
+        """Declare this hour's DoS targets (the channel is told only when they change).
+
+        Raises:
+            InputError: a DoS on the ideal channel (construct the env with ``comms="dos"``).
+        """
+        if devices == self._attacked:
+            return
+        try:
+            self.channel.set_attacked(devices)
+        except ValueError as exc:
+            msg = f"{exc}: the scenario attacks {sorted(devices)}; use comms='dos' or 'dnp3'"
+            raise InputError(msg) from None
+        self._attacked = devices
+
+    def send(self, values: list[float]) -> list[bool]:
+        """Send one setpoint per device; returns which were delivered (env order)."""
+        if self.fast:
+            return self._all_delivered
+        out = self.channel.send(dict(zip(self.devices, values, strict=True)))
+        return [out[d].delivered if d in out else False for d in self.devices]
+
+    def poll(self, truth: list[dict[str, float]], dt_s: float) -> Sequence[Mapping[str, float]]:
+        """Poll every device; returns the values the control centre now holds (env order).
+
+        Updates :attr:`reachable`, :attr:`rtt_ms` and :attr:`age_s`. A value never received
+        reads NaN (the env substitutes the device's nominal value).
+        """
+        if self.fast:
+            return truth
+        tel = self.channel.poll(dict(zip(self.devices, truth, strict=True)), dt_s)
+        values: list[Mapping[str, float]] = []
+        for k, d in enumerate(self.devices):
+            t = tel.get(d)
+            if t is None:
+                values.append({p: math.nan for p in truth[k]})
+                self.reachable[k], self.age_s[k] = 0.0, self.age_s[k] + dt_s
+                continue
+            values.append(t.values)
+            self.reachable[k] = 0.0 if t.timed_out else 1.0
+            self.rtt_ms[k] = float(t.rtt_ms)
+            self.age_s[k] = float(t.age_s)
+        return values

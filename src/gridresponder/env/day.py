@@ -1,0 +1,117 @@
+"""One episode's operating conditions, precomputed at reset as plain per-hour lists.
+
+Same numbers as :class:`gridresponder.grid.operating.DayConditions` (same formulas, same
+floating-point order; ``tests/env`` checks it) but laid out for the hot loop: ``load_p_mw[h]``
+is a Python list the power-flow engine consumes without conversion.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from gridresponder.cases import Case
+from gridresponder.cases.profiles import N_DAYS, DayProfile
+from gridresponder.cases.scenarios import ResolvedScenario
+from gridresponder.errors import InputError
+from gridresponder.grid import Setpoints
+
+HOURS = 24
+
+#: Default training days: four of every five days of the year (day % 5 != 4). Since 5 and 7
+#: are coprime the held-out fifth covers every weekday and season.
+TRAIN_DAYS: tuple[int, ...] = tuple(d for d in range(N_DAYS) if d % 5 != 4)
+#: Held-out days (day % 5 == 4), never sampled by default: use them to evaluate.
+TEST_DAYS: tuple[int, ...] = tuple(d for d in range(N_DAYS) if d % 5 == 4)
+
+
+@dataclass(frozen=True, slots=True)
+class DayArrays:
+    """Per-hour conditions of one day (index = hour 0..23).
+
+    Attributes:
+        day: day of the year.
+        load_p_mw: (24, n_load) active demand.
+        load_q_mvar: (24, n_load) reactive demand.
+        gen_p_mw: (24, n_gen) dispatch of ``net.gen`` rows.
+        outages: (24,) elements out of service.
+        unreachable: (24,) devices under DoS.
+        injections: (24,) device → forced value.
+    """
+
+    day: int
+    load_p_mw: list[list[float]]
+    load_q_mvar: list[list[float]]
+    gen_p_mw: list[list[float]]
+    outages: tuple[frozenset[tuple[str, int]], ...]
+    unreachable: tuple[frozenset[str], ...]
+    injections: tuple[dict[str, float], ...]
+
+
+def day_arrays(case: Case, profile: DayProfile, scenario: ResolvedScenario) -> DayArrays:
+    """The day's conditions (the vectorized equivalent of ``DayConditions``)."""
+    net = case.net
+    p0 = net.load.p_mw.to_numpy(dtype=float)
+    q0 = net.load.q_mvar.to_numpy(dtype=float)
+    g0 = net.gen.p_mw.to_numpy(dtype=float)
+    scale = profile.multiplier[:, None] * profile.bus_factors
+    lf = scenario.load_factor
+    return DayArrays(
+        profile.day,
+        (p0 * scale * lf).tolist(),
+        (q0 * scale * lf).tolist(),
+        (g0 * profile.multiplier[:, None]).tolist(),
+        scenario.outages,
+        scenario.unreachable,
+        scenario.injections,
+    )
+
+
+def check_days(days: Sequence[int] | None) -> tuple[int, ...]:
+    """Validated tuple of days to sample from (``None`` gives :data:`TRAIN_DAYS`).
+
+    Raises:
+        InputError: an empty set or a day outside 0..363.
+    """
+    if days is None:
+        return TRAIN_DAYS
+    out = tuple(int(d) for d in days)
+    if not out:
+        msg = "days must name at least one day of the year"
+        raise InputError(msg)
+    bad = [d for d in out if not 0 <= d < N_DAYS]
+    if bad:
+        msg = f"days must be in 0..{N_DAYS - 1}, got {bad[:5]}"
+        raise InputError(msg)
+    return out
+
+
+def evaluation_days(n: int) -> tuple[int, ...]:
+    """``n`` held-out days spread evenly over :data:`TEST_DAYS` (the year's seasons).
+
+    Raises:
+        InputError: ``n`` outside 1..len(TEST_DAYS).
+    """
+    if not 1 <= n <= len(TEST_DAYS):
+        msg = f"--days must be in 1..{len(TEST_DAYS)}, got {n}"
+        raise InputError(msg)
+    idx = np.linspace(0, len(TEST_DAYS) - 1, n).round().astype(int)
+    return tuple(TEST_DAYS[i] for i in idx)
+
+
+def setpoints_of(
+    day: DayArrays, hour: int, tap: list[int], cap: list[int], battery_p_mw: list[float]
+) -> Setpoints:
+    """The :class:`Setpoints` of ``hour`` with these device states (batteries at Q = 0)."""
+    return Setpoints(
+        np.array(tap, dtype=np.int64),
+        np.array(cap, dtype=bool),
+        np.array(battery_p_mw, dtype=float),
+        np.zeros(len(battery_p_mw)),
+        np.array(day.load_p_mw[hour]),
+        np.array(day.load_q_mvar[hour]),
+        np.array(day.gen_p_mw[hour]),
+        day.outages[hour],
+    )

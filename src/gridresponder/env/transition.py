@@ -1,0 +1,178 @@
+"""One step's outcome, its ``info`` dict, and the observation built from it."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import numpy.typing as npt
+
+from gridresponder.env import reward as rw
+from gridresponder.env.comms import CommsLink
+from gridresponder.env.spaces import VM_OBS_MAX_PU, VM_OBS_MIN_PU, Decoded, age_feature, rtt_feature
+
+if TYPE_CHECKING:
+    from gridresponder.env.voltvar import VoltVarEnv
+
+
+@dataclass(frozen=True, slots=True)
+class Transition:
+    """The outcome of one hour's control (what :meth:`VoltVarEnv.simulate` returns).
+
+    Attributes:
+        cap_on, tap_pos: device states after the step.
+        battery_set_mw: battery setpoints held after the step, MW.
+        battery_p_mw: delivered (projected) battery power, MW.
+        soc: SoC after the step.
+        vm_pu: (n_bus,) voltages, or None when the power flow diverged.
+        losses_mw, load_mw, total_mw: losses, demand and total power injected, MW.
+        terms: the reward terms.
+        delivered: per device, whether its command was delivered.
+    """
+
+    cap_on: list[int]
+    tap_pos: list[int]
+    battery_set_mw: list[float]
+    battery_p_mw: list[float]
+    soc: list[float]
+    vm_pu: npt.NDArray[np.float64] | None
+    losses_mw: float
+    load_mw: float
+    total_mw: float
+    terms: rw.RewardTerms
+    delivered: list[bool]
+
+
+def step_info(
+    env: VoltVarEnv, t: Transition, dec: Decoded, prev_cap: list[int], prev_tap: list[int], h: int
+) -> dict[str, Any]:
+    """The ``info`` dict of one step (keys documented in :class:`VoltVarEnv`)."""
+    assert env._day is not None
+    terms, vm = t.terms, t.vm_pu
+    if vm is None:
+        viol, dev = env.case.n_bus, math.nan
+    else:
+        vl = vm.tolist()
+        lo, hi = env._vmin - 1e-6, env._vmax + 1e-6
+        v_lo, v_hi = min(vl), max(vl)
+        viol = sum(1 for v in vl if v < lo or v > hi) if (v_lo < lo or v_hi > hi) else 0
+        dev = max(v_hi - 1.0, 1.0 - v_lo)
+    names = env._names
+    delivered: tuple[str, ...]
+    failed: tuple[str, ...]
+    if all(t.delivered):
+        delivered, failed = names, ()
+    else:
+        delivered = tuple(n for n, ok in zip(names, t.delivered, strict=True) if ok)
+        failed = tuple(n for n, ok in zip(names, t.delivered, strict=True) if not ok)
+    cmd = [f * pm for f, pm in zip(dec.battery_frac, env._pmax, strict=True)]
+    return {
+        "hour": h,
+        "day": env._day.day,
+        "scenario": env.scenario_name,
+        "converged": vm is not None,
+        "f_volt": terms.f_volt,
+        "f_ctrl": terms.f_ctrl,
+        "f_ctrl_cap": terms.f_ctrl_cap,
+        "f_ctrl_reg": terms.f_ctrl_reg,
+        "f_ctrl_dis": terms.f_ctrl_dis,
+        "f_ctrl_soc": terms.f_ctrl_soc,
+        "f_power": terms.f_power,
+        "f_diverge": terms.f_diverge,
+        "losses_mw": t.losses_mw,
+        "load_mw": t.load_mw,
+        "total_mw": t.total_mw,
+        "loss_ratio": t.losses_mw / t.total_mw if t.total_mw > 0 else math.nan,
+        "violations": viol,
+        "max_dev_pu": dev,
+        "switches": sum(1 for a, b in zip(t.cap_on, prev_cap, strict=True) if a != b)
+        + sum(abs(a - b) for a, b in zip(t.tap_pos, prev_tap, strict=True)),
+        "delivered": delivered,
+        "failed": failed,
+        "unreachable": tuple(sorted(env._day.unreachable[h])),
+        "injected": dict(env._day.injections[h]),
+        "cap_on": t.cap_on,
+        "tap_pos": t.tap_pos,
+        "battery_cmd_mw": cmd,
+        "battery_p_mw": t.battery_p_mw,
+        "battery_projected": [
+            abs(a - b) > 1e-9 for a, b in zip(t.battery_p_mw, t.battery_set_mw, strict=True)
+        ],
+        "soc": t.soc,
+    }
+
+
+def read_telemetry(
+    link: CommsLink,
+    cap: list[int],
+    tap: list[int],
+    soc: list[float],
+    p_mw: list[float],
+    dt_s: float,
+    soc_nominal: list[float],
+) -> tuple[list[int], list[int], list[float]]:
+    """Poll every device through ``link``: the (cap, tap, soc) the control centre now holds.
+
+    A value never received (NaN) reads the device's nominal state (off, tap 0, initial SoC).
+    """
+    if link.fast:
+        return list(cap), list(tap), list(soc)
+    truth: list[dict[str, float]] = [{"status": float(c)} for c in cap]
+    truth += [{"tap_pos": float(x)} for x in tap]
+    truth += [{"soc": s, "p_mw": x} for s, x in zip(soc, p_mw, strict=True)]
+    got: list[Mapping[str, float]] = list(link.poll(truth, dt_s))
+    nc, no = len(cap), len(tap)
+
+    def val(k: int, point: str, nominal: float) -> float:
+        v = float(got[k].get(point, math.nan))
+        return nominal if not math.isfinite(v) else v
+
+    s_cap = [int(round(val(k, "status", 0.0))) for k in range(nc)]
+    s_tap = [int(round(val(nc + k, "tap_pos", 0.0))) for k in range(no)]
+    s_soc = [val(nc + no + k, "soc", s0) for k, s0 in enumerate(soc_nominal)]
+    return s_cap, s_tap, s_soc
+
+
+def build_observation(
+    vm_pu: npt.NDArray[np.float64] | None,
+    n_bus: int,
+    cap: list[int],
+    tap: list[int],
+    tap_norm: list[tuple[int, int]],
+    soc: list[float],
+    hour_frac: float,
+    link: CommsLink | None,
+) -> npt.NDArray[np.float32]:
+    """The float32 observation vector (layout in :mod:`gridresponder.env.spaces`).
+
+    Args:
+        vm_pu: (n_bus,) voltages, p.u., or None when diverged (reads 0.8 everywhere).
+        n_bus: number of buses.
+        cap: (n_cap,) capacitor status seen.
+        tap: (n_oltc,) tap positions seen.
+        tap_norm: (n_oltc,) ``(tap_min, tap_max - tap_min)`` per OLTC.
+        soc: (n_bat,) SoC seen.
+        hour_frac: hour the next action controls / 24.
+        link: the comms link when its blocks are observed, else None.
+    """
+    if vm_pu is None:
+        vals = [VM_OBS_MIN_PU] * n_bus
+    else:
+        vals = vm_pu.tolist()
+        if min(vals) < VM_OBS_MIN_PU or max(vals) > VM_OBS_MAX_PU:
+            vals = [min(max(v, VM_OBS_MIN_PU), VM_OBS_MAX_PU) for v in vals]
+    vals += [float(c) for c in cap]
+    vals += [
+        min(max(2.0 * (t - lo) / span - 1.0, -1.0), 1.0)
+        for t, (lo, span) in zip(tap, tap_norm, strict=True)
+    ]
+    vals += [min(max(s, 0.0), 1.0) for s in soc]
+    vals.append(hour_frac)
+    if link is not None:
+        vals += link.reachable
+        vals += [rtt_feature(r) for r in link.rtt_ms]
+        vals += [age_feature(a) for a in link.age_s]
+    return np.array(vals, dtype=np.float32)

@@ -1,0 +1,413 @@
+"""The Volt-Var cyber-physical environment (the paper's MDP, Sec. III-D and IV)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+import numpy.typing as npt
+
+from gridresponder.cases import Case, load_case
+from gridresponder.cases.profiles import day_profile
+from gridresponder.cases.scenarios import DeviceUnreachable, ResolvedScenario, get_scenario, resolve
+from gridresponder.cyber.channel import CommChannel, IdealChannel
+from gridresponder.env import reward as rw
+from gridresponder.env.battery import BatteryLimits, next_soc, project_power_mw
+from gridresponder.env.comms import CommsLink, make_channel
+from gridresponder.env.day import HOURS, DayArrays, check_days, day_arrays, setpoints_of
+from gridresponder.env.spaces import (
+    ActionLayout,
+    Decoded,
+    ObservationLayout,
+    check_battery_mode,
+    hold_mask,
+)
+from gridresponder.env.transition import Transition, build_observation, read_telemetry, step_info
+from gridresponder.errors import InputError
+from gridresponder.grid import PowerFlow
+
+_DT_S = 3600.0
+
+
+class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
+    """Volt-Var control of an augmented transmission case over one day, through a SCADA channel.
+
+    ## Description
+    Every hour the agent sets each capacitor (on/off), each OLTC tap and each battery's power.
+    Commands travel through a communication channel: under denial of service a device does
+    not get its command (it **holds** its last setpoint) and its telemetry goes stale; a
+    malicious injection forces a device's setpoint. The grid is then solved (AC power flow,
+    lightsim2grid) and the agent is rewarded by the paper's ``R = -F_volt - F_ctrl - F_power``.
+
+    ## Action Space
+    ``MultiDiscrete`` (default), one entry per device, absolute setpoints (so "hold" is the
+    current setpoint, and :meth:`action_masks` can allow only it):
+
+    | Entries | Device | Choices | Meaning |
+    |---------|--------|---------|---------|
+    | 0..n_cap-1 | capacitor | 2 | 0 off, 1 on |
+    | next n_oltc | OLTC | 33 | tap position ``k - 16`` (ratio step 0.625 %) |
+    | next n_bat | battery | 33 | ``(k/16 - 1) * p_max_mw``: 0 charge, 16 idle, 32 discharge |
+
+    With ``battery="continuous"`` the action is ``Box(-1, 1, (n_dev,))``: capacitor on iff
+    ``x > 0``; tap ``tap_min + round((x+1)/2 * 32)``; battery ``x * p_max_mw`` (-1 charge).
+    Battery commands beyond the SoC limits are projected (``info["battery_projected"]``).
+
+    ## Observation Space
+    ``Box`` float32, layout in :mod:`gridresponder.env.spaces`: bus voltages (p.u., clipped to
+    [0.8, 1.2]), capacitor status, normalized tap, SoC, hour (h/24) and, when comms are
+    observed, per-device reachability, log-RTT and log-age. Device states are what the
+    control centre last *received* (stale under DoS); a device never heard from reads its
+    nominal initial state. A diverged power flow reads 0.8 p.u. at every bus.
+
+    ## Rewards
+    ``R = -F_volt - F_ctrl - F_power`` (:mod:`gridresponder.env.reward`, weights in
+    :class:`~gridresponder.env.reward.RewardWeights`). A diverged power flow gives
+    ``-F_ctrl - w_diverge * n_bus * hours_left`` and terminates. Every term is in ``info``.
+
+    ## Starting State
+    The day is drawn uniformly from ``days`` (or ``options["day"]``), per-load hourly
+    variation from ``self.np_random``; capacitors off, taps 0, batteries idle at
+    ``soc_init``. The first observation is hour 0 solved with these devices.
+
+    ## Episode End
+    1. Termination: the power flow diverged (voltage collapse, islanding).
+    2. Truncation: the day is over (24 steps).
+
+    ## Info
+    ``hour, day, scenario, converged, f_volt, f_ctrl, f_ctrl_cap, f_ctrl_reg, f_ctrl_dis,
+    f_ctrl_soc, f_power, f_diverge, losses_mw, load_mw, total_mw, loss_ratio, violations``
+    (bus count outside the band), ``max_dev_pu`` (max abs(V - 1)), ``switches`` (capacitor
+    changes + tap steps), ``delivered``/``failed`` (device names), ``unreachable``,
+    ``injected``, ``cap_on, tap_pos, battery_cmd_mw, battery_p_mw, battery_projected, soc``.
+
+    ## Arguments
+    * ``case``: case name (``wscc9``, ``ieee24``, ``ieee24-rid``) or a :class:`Case`.
+    * ``scenario``: scenario name (``normal``, ``dos-battery1``, ``uc1``, ...);
+      ``options["scenario"]`` overrides it for one episode.
+    * ``days``: days of the year to sample (default ``TRAIN_DAYS``; ``TEST_DAYS`` held out).
+    * ``comms``: ``"auto"`` (``"dos"`` when the scenario has a DoS, else ``"ideal"``),
+      ``"ideal"``, ``"dos"``, ``"dnp3"`` or a ``CommChannel`` object (one per env).
+    * ``observe_comms``: include the cyber blocks (default: unless the channel is ideal).
+    * ``battery``: ``"discrete"`` or ``"continuous"``.
+    * ``weights``: :class:`RewardWeights`.
+    * ``solver``: ``"lightsim2grid"`` or ``"pandapower"`` (reference, same semantics, ~500x slower).
+    * ``render_mode``: ``None`` or ``"rgb_array"``.
+
+    ## Version History
+    * v0: initial version.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
+
+    def __init__(
+        self,
+        case: str | Case = "wscc9",
+        scenario: str = "normal",
+        *,
+        days: Sequence[int] | None = None,
+        comms: str | CommChannel = "auto",
+        observe_comms: bool | None = None,
+        battery: str = "discrete",
+        weights: rw.RewardWeights | None = None,
+        solver: str = "lightsim2grid",
+        render_mode: str | None = None,
+    ) -> None:
+        self.case = load_case(case) if isinstance(case, str) else case
+        self.scenario_name = scenario
+        self._resolved: dict[str, ResolvedScenario] = {}
+        scen = self._scenario(scenario)
+        self.days = check_days(days)
+        if comms == "auto":
+            dos = any(isinstance(e, DeviceUnreachable) for e in scen.scenario.events)
+            comms = "dos" if dos else "ideal"
+        self.link = CommsLink(make_channel(comms, self.case), self.case.devices.names)
+        if observe_comms is None:
+            observe_comms = not isinstance(self.link.channel, IdealChannel)
+        if solver not in ("lightsim2grid", "pandapower"):
+            msg = f"solver must be 'lightsim2grid' or 'pandapower', got {solver!r}"
+            raise InputError(msg)
+        if render_mode not in (None, "rgb_array"):
+            msg = f"render_mode must be None or 'rgb_array', got {render_mode!r}"
+            raise InputError(msg)
+        self.solver, self.render_mode = solver, render_mode
+        self.weights = weights or rw.RewardWeights()
+        self.layout = ActionLayout.of(self.case, check_battery_mode(battery))
+        c = self.case
+        self.obs_layout = ObservationLayout(
+            c.n_bus, len(c.capacitors), len(c.oltcs), len(c.batteries), bool(observe_comms)
+        )
+        self._discrete_layout = ActionLayout.of(self.case, continuous=False)
+        self.action_space = self.layout.space()
+        self.observation_space: gym.spaces.Box = self.obs_layout.space()  # type: ignore[assignment]
+        self._pf = PowerFlow(c, validate=False)
+        self._lims = [BatteryLimits.of(b) for b in c.batteries]
+        self._pmax = [b.p_max_mw for b in c.batteries]
+        self._soc0 = [b.soc_init for b in c.batteries]
+        self._vmin, self._vmax = c.spec.vm_min_pu, c.spec.vm_max_pu
+        self._dev_index = {n: k for k, n in enumerate(c.devices.names)}
+        self._nc, self._no = len(c.capacitors), len(c.oltcs)
+        self._tap_norm = [
+            (lo, hi - lo) for lo, hi in zip(self.layout.tap_min, self.layout.tap_max, strict=True)
+        ]
+        self._q0 = [0.0] * len(c.batteries)
+        self._names = c.devices.names
+        self._day: DayArrays | None = None
+        self._hour = 0
+        self._renderer: Any = None
+
+    # -- episode -------------------------------------------------------------------------
+    def _scenario(self, name: str) -> ResolvedScenario:
+        if name not in self._resolved:
+            self._resolved[name] = resolve(get_scenario(self.case.name, name), self.case)
+        return self._resolved[name]
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[npt.NDArray[np.float32], dict[str, Any]]:
+        """Start a day: ``options`` may hold ``"day"`` (0..363) and ``"scenario"`` (a name)."""
+        super().reset(seed=seed)
+        opts = options or {}
+        self.scenario_name = str(opts.get("scenario", self.scenario_name))
+        resolved = self._scenario(self.scenario_name)
+        if self.link.fast and any(resolved.unreachable):
+            msg = (
+                f"scenario '{self.scenario_name}' has a DoS, which the ideal channel cannot "
+                "carry: use comms='dos' or 'dnp3'"
+            )
+            raise InputError(msg)
+        if opts.get("day") is not None:
+            day = check_days([int(opts["day"])])[0]
+        else:
+            day = self.days[int(self.np_random.integers(len(self.days)))]
+        profile = day_profile(self.case.spec.profile, day, len(self.case.net.load), self.np_random)
+        self._day = day_arrays(self.case, profile, resolved)
+        self._hour = 0
+        self._cap = [0] * self._nc
+        self._tap = [min(max(0, lo), lo + span) for lo, span in self._tap_norm]
+        self._bat_set = [0.0] * len(self._lims)
+        self._bat_p = [0.0] * len(self._lims)
+        self._soc = list(self._soc0)
+        self._done = False
+        self.link.reset(self.np_random, self._day.unreachable[0])
+        self._pf.reset_warm_start()
+        vm, losses, load = self._solve(self._tap, self._cap, self._bat_p, 0)
+        self._vm = vm
+        self._observe(self._cap, self._tap, self._soc, self._bat_p, 0.0)
+        info = {
+            "hour": 0,
+            "day": day,
+            "scenario": self.scenario_name,
+            "converged": vm is not None,
+            "losses_mw": losses,
+            "load_mw": load,
+        }
+        return self._obs(), info
+
+    def _solve(
+        self, tap: list[int], cap: list[int], bat_p: list[float], h: int
+    ) -> tuple[npt.NDArray[np.float64] | None, float, float]:
+        d = self._day
+        assert d is not None
+        if self.solver == "lightsim2grid":
+            vm, losses = self._pf.solve_lean(
+                tap,
+                cap,
+                bat_p,
+                self._q0,
+                d.load_p_mw[h],
+                d.load_q_mvar[h],
+                d.gen_p_mw[h],
+                d.outages[h],
+            )
+            return vm, losses, self._pf.load_mw()
+        from gridresponder.grid.reference import solve_reference
+
+        sp = setpoints_of(d, h, tap, cap, bat_p)
+        r = solve_reference(self.case, sp)
+        return (r.vm_pu if r.converged else None), r.losses_mw, r.load_mw
+
+    # -- one hour ------------------------------------------------------------------------
+    def _transition(self, dec: Decoded, delivered: list[bool]) -> Transition:
+        assert self._day is not None
+        h, nc, no = self._hour, self._nc, self._no
+        bset = [f * pm for f, pm in zip(dec.battery_frac, self._pmax, strict=True)]
+        if all(delivered):
+            cap, tap = list(dec.cap_on), list(dec.tap_pos)
+        else:  # an undelivered command leaves the device holding its setpoint
+            held = [not ok for ok in delivered]
+            cap = [b if f else a for a, b, f in zip(dec.cap_on, self._cap, held, strict=False)]
+            tap = [
+                b if f else a for a, b, f in zip(dec.tap_pos, self._tap, held[nc:], strict=False)
+            ]
+            bset = [
+                b if f else a for a, b, f in zip(bset, self._bat_set, held[nc + no :], strict=False)
+            ]
+        inj = self._day.injections[h]
+        if inj:
+            for name, value in inj.items():
+                k = self._dev_index[name]
+                if k < nc:
+                    cap[k] = 1 if value >= 0.5 else 0
+                elif k < nc + no:
+                    lo, span = self._tap_norm[k - nc]
+                    tap[k - nc] = min(max(round(value), lo), lo + span)
+                else:
+                    pm = self._pmax[k - nc - no]
+                    bset[k - nc - no] = min(max(float(value), -pm), pm)
+        p = [
+            project_power_mw(lim, s, c)
+            for lim, s, c in zip(self._lims, self._soc, bset, strict=True)
+        ]
+        vm, losses, load = self._solve(tap, cap, p, h)
+        soc = [next_soc(lim, s, x) for lim, s, x in zip(self._lims, self._soc, p, strict=True)]
+        w = self.weights
+        soc_c = soc if w.soc_at == "next" else self._soc
+        c_cap, c_reg, c_dis, c_soc = rw.f_ctrl(
+            w, self._cap, cap, self._tap, tap, p, self._pmax, soc_c, self._soc0
+        )
+        total = load + losses + sum(-x for x in p if x < 0.0)
+        if vm is None:
+            terms = rw.RewardTerms(
+                0.0, c_cap, c_reg, c_dis, c_soc, 0.0, rw.f_diverge(w, self.case.n_bus, HOURS - h)
+            )
+        else:
+            terms = rw.RewardTerms(
+                rw.f_volt(vm.tolist(), self._vmin, self._vmax),
+                c_cap,
+                c_reg,
+                c_dis,
+                c_soc,
+                rw.f_power(w, losses, total),
+            )
+        return Transition(cap, tap, bset, p, soc, vm, losses, load, total, terms, delivered)
+
+    def step(
+        self, action: npt.NDArray[Any]
+    ) -> tuple[npt.NDArray[np.float32], SupportsFloat, bool, bool, dict[str, Any]]:
+        """Apply one hour's setpoints and solve: ``(obs, reward, terminated, truncated, info)``.
+
+        Raises:
+            InputError: an action outside the action space, or a step after the episode ended.
+        """
+        if self._day is None or self._done:
+            msg = "call reset() before step() (the episode has ended or not started)"
+            raise InputError(msg)
+        dec = self.layout.decode(action)
+        h = self._hour
+        self.link.set_attacked(self._day.unreachable[h])
+        if self.link.fast:
+            delivered = self.link.send([])
+        else:
+            cmds = [float(x) for x in dec.cap_on] + [float(x) for x in dec.tap_pos]
+            cmds += [f * pm for f, pm in zip(dec.battery_frac, self._pmax, strict=True)]
+            delivered = self.link.send(cmds)
+        t = self._transition(dec, delivered)
+        prev_cap, prev_tap = self._cap, self._tap
+        self._cap, self._tap, self._bat_set, self._bat_p, self._soc = (
+            t.cap_on,
+            t.tap_pos,
+            t.battery_set_mw,
+            t.battery_p_mw,
+            t.soc,
+        )
+        self._vm = t.vm_pu
+        self._hour = h + 1
+        self._observe(t.cap_on, t.tap_pos, t.soc, t.battery_p_mw, _DT_S)
+        terminated = t.vm_pu is None
+        truncated = not terminated and self._hour >= HOURS
+        self._done = terminated or truncated
+        info = step_info(self, t, dec, prev_cap, prev_tap, h)
+        return self._obs(), t.terms.reward, terminated, truncated, info
+
+    # -- observation ---------------------------------------------------------------------
+    def _observe(
+        self, cap: list[int], tap: list[int], soc: list[float], p: list[float], dt_s: float
+    ) -> None:
+        """Read device telemetry through the channel into the control centre's view."""
+        self._seen = read_telemetry(self.link, cap, tap, soc, p, dt_s, self._soc0)
+
+    def _obs(self) -> npt.NDArray[np.float32]:
+        cap, tap, soc = self._seen
+        return build_observation(
+            self._vm,
+            self.case.n_bus,
+            cap,
+            tap,
+            self._tap_norm,
+            soc,
+            self._hour / HOURS,
+            self.link if self.obs_layout.comms else None,
+        )
+
+    # -- for agents and baselines --------------------------------------------------------
+    @property
+    def hour(self) -> int:
+        """The hour the next action controls (24 once the day is over)."""
+        return self._hour
+
+    def device_state(self) -> Decoded:
+        """The true current setpoints (capacitors, taps, battery setpoint fractions)."""
+        return Decoded(
+            list(self._cap),
+            list(self._tap),
+            [s / pm for s, pm in zip(self._bat_set, self._pmax, strict=True)],
+        )
+
+    def hold_action(self) -> npt.NDArray[Any]:
+        """The action that asks every device to keep its current setpoint."""
+        d = self.device_state()
+        return self.layout.encode(d.cap_on, d.tap_pos, d.battery_frac)
+
+    def unreachable_now(self) -> frozenset[str]:
+        """Devices under DoS in the hour the next action controls (the scenario's truth)."""
+        if self._day is None or self._hour >= HOURS:
+            return frozenset()
+        return self._day.unreachable[self._hour]
+
+    def action_masks(self) -> npt.NDArray[np.bool_]:
+        """Flat mask over ``MultiDiscrete`` choices (sb3-contrib MaskablePPO).
+
+        Every choice is valid, except for a device under DoS this hour: only its current
+        setpoint ("hold") is. With ``battery="continuous"`` the mask refers to the
+        equivalent ``MultiDiscrete`` choices.
+        """
+        down = self.unreachable_now()
+        d = self.device_state()
+        hold = self._discrete_layout.encode(d.cap_on, d.tap_pos, d.battery_frac).tolist()
+        return hold_mask(self._discrete_layout, hold, [self._dev_index[n] for n in down])
+
+    def simulate(self, action: npt.NDArray[Any]) -> Transition:
+        """The outcome of ``action`` this hour, without changing the env (for search baselines).
+
+        Commands to this hour's DoS targets are assumed lost; the channel is not used.
+        """
+        if self._day is None or self._done:
+            msg = "call reset() before simulate()"
+            raise InputError(msg)
+        down = self._day.unreachable[self._hour]
+        return self._transition(self.layout.decode(action), [n not in down for n in self._names])
+
+    def grid_result(self) -> Any:
+        """The full :class:`~gridresponder.grid.PowerFlowResult` of the current hour (re-solved)."""
+        assert self._day is not None
+        sp = setpoints_of(self._day, max(self._hour - 1, 0), self._tap, self._cap, self._bat_p)
+        return self._pf.solve(sp)
+
+    def render(self) -> npt.NDArray[np.uint8] | None:  # type: ignore[override]
+        """An RGB image of the bus-voltage profile against the limits, with device states."""
+        if self.render_mode is None:
+            return None
+        from gridresponder.env.render import VoltageRenderer
+
+        if self._renderer is None:
+            self._renderer = VoltageRenderer(self.case)
+        return self._renderer.draw(self._vm, self._cap, self._tap, self._soc, self._hour)
+
+    def close(self) -> None:
+        """Release the renderer's figure."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
