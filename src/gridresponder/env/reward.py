@@ -44,10 +44,14 @@ class RewardWeights:
 
     The defaults make the reward-optimal policy remove voltage violations wherever the
     devices can: a 0.01 p.u. violation at one bus (cost 0.01) outweighs switching a
-    capacitor (0.002) or moving a tap one step (0.0005 per step, a step is 0.00625 p.u.);
-    an hour of full-power discharge (0.005) or a 0.5 SoC excursion (0.005 per hour) cost about
-    a 0.005 p.u. violation; losses (a few % of the total power) weigh like small violations.
-    ``tests/agents`` checks with the search baseline that this removes violations.
+    capacitor (0.0002) fifty times and a tap step (0.00005; a step is 0.00625 p.u.) two
+    hundred times, so even a 0.001 p.u. violation is worth a few operations. An hour of
+    full-power discharge (0.0005) or a 0.5 SoC excursion (0.0005 per hour) weigh like a
+    0.0005 p.u. violation, and losses (a loss ratio of 2 %: 0.0002 per hour) break ties.
+    Measured with the search baseline on held-out days (``tests/agents``): with these weights
+    it leaves no violation on ``wscc9``; with weights 10x larger (0.002 per capacitor switch)
+    it tolerated ~2 bus-hours a day of sub-0.001 p.u. under-voltage. On ``ieee24`` ``uc2``
+    violations remain even with all control weights at 0 (the devices cannot remove them).
 
     Attributes:
         w_cap: per capacitor status change.
@@ -62,11 +66,11 @@ class RewardWeights:
             :math:`\mathrm{SoC}_b(s)`).
     """
 
-    w_cap: float = 0.002
-    w_reg: float = 0.0005
-    w_dis: float = 0.005
-    w_soc: float = 0.01
-    w_power: float = 0.1
+    w_cap: float = 0.0002
+    w_reg: float = 0.00005
+    w_dis: float = 0.0005
+    w_soc: float = 0.001
+    w_power: float = 0.01
     w_diverge: float = 0.25
     soc_at: Literal["next", "current"] = "next"
 

@@ -1,0 +1,73 @@
+"""Baselines and the shared evaluation, on both cases (few days: fast)."""
+
+import numpy as np
+import pytest
+import typer
+from typer.testing import CliRunner
+
+from gridresponder.agents.baselines import NoOpPolicy, RulePolicy, SearchPolicy, make_policy
+from gridresponder.agents.evaluate import METRICS, evaluate_policies
+from gridresponder.env.voltvar import VoltVarEnv
+from gridresponder.errors import InputError
+
+
+@pytest.mark.parametrize(("case", "scenario"), [("wscc9", "dos-battery1"), ("ieee24", "uc1")])
+def test_search_beats_noop_and_rule_on_the_same_days(case, scenario):
+    res = evaluate_policies(case, scenario, ["noop", "rule", "search"], 2, seed=3)
+    p = res["policies"]
+    assert set(p) == {"noop", "rule", "search"} and set(p["noop"]) == set(METRICS)
+    assert p["search"]["mean_reward"] >= p["noop"]["mean_reward"]
+    assert p["search"]["mean_reward"] >= p["rule"]["mean_reward"]
+    assert p["noop"]["switches"] == 0.0
+    assert p["search"]["violations"] <= p["noop"]["violations"]
+
+
+def test_search_removes_the_wscc9_violations_with_the_default_weights():
+    res = evaluate_policies("wscc9", "normal", ["noop", "search"], [4, 184], seed=0)
+    assert res["policies"]["noop"]["violations"] > 0
+    assert res["policies"]["search"]["violations"] == 0
+
+
+def test_search_holds_devices_under_dos():
+    env = VoltVarEnv("wscc9", "dos-battery1")
+    obs, _ = env.reset(seed=0, options={"day": 4})
+    pol = SearchPolicy()
+    for _ in range(7):
+        a = pol.act(obs, env)
+        assert env.action_masks()[np.cumsum(np.r_[0, env.layout.nvec[:-1]]) + a].all()
+        obs, *_ = env.step(a)
+
+
+def test_policies_work_with_the_continuous_action():
+    env = VoltVarEnv("wscc9", battery="continuous")
+    obs, _ = env.reset(seed=0)
+    for pol in (NoOpPolicy(), RulePolicy(), SearchPolicy(sweeps=1)):
+        a = pol.act(obs, env)
+        assert a in env.action_space
+
+
+def test_unknown_policy_is_an_input_error():
+    with pytest.raises(InputError, match="unknown policy"):
+        make_policy("ppo")
+
+
+def test_baseline_cli_json_and_bad_input():
+    import json
+
+    from gridresponder.cli import commands_env
+
+    app = typer.Typer()
+    commands_env.register(app)
+
+    @app.command("noop")
+    def _noop() -> None:  # a second command keeps "baseline" a sub-command
+        pass
+
+    r = CliRunner().invoke(
+        app, ["baseline", "--case", "wscc9", "--policy", "noop", "--days", "1", "--json"]
+    )
+    assert r.exit_code == 0, r.output
+    out = json.loads(r.stdout)
+    assert set(out["policies"]["noop"]) == set(METRICS)
+    r = CliRunner().invoke(app, ["baseline", "--case", "wscc9", "--policy", "ppo"])
+    assert isinstance(r.exception, InputError)
