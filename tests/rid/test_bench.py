@@ -48,3 +48,16 @@ def test_bench_pegase_under_10s() -> None:
     for res in bench_rid(("case2869pegase", "case9241pegase"), mode="exact"):
         assert res.n_states == 300
         assert res.total_s < 10.0, res
+
+
+def test_bench_rid_json_small() -> None:
+    import json
+
+    from gridresponder.rid.bench import bench_rid_json
+
+    out = bench_rid_json(("case9",), n_states=3, paper_cases=True)
+    json.dumps(out)
+    assert out["cases"][0]["case"] == "case9"
+    crit = {(p["case"], p["scenario"]): p["critical"] for p in out["paper"]}
+    assert crit[("wscc9", "dos-battery1")] == ["Capacitor 1", "Capacitor 2"]
+    assert crit[("ieee24-rid", "uc1")] == ["Battery 2"]

@@ -68,3 +68,33 @@ def test_rid_bad_input(app: typer.Typer, tmp_path: Path, kind: str) -> None:
         args += ["--mode", "fuzzy"]
     with pytest.raises(InputError):
         app(args, standalone_mode=False)
+
+
+def test_rid_case_json(app: typer.Typer) -> None:
+    res = CliRunner().invoke(
+        app, ["rid", "--case", "wscc9", "--scenario", "dos-battery1", "--json"]
+    )
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout)
+    assert out["critical"] == ["Capacitor 1", "Capacitor 2"]
+    assert out["hour"] == 17 and out["mode"] == "practical"
+    assert out["dos"]["lost"] == ["Battery 1"]
+    assert out["states"][:2] == ["V bus 5", "V bus 9"]
+    assert out["action_space_reduction_percent"] == pytest.approx(66.67)
+    txt = CliRunner().invoke(app, ["rid", "--case", "wscc9", "--scenario", "dos-battery1"])
+    assert txt.exit_code == 0 and "Capacitor 1" in txt.stdout and "DoS lost" in txt.stdout
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["--case", "nope"],
+        ["--case", "wscc9", "--scenario", "uc1"],
+        ["--case", "wscc9", "--hour", "24"],
+        ["--case", "wscc9", "--matrix", "x.npy"],
+        [],
+    ],
+)
+def test_rid_case_bad_input(app: typer.Typer, args: list[str]) -> None:
+    with pytest.raises(InputError):
+        app(["rid", *args], standalone_mode=False)

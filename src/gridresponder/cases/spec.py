@@ -94,6 +94,149 @@ class ProfileSpec:
 
 
 @dataclass(frozen=True, slots=True)
+class RidSpec:
+    """How RID models this case: the optional ``[rid]`` table (RID.md §2.1, §8, §9).
+
+    Every field left ``None`` means "the default" (see ``gridresponder.rid.case_rid``). A
+    ``[rid.scenario.NAME]`` sub-table overrides fields for one scenario; its
+    ``q_limit_overrides`` are merged bus by bus over the case-level ones.
+
+    Attributes:
+        day: day of the year (0–363) whose profile sets the loads.
+        hour: hour (0–23) to analyse; default the most severe hour of the scenario.
+        load_scale: extra multiplier on the hour's loads and dispatch (generation follows load).
+        flow_model: ``"dc"`` (GSF/PTDF) or ``"ac"`` for flow rows × P channels.
+        slack_bus: case bus number of the single DC slack; default the reference bus.
+        q_limit_overrides: ``(bus, q_min_mvar, q_max_mvar)`` for the generators at a bus.
+        include_taps: add the OLTC tap channels to the voltage block.
+        controllable_gens: case bus numbers whose generators are RID controllers.
+        monitored_buses: explicit voltage states (case bus numbers) instead of the violated
+            PQ buses (a documented modelling choice, never a silent default).
+        scenarios: ``(scenario name, overrides)`` pairs.
+    """
+
+    day: int | None = None
+    hour: int | None = None
+    load_scale: float | None = None
+    flow_model: str | None = None
+    slack_bus: int | None = None
+    q_limit_overrides: tuple[tuple[int, float, float], ...] = ()
+    include_taps: bool | None = None
+    controllable_gens: tuple[int, ...] | None = None
+    monitored_buses: tuple[int, ...] | None = None
+    scenarios: tuple[tuple[str, RidSpec], ...] = ()
+
+    def for_scenario(self, name: str) -> RidSpec:
+        """The case-level settings with the ``[rid.scenario.NAME]`` overrides applied."""
+        over = dict(self.scenarios).get(name)
+        if over is None:
+            return RidSpec(**{f: getattr(self, f) for f in _RID_FIELDS}, scenarios=())
+        merged: dict[str, Any] = {}
+        for f in _RID_FIELDS:
+            mine, theirs = getattr(self, f), getattr(over, f)
+            merged[f] = mine if theirs is None else theirs
+        q = {b: (lo, hi) for b, lo, hi in self.q_limit_overrides}
+        q.update({b: (lo, hi) for b, lo, hi in over.q_limit_overrides})
+        merged["q_limit_overrides"] = tuple((b, lo, hi) for b, (lo, hi) in sorted(q.items()))
+        return RidSpec(**merged, scenarios=())
+
+
+_RID_FIELDS = (
+    "day",
+    "hour",
+    "load_scale",
+    "flow_model",
+    "slack_bus",
+    "q_limit_overrides",
+    "include_taps",
+    "controllable_gens",
+    "monitored_buses",
+)
+
+
+def _int_tuple(raw: Any, where: str) -> tuple[int, ...] | None:
+    if raw is None:
+        return None
+    if not isinstance(raw, list) or not all(isinstance(b, int) for b in raw):
+        msg = f"{where}: expected a list of bus numbers, got {raw!r}"
+        raise InputError(msg)
+    return tuple(int(b) for b in raw)
+
+
+def parse_rid(raw: dict[str, Any], where: str, *, nested: bool = True) -> RidSpec:
+    """Parse and validate a ``[rid]`` table (or one ``[rid.scenario.NAME]`` sub-table).
+
+    Raises:
+        InputError: an unknown key, a wrong type or an out-of-range value.
+    """
+    if not isinstance(raw, dict):
+        msg = f"{where}: must be a table"
+        raise InputError(msg)
+    raw = dict(raw)
+    scen_raw = raw.pop("scenario", {}) if nested else {}
+    if not isinstance(scen_raw, dict):
+        msg = f"{where}: [rid.scenario] must be a table of scenario tables"
+        raise InputError(msg)
+    q_raw = raw.pop("q_limit_overrides", {})
+    try:
+        q = tuple(
+            sorted((int(b), float(v[0]), float(v[1])) for b, v in q_raw.items() if len(v) == 2)
+        )
+    except (TypeError, ValueError, AttributeError, KeyError):
+        q = None
+    if q is None or len(q) != len(q_raw):
+        msg = f"{where}: q_limit_overrides must map bus numbers to [q_min_mvar, q_max_mvar]"
+        raise InputError(msg)
+    if "scenarios" in raw:
+        msg = f"{where}: unknown key scenarios (use [rid.scenario.NAME] tables)"
+        raise InputError(msg)
+    gens = _int_tuple(raw.pop("controllable_gens", None), f"{where}: controllable_gens")
+    mon = _int_tuple(raw.pop("monitored_buses", None), f"{where}: monitored_buses")
+    base = _build(RidSpec, raw, where)
+    scen = tuple(
+        (str(k), parse_rid(v, f"{where}.scenario.{k}", nested=False))
+        for k, v in sorted(scen_raw.items())
+    )
+    spec = RidSpec(
+        day=base.day,
+        hour=base.hour,
+        load_scale=base.load_scale,
+        flow_model=base.flow_model,
+        slack_bus=base.slack_bus,
+        q_limit_overrides=q,
+        include_taps=base.include_taps,
+        controllable_gens=gens,
+        monitored_buses=mon,
+        scenarios=scen,
+    )
+    _validate_rid(spec, where)
+    return spec
+
+
+def _validate_rid(r: RidSpec, where: str) -> None:
+    bad = None
+    if r.day is not None and (not isinstance(r.day, int) or not 0 <= r.day <= 363):
+        bad = f"day must be an integer in 0..363, got {r.day!r}"
+    elif r.hour is not None and (not isinstance(r.hour, int) or not 0 <= r.hour <= 23):
+        bad = f"hour must be an integer in 0..23, got {r.hour!r}"
+    elif r.load_scale is not None and (
+        not isinstance(r.load_scale, int | float) or not r.load_scale > 0
+    ):
+        bad = f"load_scale must be > 0, got {r.load_scale!r}"
+    elif r.flow_model not in (None, "dc", "ac"):
+        bad = f"flow_model must be 'dc' or 'ac', got {r.flow_model!r}"
+    elif r.slack_bus is not None and (not isinstance(r.slack_bus, int) or r.slack_bus < 1):
+        bad = f"slack_bus must be a bus number >= 1, got {r.slack_bus!r}"
+    elif r.include_taps is not None and not isinstance(r.include_taps, bool):
+        bad = f"include_taps must be true or false, got {r.include_taps!r}"
+    elif any(lo > hi for _, lo, hi in r.q_limit_overrides):
+        bad = "q_limit_overrides: need q_min_mvar <= q_max_mvar"
+    if bad:
+        msg = f"{where}: {bad}"
+        raise InputError(msg)
+
+
+@dataclass(frozen=True, slots=True)
 class CaseSpec:
     """A whole augmentation: base network, removals, devices and profile mapping."""
 
@@ -110,6 +253,7 @@ class CaseSpec:
     vm_max_pu: float = 1.05
     profile: ProfileSpec = field(default_factory=ProfileSpec)
     substations: tuple[tuple[str, tuple[int, ...]], ...] = ()
+    rid: RidSpec = field(default_factory=RidSpec)
 
 
 def _build(cls: Any, raw: dict[str, Any], where: str) -> Any:
@@ -150,6 +294,7 @@ def parse_spec(raw: dict[str, Any], source: str = "spec") -> CaseSpec:
     profile = _build(ProfileSpec, raw.pop("profile", {}), f"{source}: [profile]")
     subs_raw = raw.pop("substations", {})
     subs = tuple((str(k), tuple(int(b) for b in v)) for k, v in subs_raw.items())
+    rid = parse_rid(raw.pop("rid", {}), f"{source}: [rid]")
     remove = tuple(int(b) for b in raw.pop("remove_gen_buses", []))
     vm_raw = raw.pop("vm_setpoints", {})
     try:
@@ -172,6 +317,7 @@ def parse_spec(raw: dict[str, Any], source: str = "spec") -> CaseSpec:
         vm_max_pu=spec.vm_max_pu,
         profile=profile,
         substations=subs,
+        rid=rid,
     )
     validate_spec(spec)
     return spec

@@ -1,7 +1,12 @@
-"""``gridresponder rid``: controller roles and control support groups of a Ψ matrix.
+"""``gridresponder rid``: controller roles and control support groups.
 
 ``rid --matrix PSI.npy [--json]`` runs RID on any Ψ stored as a 2-D ``.npy`` (rows = states,
 columns = controllers) and reports controller INDICES (columns of Ψ).
+
+``rid --case NAME --scenario S [--hour H] [--json]`` builds Ψ from the solved scenario hour
+(:func:`gridresponder.rid.case_rid.rid_for_case`, modelling choices from the case's ``[rid]``
+table) and reports DEVICE names, the monitored states, the DoS changes and the RL-space
+reductions.
 """
 
 from __future__ import annotations
@@ -93,9 +98,22 @@ def rid(
         Path | None,
         typer.Option("--matrix", help="Ψ as .npy: rows = states, columns = controllers."),
     ] = None,
-    # --case NAME --scenario S [--hour H]: added by the case/scenario layer (builds Ψ from a
-    # solved scenario with gridresponder.rid.psi.build_psi, then calls rid_report).
-    mode: Annotated[str, typer.Option("--mode", help="exact | practical")] = "exact",
+    case: Annotated[
+        str | None, typer.Option("--case", help="Case name (wscc9, ieee24-rid, ...) or spec.toml.")
+    ] = None,
+    scenario: Annotated[str, typer.Option("--scenario", help="Scenario name.")] = "normal",
+    hour: Annotated[
+        int | None, typer.Option("--hour", help="Hour 0-23 (default: most severe hour).")
+    ] = None,
+    taps: Annotated[
+        bool | None, typer.Option("--taps/--no-taps", help="OLTC taps as controllers.")
+    ] = None,
+    mode: Annotated[
+        str | None,
+        typer.Option(
+            "--mode", help="exact | practical (default: exact for --matrix, practical for --case)"
+        ),
+    ] = None,
     threshold: Annotated[float, typer.Option("--threshold", help="CSG coupling τ")] = 0.9,
     pivoting: Annotated[str, typer.Option("--pivoting", help="complete | partial")] = "complete",
     scaling: Annotated[str, typer.Option("--scaling", help="none | rows")] = "none",
@@ -105,6 +123,8 @@ def rid(
     json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
 ) -> None:
     """Controller roles (Peters–Wilkinson) and control support groups of Ψ."""
+    if mode is None:
+        mode = "practical" if case is not None else "exact"
     if mode not in ("exact", "practical"):
         raise InputError(f"unknown --mode {mode!r}; expected exact or practical")
     if pivoting not in ("complete", "partial"):
@@ -115,8 +135,17 @@ def rid(
         raise InputError(f"unknown --linkage {linkage!r}; expected single, complete or average")
     if not 0.0 <= threshold <= 1.0:
         raise InputError(f"--threshold must be in [0, 1], got {threshold}")
+    if matrix is not None and case is not None:
+        raise InputError("give either --matrix or --case, not both")
+    if case is not None:
+        _rid_case(
+            case, scenario, hour, mode=mode, taps=taps, threshold=threshold, json_out=json_out
+        )
+        return
     if matrix is None:
-        raise InputError("give --matrix FILE.npy (rows = states, columns = controllers)")
+        raise InputError(
+            "give --matrix FILE.npy (rows = states, columns = controllers) or --case NAME"
+        )
     psi = load_matrix(matrix)
     rep = rid_report(
         psi, mode=mode, threshold=threshold, pivoting=pivoting, scaling=scaling, linkage=linkage
@@ -133,6 +162,50 @@ def rid(
         console.print(f"{key:>12}: {rep[key]}")
     console.print(f"{'substitutes':>12}: {rep['substitutes']}")
     console.print(f"{'groups':>12}: {rep['groups']}")
+
+
+def _rid_case(
+    case: str,
+    scenario: str,
+    hour: int | None,
+    *,
+    mode: str,
+    taps: bool | None,
+    threshold: float,
+    json_out: bool,
+) -> None:
+    from rich.table import Table
+
+    from gridresponder.rid.case_report import case_rid_report
+    from gridresponder.rid.case_rid import rid_for_case
+
+    if hour is not None and not 0 <= hour <= 23:
+        raise InputError(f"--hour must be in 0..23, got {hour}")
+    res = rid_for_case(case, scenario, hour, mode=mode, include_taps=taps, threshold=threshold)
+    rep = case_rid_report(res)
+    if json_out:
+        print_json(rep)
+        return
+    title = (
+        f"RID {rep['case']} / {rep['scenario']}, hour {rep['hour']}, mode {rep['mode']}: "
+        f"rank {rep['rank']} of {len(rep['states'])} states "
+        f"({'fully controllable' if rep['fully_controllable'] else 'NOT fully controllable'})"
+    )
+    table = Table(title=title)
+    table.add_column("role")
+    table.add_column("devices / states")
+    for key in ("essential", "critical", "redundant", "ineffective", "states"):
+        table.add_row(key, ", ".join(rep[key]) or "-")
+    table.add_row("groups", "; ".join("{" + ", ".join(g) + "}" for g in rep["groups"]) or "-")
+    dos = rep["dos"]
+    if dos["lost"]:
+        table.add_row("DoS lost", ", ".join(dos["lost"]))
+        table.add_row("before DoS", f"essential {dos['before']['essential']}, "
+                      f"critical {dos['before']['critical']}")  # fmt: skip
+        table.add_row("newly critical", ", ".join(dos["newly_critical"]) or "-")
+    table.add_row("action space", f"-{rep['action_space_reduction_percent']:.1f} %")
+    table.add_row("state space", f"-{rep['state_space_reduction_percent']:.1f} %")
+    console.print(table)
 
 
 def register(app: typer.Typer) -> None:

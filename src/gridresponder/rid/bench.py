@@ -11,7 +11,8 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
 import pandapower as pp
@@ -141,3 +142,52 @@ def bench_rid(
 ) -> list[RidBenchResult]:
     """Benchmark every case in ``case_names``; see :func:`bench_case`."""
     return [bench_case(c, n_states=n_states, mode=mode) for c in case_names]
+
+
+def bench_rid_json(
+    case_names: Iterable[str] = ("case2869pegase", "case9241pegase"),
+    *,
+    n_states: int = 300,
+    mode: str = "practical",
+    paper_cases: bool = True,
+) -> dict[str, Any]:
+    """JSON-ready output of ``gridresponder bench rid --json``.
+
+    Args:
+        case_names: pandapower cases for the scale benchmark (:func:`bench_case`).
+        n_states: monitored PQ buses per scale case.
+        mode: tolerance preset.
+        paper_cases: also time the case-level pipeline (:func:`rid_for_case`) on the three
+            paper tables (wscc9/dos-battery1, ieee24-rid/uc1, ieee24-rid/uc2).
+
+    Returns:
+        ``{"mode", "n_states", "cases": [timings...], "paper": [{case, scenario, hour,
+        critical, seconds}...]}``; every value a plain int / float / str / list.
+    """
+    from gridresponder.rid.case_rid import rid_for_case
+
+    out: dict[str, Any] = {
+        "mode": mode,
+        "n_states": n_states,
+        "cases": [asdict(r) for r in bench_rid(case_names, n_states=n_states, mode=mode)],
+        "paper": [],
+    }
+    if paper_cases:
+        for case, scen in PAPER_TABLES:
+            t0 = time.perf_counter()
+            res = rid_for_case(case, scen, mode=mode)
+            out["paper"].append(
+                {
+                    "case": case,
+                    "scenario": scen,
+                    "hour": res.hour,
+                    "essential": list(res.essential),
+                    "critical": list(res.critical),
+                    "seconds": time.perf_counter() - t0,
+                }
+            )
+    return out
+
+
+#: The paper's RID tables reproduced at the case level (RID.md §8.2, §8.3).
+PAPER_TABLES = (("wscc9", "dos-battery1"), ("ieee24-rid", "uc1"), ("ieee24-rid", "uc2"))
