@@ -1,0 +1,29 @@
+"""One router per resource (pages and their JSON API side by side)."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter
+
+from gridresponder.hmi.routes import (
+    alerts,
+    assessment,
+    auth,
+    cyber,
+    events,
+    grid,
+    overview,
+    recommendations,
+    rid,
+)
+
+ROUTERS: tuple[APIRouter, ...] = (
+    auth.router,
+    overview.router,
+    grid.router,
+    cyber.router,
+    alerts.router,
+    assessment.router,
+    rid.router,
+    recommendations.router,
+    events.router,
+)
