@@ -88,6 +88,7 @@ def assemble(
     dos: RidDelta | None,
     unreachable: Sequence[str],
     severity: Sequence[float],
+    state_buses: Sequence[tuple[int, ...]],
 ) -> CaseRidResult:
     """Build the frozen :class:`CaseRidResult` from the channel-level RID."""
     dev = psi.devices
@@ -114,6 +115,7 @@ def assemble(
         groups=roles["groups"],  # type: ignore[arg-type]
         fully_controllable=res.fully_controllable,
         states=res.state_names,
+        state_buses=tuple(state_buses),
         acting=essential,  # type: ignore[arg-type]
         n_devices=n_devices,
         n_bus=case.n_bus,

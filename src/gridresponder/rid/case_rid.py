@@ -147,6 +147,7 @@ class CaseRidResult:
         groups: control support groups by device (a device may sit in two groups).
         fully_controllable: rank == number of states.
         states: state names (``"V bus 5"``, ``"P Line 14-16"``).
+        state_buses: per state, its case bus numbers (one bus, or a branch's two ends).
         acting: devices that act in the reduced env.
         n_devices: devices in the full env.
         n_bus: buses of the case.
@@ -172,6 +173,7 @@ class CaseRidResult:
     groups: tuple[tuple[str, ...], ...]
     fully_controllable: bool
     states: tuple[str, ...]
+    state_buses: tuple[tuple[int, ...], ...]
     acting: tuple[str, ...]
     n_devices: int
     n_bus: int
@@ -226,8 +228,14 @@ def _branch_names(case: Case) -> dict[tuple[str, int], str]:
     return {(k, int(i)): n for k, i, n in zip(info.kind, info.index, info.names, strict=True)}
 
 
-def select_states(case: Case, pt: HourPoint, settings: RidSettings) -> list[State]:
-    """Voltage rows (violated PQ buses or the spec's monitored buses), then overloaded flows."""
+def select_states(
+    case: Case, pt: HourPoint, settings: RidSettings
+) -> tuple[list[State], list[tuple[int, ...]]]:
+    """Voltage rows (violated PQ buses or the spec's monitored buses), then overloaded flows.
+
+    Returns:
+        The states and, for each, its case bus numbers (one bus, or a branch's two ends).
+    """
     net, op = pt.net, pt.op
     if settings.monitored_buses is not None:
         buses = list(settings.monitored_buses)
@@ -240,6 +248,7 @@ def select_states(case: Case, pt: HourPoint, settings: RidSettings) -> list[Stat
         ids = op.bus_ids if op.bus_ids is not None else np.arange(op.nb)
         buses = sorted(int(ids[b]) + 1 for b in bad)
     states = [State(f"V bus {b}", "v", int(internal_bus(net, b - 1)[0])) for b in buses]
+    where: list[tuple[int, ...]] = [(b,) for b in buses]
     names = _branch_names(case)
     for element in ("line", "trafo"):
         res = net[f"res_{element}"]
@@ -247,7 +256,9 @@ def select_states(case: Case, pt: HourPoint, settings: RidSettings) -> list[Stat
         for idx in over:
             k = int(internal_branch(net, element, int(idx))[0])
             states.append(State(f"P {names[(element, int(idx))]}", "flow", k))
-    return states
+            ends = ("from_bus", "to_bus") if element == "line" else ("hv_bus", "lv_bus")
+            where.append(tuple(int(net[element].at[idx, e]) + 1 for e in ends))
+    return states, where
 
 
 def select_controllers(case: Case, pt: HourPoint, settings: RidSettings) -> list[Controller]:
@@ -354,7 +365,7 @@ def rid_for_case(
         if best is None:
             raise InputError(f"{c.name} / {scenario_name}: no hour's power flow converges")
         pt = best
-    states = select_states(c, pt, st)
+    states, state_buses = select_states(c, pt, st)
     ctrls = select_controllers(c, pt, st)
     slack = None if st.slack_bus is None else int(internal_bus(pt.net, st.slack_bus - 1)[0])
     P = build_psi(pt.op, ctrls, states, coupled=coupled, flow_model=st.flow_model, slack=slack)
@@ -376,4 +387,6 @@ def rid_for_case(
         )  # fmt: skip
     logger.info("RID %s / %s hour %d: %d states, %d channels", c.name, scenario_name, pt.hour,
                 len(states), len(ctrls))  # fmt: skip
-    return assemble(c, scenario_name, pt.hour, mode, st, P, res, dos, unreachable, severity)
+    return assemble(
+        c, scenario_name, pt.hour, mode, st, P, res, dos, unreachable, severity, state_buses
+    )
