@@ -180,3 +180,18 @@ def test_pages_embed_csrf_token(authed: TestClient) -> None:
     html = authed.get("/recommendations").text
     tokens = set(re.findall(r'name="csrf_token" value="([^"]+)"', html))
     assert tokens == {authed.csrf}  # type: ignore[attr-defined]
+
+
+def test_secret_signs_cookies(db, fake: FakeRun) -> None:  # noqa: ANN001
+    from gridresponder.hmi import create_app
+
+    with TestClient(create_app(db, secret="first secret"), follow_redirects=False) as c1:
+        r = c1.post("/api/auth/login", json={"username": USER, "password": PASSWORD})
+        assert r.status_code == 200 and c1.get("/api/status").status_code == 200
+        cookie = c1.cookies["gr_session"]
+    with TestClient(create_app(db, secret="other secret"), follow_redirects=False) as c2:
+        c2.cookies.set("gr_session", cookie)
+        assert c2.get("/api/status").status_code == 401  # rotating the secret logs out
+    with TestClient(create_app(db, secret="first secret"), follow_redirects=False) as c3:
+        c3.cookies.set("gr_session", cookie)
+        assert c3.get("/api/status").status_code == 200

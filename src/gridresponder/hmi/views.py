@@ -240,10 +240,13 @@ def recommendation_out(store: EventStore, rec: Recommendation) -> Recommendation
 
 
 def recommendations_view(store: EventStore, run: RunInfo | None) -> RecommendationsView:
-    """The run's recommendations: pending first, then newest first."""
+    """The run's recommendations: pending first (in the engine's order), then newest first."""
     view = RecommendationsView(run=run_out(run))
     if run is None:
         return view
-    recs = sorted(store.recommendations(run.id), key=lambda r: (r.status != "pending", -r.id))
+    recs = sorted(
+        store.recommendations(run.id),
+        key=lambda r: (r.status != "pending", r.id if r.status == "pending" else -r.id),
+    )
     view.items = [recommendation_out(store, r) for r in recs]
     return view
