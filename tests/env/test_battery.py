@@ -33,3 +33,13 @@ def test_projection_cuts_to_the_limit_and_lands_on_the_bound():
     assert project_power_mw(LIM, 0.5, 4.0) == 4.0  # feasible: unchanged
     assert project_power_mw(LIM, 0.1, 5.0) == 0.0  # empty: nothing to give
     assert project_power_mw(LIM, 0.5, 50.0) == 10.0  # inverter rating
+
+
+def test_battery_bank_matches_the_scalar_functions():
+    from gridresponder.env.battery import BatteryBank
+
+    bank = BatteryBank([LIM, LIM, LIM])
+    soc, cmd = [0.2, 0.85, 0.5], [8.0, -10.0, 4.0]
+    p = bank.project(soc, cmd)
+    assert p == [project_power_mw(LIM, s, c) for s, c in zip(soc, cmd, strict=True)]
+    assert bank.advance(soc, p) == [next_soc(LIM, s, x) for s, x in zip(soc, p, strict=True)]

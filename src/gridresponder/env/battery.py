@@ -102,3 +102,49 @@ def next_soc(lim: BatteryLimits, soc: float, p_mw: float, dt_h: float = 1.0) -> 
     else:
         soc_new = soc - lim.efficiency * p_mw * dt_h / lim.e_max_mwh
     return min(max(soc_new, lim.soc_min), lim.soc_max)
+
+
+class BatteryBank:
+    """Every battery of a case at once (the env's hot path).
+
+    :func:`project_power_mw` and :func:`next_soc` as loops over precomputed constants: same
+    arithmetic, no per-battery function calls.
+
+    Args:
+        limits: one :class:`BatteryLimits` per battery.
+        dt_h: step length, hours.
+    """
+
+    def __init__(self, limits: list[BatteryLimits], dt_h: float = 1.0) -> None:
+        self.limits = limits
+        self.dt_h = dt_h
+        # per battery: (soc_min, soc_max, e*eta/dt, e/(eta*dt), p_max, eta*e, e, eta)
+        self._k = [
+            (
+                b.soc_min,
+                b.soc_max,
+                b.e_max_mwh * b.efficiency / dt_h,
+                b.e_max_mwh / (b.efficiency * dt_h),
+                b.p_max_mw,
+                b.efficiency,
+                b.e_max_mwh,
+            )
+            for b in limits
+        ]
+
+    def project(self, soc: list[float], p_cmd_mw: list[float]) -> list[float]:
+        """(n_bat,) delivered power for each command (see :func:`project_power_mw`)."""
+        out = []
+        for (s_lo, s_hi, kd, kc, pm, _, _), s, p in zip(self._k, soc, p_cmd_mw, strict=True):
+            hi = min(max(0.0, (s - s_lo) * kd), pm)
+            lo = max(-max(0.0, (s_hi - s) * kc), -pm)
+            out.append(min(max(p, lo), hi))
+        return out
+
+    def advance(self, soc: list[float], p_mw: list[float]) -> list[float]:
+        """(n_bat,) SoC after delivering ``p_mw`` for one step (see :func:`next_soc`)."""
+        dt, out = self.dt_h, []
+        for (s_lo, s_hi, _, _, _, eta, e), s, p in zip(self._k, soc, p_mw, strict=True):
+            s_new = s - p * dt / (eta * e) if p >= 0.0 else s - eta * p * dt / e
+            out.append(min(max(s_new, s_lo), s_hi))
+        return out

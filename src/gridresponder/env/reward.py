@@ -33,7 +33,7 @@ from __future__ import annotations
 import math
 import operator
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, NamedTuple
 
 from gridresponder.errors import InputError
 
@@ -88,9 +88,10 @@ class RewardWeights:
             raise InputError(msg)
 
 
-@dataclass(frozen=True, slots=True)
-class RewardTerms:
+class RewardTerms(NamedTuple):
     """One step's reward, term by term (all >= 0; the reward is ``-total``).
+
+    Immutable (a ``NamedTuple``, cheaper to build per step than a frozen dataclass).
 
     Attributes:
         f_volt: voltage violation, p.u. summed over buses.

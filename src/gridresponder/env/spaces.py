@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 import operator
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -48,9 +49,10 @@ _LOG_RTT_MAX = math.log1p(RTT_OBS_MAX_MS)
 _LOG_AGE_MAX = math.log1p(24.0)
 
 
-@dataclass(frozen=True, slots=True)
-class Decoded:
+class Decoded(NamedTuple):
     """An action as device setpoints.
+
+    Immutable (a ``NamedTuple``, cheaper to build per step than a frozen dataclass).
 
     Attributes:
         cap_on: (n_cap,) 0/1 capacitor status.

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Mapping
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -18,9 +18,10 @@ if TYPE_CHECKING:
     from gridresponder.env.voltvar import VoltVarEnv
 
 
-@dataclass(frozen=True, slots=True)
-class Transition:
+class Transition(NamedTuple):
     """The outcome of one hour's control (what :meth:`VoltVarEnv.simulate` returns).
+
+    Immutable (a ``NamedTuple``, cheaper to build per step than a frozen dataclass).
 
     Attributes:
         cap_on, tap_pos: device states after the step.
@@ -69,6 +70,7 @@ def step_info(
         delivered = tuple(n for n, ok in zip(names, t.delivered, strict=True) if ok)
         failed = tuple(n for n, ok in zip(names, t.delivered, strict=True) if not ok)
     cmd = [f * pm for f, pm in zip(dec.battery_frac, env._pmax, strict=True)]
+    down, inj = env._day.unreachable[h], env._day.injections[h]
     return {
         "hour": h,
         "day": env._day.day,
@@ -88,12 +90,12 @@ def step_info(
         "loss_ratio": t.losses_mw / t.total_mw if t.total_mw > 0 else math.nan,
         "violations": viol,
         "max_dev_pu": dev,
-        "switches": sum(1 for a, b in zip(t.cap_on, prev_cap, strict=True) if a != b)
-        + sum(abs(a - b) for a, b in zip(t.tap_pos, prev_tap, strict=True)),
+        "switches": sum(map(operator.ne, t.cap_on, prev_cap))
+        + sum(map(abs, map(operator.sub, t.tap_pos, prev_tap))),
         "delivered": delivered,
         "failed": failed,
-        "unreachable": tuple(sorted(env._day.unreachable[h])),
-        "injected": dict(env._day.injections[h]),
+        "unreachable": tuple(sorted(down)) if down else (),
+        "injected": dict(inj) if inj else {},
         "cap_on": t.cap_on,
         "tap_pos": t.tap_pos,
         "battery_cmd_mw": cmd,

@@ -14,7 +14,7 @@ from gridresponder.cases.profiles import day_profile
 from gridresponder.cases.scenarios import DeviceUnreachable, ResolvedScenario, get_scenario, resolve
 from gridresponder.cyber.channel import CommChannel, IdealChannel
 from gridresponder.env import reward as rw
-from gridresponder.env.battery import BatteryLimits, next_soc, project_power_mw
+from gridresponder.env.battery import BatteryBank, BatteryLimits
 from gridresponder.env.comms import CommsLink, make_channel
 from gridresponder.env.day import HOURS, DayArrays, check_days, day_arrays, setpoints_of
 from gridresponder.env.spaces import (
@@ -144,6 +144,7 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
         self.observation_space: gym.spaces.Box = self.obs_layout.space()  # type: ignore[assignment]
         self._pf = PowerFlow(c, validate=False)
         self._lims = [BatteryLimits.of(b) for b in c.batteries]
+        self._bank = BatteryBank(self._lims)
         self._pmax = [b.p_max_mw for b in c.batteries]
         self._soc0 = [b.soc_init for b in c.batteries]
         self._vmin, self._vmax = c.spec.vm_min_pu, c.spec.vm_max_pu
@@ -257,12 +258,9 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
                 else:
                     pm = self._pmax[k - nc - no]
                     bset[k - nc - no] = min(max(float(value), -pm), pm)
-        p = [
-            project_power_mw(lim, s, c)
-            for lim, s, c in zip(self._lims, self._soc, bset, strict=True)
-        ]
+        p = self._bank.project(self._soc, bset)
         vm, losses, load = self._solve(tap, cap, p, h)
-        soc = [next_soc(lim, s, x) for lim, s, x in zip(self._lims, self._soc, p, strict=True)]
+        soc = self._bank.advance(self._soc, p)
         w = self.weights
         soc_c = soc if w.soc_at == "next" else self._soc
         c_cap, c_reg, c_dis, c_soc = rw.f_ctrl(

@@ -16,6 +16,7 @@ lightsim2grid 1.2 quirks handled here:
 
 from __future__ import annotations
 
+import cmath
 import logging
 import warnings
 from collections import deque
@@ -367,7 +368,7 @@ class PowerFlow:
         except Exception as exc:  # lightsim2grid raises on e.g. an islanded bus
             logger.debug("power flow failed: %s", exc)
             v = np.empty(0, dtype=np.complex128)
-        if v.size == 0 or not np.isfinite(v).all():
+        if v.size == 0 or not cmath.isfinite(v.sum()):  # one reduction: NaN/inf propagate
             self._v_warm = self._v_init.copy()
             return None, float("nan")
         self._v_warm = v
