@@ -44,28 +44,30 @@ def bench_rid(
     mode: Annotated[str, typer.Option(help="practical or exact tolerances")] = "practical",
     states: Annotated[int, typer.Option(help="worst buses monitored")] = 300,
     case: Annotated[list[str] | None, typer.Option(help="pandapower case(s)")] = None,
+    paper: Annotated[bool, typer.Option(help="also time the three paper tables")] = True,
     json_out: Annotated[bool, typer.Option("--json")] = False,
 ) -> None:
     """Sensitivities + Peters–Wilkinson roles on large PEGASE cases (sparse factorizations)."""
-    import dataclasses
-
     from gridresponder.errors import InputError
-    from gridresponder.rid.bench import bench_rid as run
+    from gridresponder.rid.bench import bench_rid_json
 
     if mode not in ("practical", "exact"):
         msg = f"--mode must be practical or exact, got '{mode}'"
         raise InputError(msg)
     names = tuple(case) if case else ("case2869pegase", "case9241pegase")
-    results = run(names, n_states=states, mode=mode)
-    rows = [dataclasses.asdict(r) for r in results]
+    out = bench_rid_json(names, n_states=states, mode=mode, paper_cases=paper)
     if json_out:
-        print_json({"mode": mode, "cases": rows})
+        print_json(out)
         return
-    for r in results:
+    for r in out["cases"]:
         console.print(
-            f"{r.case}: {r.n_controllers} controllers × {r.n_states} states, rank {r.rank}: "
-            f"sensitivities {r.sensitivity_s:.2f} s + roles {r.roles_s:.2f} s = {r.total_s:.2f} s"
+            f"{r['case']}: {r['n_controllers']} controllers × {r['n_states']} states, "
+            f"rank {r['rank']}: sensitivities {r['sensitivity_s']:.2f} s + roles "
+            f"{r['roles_s']:.2f} s = {r['total_s']:.2f} s"
         )
+    for p in out["paper"]:
+        crit = ", ".join(p["critical"])
+        console.print(f"{p['case']}/{p['scenario']}: critical {crit} ({p['seconds']:.2f} s)")
 
 
 @bench_app.command("comms")
