@@ -33,10 +33,13 @@ Payload formats (``Event.payload``, JSON objects; extra keys are allowed and kep
     {"essential": ["tap1"], "critical": ["cap1"], "redundant": ["battery1"],
      "groups": [["tap1", "cap1"], ...], ...}   # e.g. "rank", "sensitivity"
 
-``recommendation`` / ``approval`` / ``command`` / ``delivery`` — written by the store itself
-(:meth:`EventStore.add_recommendation`, :meth:`EventStore.decide`,
-:meth:`EventStore.mark_applied`) with ``{"rec_id", ...}``; ``report`` and ``error`` are free
-JSON objects (``error`` should carry ``"msg"``).
+``recommendation``, ``approval`` and ``delivery`` are written by the store itself, in the same
+transaction as the row they announce (:meth:`EventStore.add_recommendation` →
+``{"rec_id", "device", "value", "status"}``; :meth:`EventStore.decide` →
+``{"rec_id", "approved", "operator", "reason"}``; :meth:`EventStore.mark_applied` →
+``{"rec_id", "command_id", "device", "value", "delivered", "rtt_ms"}``). ``command`` is the
+engine's note that it is sending one (``{"rec_id", "device", "value"}``); ``report`` and
+``error`` are free JSON objects (``error`` should carry ``"msg"``).
 """
 
 from __future__ import annotations
