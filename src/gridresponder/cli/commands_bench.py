@@ -94,6 +94,31 @@ def bench_comms(
     )
 
 
+@bench_app.command("env")
+def bench_env(
+    case: Annotated[str, typer.Option(help="case name")] = "ieee24",
+    steps: Annotated[int, typer.Option(help="random-action steps through the env")] = 20_000,
+    reference_steps: Annotated[int, typer.Option(help="steps through the pandapower env")] = 48,
+    seed: Annotated[int, typer.Option()] = 0,
+    json_out: Annotated[bool, typer.Option("--json")] = False,
+) -> None:
+    """Env steps per second (ideal channel) against the same env solving with pandapower."""
+    from gridresponder.env.bench import bench_env as run
+    from gridresponder.errors import InputError
+
+    if steps < 1 or reference_steps < 1:
+        msg = "--steps and --reference-steps must be ≥ 1"
+        raise InputError(msg)
+    out = run(case, steps, seed, n_reference_steps=reference_steps)
+    if json_out:
+        print_json(out)
+        return
+    console.print(
+        f"{case}: {out['steps_per_s']:.0f} steps/s; pandapower reference "
+        f"{out['reference_steps_per_s']:.1f} steps/s; ratio ×{out['ratio']:.0f}"
+    )
+
+
 def register(app: typer.Typer) -> None:
     """Attach ``bench``."""
     app.add_typer(bench_app, name="bench")

@@ -23,15 +23,19 @@ def _register() -> None:
     from gridresponder.cli import (
         commands_bench,
         commands_dnp3,
+        commands_env,
         commands_fusion,
         commands_grid,
+        commands_hmi,
         commands_rid,
     )
 
     commands_grid.register(app)
+    commands_env.register(app)
     commands_rid.register(app)
     commands_dnp3.register(app)
     commands_fusion.register(app)
+    commands_hmi.register(app)
     commands_bench.register(app)
 
 
