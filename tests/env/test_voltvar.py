@@ -160,3 +160,15 @@ def test_bad_arguments_raise_input_error():
     env.reset(seed=0)
     with pytest.raises(InputError, match="outside MultiDiscrete"):
         env.step(np.array([0, 0, 16, 16, 16, 40]))
+
+
+def test_dnp3_channel_carries_the_dos():
+    pytest.importorskip("gridresponder.cyber.sim_channel")
+    env = VoltVarEnv("wscc9", "dos-battery1", comms="dnp3")
+    check_env(VoltVarEnv("wscc9", "dos-battery1", comms="dnp3"), skip_render_check=True)
+    sl = env.obs_layout.slices()
+    env.reset(seed=0)
+    for h in range(8):
+        obs, *_, info = env.step(np.array([0, 0, 16, 16, 16, 18 if h < 6 else 0]))
+    assert info["failed"] == ("Battery 1",) and info["battery_p_mw"] == [10.625]
+    assert obs[sl["reachable"]][-1] == 0.0 and obs[sl["reachable"]][:-1].all()

@@ -50,8 +50,9 @@ def device_table(case: Case) -> list[tuple[str, DeviceKind, str]]:
 def make_channel(comms: str | CommChannel, case: Case) -> CommChannel:
     """The channel named by ``comms`` (or ``comms`` itself when it is a channel).
 
-    ``"dnp3"`` imports ``gridresponder.cyber.Dnp3Channel`` only now, and builds it from
-    :func:`device_table`.
+    ``"dnp3"`` imports the DNP3 channel only now and builds it from the ``(device name, kind,
+    outstation)`` list (``gridresponder.env.devices.dnp3_devices`` when present, else
+    :func:`device_table`).
 
     Raises:
         InputError: an unknown name, or ``"dnp3"`` before the DNP3 channel exists.
@@ -66,15 +67,27 @@ def make_channel(comms: str | CommChannel, case: Case) -> CommChannel:
     if comms == "dos":
         return DosChannel()
     if comms == "dnp3":
-        cyber = importlib.import_module("gridresponder.cyber")
-        cls = getattr(cyber, "Dnp3Channel", None)
-        if cls is None:
-            msg = "comms='dnp3' needs gridresponder.cyber.Dnp3Channel, which is not available"
-            raise InputError(msg)
-        channel: CommChannel = cls(device_table(case))
-        return channel
+        return _dnp3_channel(case)
     msg = f"unknown comms '{comms}' (known: {', '.join(COMMS_NAMES)})"
     raise InputError(msg)
+
+
+def _dnp3_channel(case: Case) -> CommChannel:
+    """The DNP3 channel, imported only now (``gridresponder.cyber``, or its ``sim_channel``)."""
+    cls = getattr(importlib.import_module("gridresponder.cyber"), "Dnp3Channel", None)
+    if cls is None:
+        try:
+            cls = importlib.import_module("gridresponder.cyber.sim_channel").Dnp3Channel
+        except (ImportError, AttributeError):
+            msg = "comms='dnp3' needs gridresponder.cyber's Dnp3Channel, which is not available"
+            raise InputError(msg) from None
+    rows: Sequence[tuple[str, str, str]]
+    try:  # one outstation per device, named by substation (the DNP3 layer's own device map)
+        rows = importlib.import_module("gridresponder.env.devices").dnp3_devices(case, buses=False)
+    except (ImportError, AttributeError):
+        rows = device_table(case)
+    channel: CommChannel = cls(list(rows))
+    return channel
 
 
 class CommsLink:
