@@ -1,4 +1,13 @@
-"""``gridresponder dnp3 ...``: serve DNP3 outstations on loopback and poll them."""
+"""``gridresponder dnp3 ...``: serve DNP3 outstations on loopback and poll them.
+
+``dnp3 outstation --case NAME`` serves the case's outstations (one per device plus one per
+substation's buses) backed by a :class:`~gridresponder.env.gridsim.GridSimulator`: commands
+change the setpoints and the grid is re-solved. ``--demo`` / ``--devices-json`` serve plain
+outstations (commands only echo into their databases). ``dnp3 poll`` is a real master: an
+integrity poll, then optional DIRECT_OPERATE commands named by point (``setpoint_mw=20``,
+``status=1``; the point map comes from ``--case`` or ``--map-json``) or by index
+(``ao:0=20``, ``crob:0=1``).
+"""
 
 from __future__ import annotations
 
@@ -6,11 +15,14 @@ import asyncio
 import json
 import signal
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from gridresponder.errors import InputError
+
+if TYPE_CHECKING:
+    from gridresponder.cyber.points import OutstationMap, PointMap
 
 
 def register(app: typer.Typer) -> None:
@@ -21,6 +33,12 @@ def register(app: typer.Typer) -> None:
 
     @sub.command("outstation")
     def outstation(
+        case: Annotated[
+            str | None, typer.Option(help="Serve this case's outstations (grid simulator).")
+        ] = None,
+        scenario: Annotated[str, typer.Option(help="Scenario of the served day.")] = "normal",
+        day: Annotated[int | None, typer.Option(help="Day of the year, 0-363.")] = None,
+        hour: Annotated[int, typer.Option(help="Hour of the day, 0-23.")] = 12,
         devices_json: Annotated[
             Path | None, typer.Option(help="JSON list of [name, kind, outstation].")
         ] = None,
@@ -32,40 +50,21 @@ def register(app: typer.Typer) -> None:
         ] = 20000,
     ) -> None:
         """Serve outstations until stopped; prints ONE JSON line (port, addresses, points)."""
-        from gridresponder.cyber.live import OutstationServer
         from gridresponder.cyber.outstation import Outstation
-        from gridresponder.cyber.points import WSCC9_DEMO_DEVICES, build_point_map
 
-        if (devices_json is None) == (not demo):
-            raise InputError("give exactly one of --devices-json FILE or --demo")
-        if devices_json is not None:
-            try:
-                devices = json.loads(devices_json.read_text())
-            except (OSError, json.JSONDecodeError) as exc:
-                raise InputError(f"cannot read devices JSON {devices_json}: {exc}") from exc
-            if not isinstance(devices, list):
-                raise InputError("devices JSON must be a list of [name, kind, outstation]")
+        if sum((case is not None, devices_json is not None, demo)) != 1:
+            raise InputError("give exactly one of --case NAME, --devices-json FILE or --demo")
+        info: dict[str, object] = {"host": "127.0.0.1", "master_address": 1}
+        if case is not None:
+            from gridresponder.env.gridsim import GridSimulator
+
+            sim = GridSimulator(case, scenario=scenario, day=day, hour=hour)
+            stations, pmap = sim.outstations, sim.point_map
+            info |= {"case": sim.case.name, "scenario": scenario, "day": sim.day, "hour": hour}
         else:
-            devices = [list(d) for d in WSCC9_DEMO_DEVICES]
-        pmap = build_point_map(devices)
-
-        async def serve() -> None:
-            server = OutstationServer([Outstation(m) for m in pmap.outstations], port=port)
-            try:
-                await server.start()
-            except OSError as exc:
-                raise InputError(f"cannot listen on 127.0.0.1:{port}: {exc}") from exc
-            info = {"host": "127.0.0.1", "port": server.port, "master_address": 1}
-            info["outstations"] = [m.to_json() for m in pmap.outstations]
-            print(json.dumps(info), flush=True)
-            stop = asyncio.Event()
-            loop = asyncio.get_running_loop()
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                loop.add_signal_handler(sig, stop.set)
-            await stop.wait()
-            await server.stop()
-
-        asyncio.run(serve())
+            pmap = _device_map(devices_json)
+            stations = [Outstation(m) for m in pmap.outstations]
+        asyncio.run(_serve(stations, pmap, port, info))
 
     @sub.command("poll")
     def poll(
@@ -73,13 +72,23 @@ def register(app: typer.Typer) -> None:
         port: Annotated[int, typer.Option(help="TCP port on 127.0.0.1.")] = 20000,
         operate: Annotated[
             list[str] | None,
-            typer.Option(help="Command TYPE:INDEX=VALUE with TYPE ao (g41v3) or crob (g12v1)."),
+            typer.Option(
+                help="Command POINT=VALUE (a point name of the map, e.g. setpoint_mw=20 or "
+                "status=1) or TYPE:INDEX=VALUE with TYPE ao (g41v3) or crob (g12v1)."
+            ),
+        ] = None,
+        case: Annotated[
+            str | None, typer.Option(help="Point names from this case's device map.")
+        ] = None,
+        map_json: Annotated[
+            Path | None, typer.Option(help="Point names from the server's printed JSON line.")
         ] = None,
         timeout_s: Annotated[float, typer.Option(help="Response timeout, s.")] = 2.0,
         as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
     ) -> None:
         """A real integrity poll (and optional commands); prints decoded points and RTT."""
-        result = asyncio.run(_poll(port, address, operate or [], timeout_s))
+        omap = _remote_map(address, case, map_json)
+        result = asyncio.run(_poll(port, address, operate or [], timeout_s, omap))
         if as_json:
             print(json.dumps(result))
         else:
@@ -89,20 +98,114 @@ def register(app: typer.Typer) -> None:
     app.add_typer(sub, name="dnp3")
 
 
-def _parse_operate(spec: str) -> tuple[str, int, float]:
+def _device_map(devices_json: Path | None) -> PointMap:
+    from gridresponder.cyber.points import WSCC9_DEMO_DEVICES, build_point_map
+
+    if devices_json is None:
+        return build_point_map([list(d) for d in WSCC9_DEMO_DEVICES])
     try:
-        lhs, rhs = spec.split("=", 1)
-        typ, idx = lhs.split(":", 1)
-        if typ not in ("ao", "crob"):
-            raise ValueError(typ)
-        return typ, int(idx), float(rhs)
-    except ValueError as exc:
-        raise InputError(
-            f"bad --operate {spec!r}; expected ao:INDEX=VALUE or crob:INDEX=0|1"
-        ) from exc
+        devices = json.loads(devices_json.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise InputError(f"cannot read devices JSON {devices_json}: {exc}") from exc
+    if not isinstance(devices, list):
+        raise InputError("devices JSON must be a list of [name, kind, outstation]")
+    return build_point_map(devices)
 
 
-async def _poll(port: int, address: int, operate: list[str], timeout_s: float) -> dict[str, object]:
+async def _serve(stations: list, pmap: PointMap, port: int, info: dict[str, object]) -> None:  # type: ignore[type-arg]
+    from gridresponder.cyber.live import OutstationServer
+
+    server = OutstationServer(stations, port=port)
+    try:
+        await server.start()
+    except OSError as exc:
+        raise InputError(f"cannot listen on 127.0.0.1:{port}: {exc}") from exc
+    info = {**info, "port": server.port, "outstations": [m.to_json() for m in pmap.outstations]}
+    print(json.dumps(info), flush=True)
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, stop.set)
+    try:
+        await stop.wait()
+    finally:
+        await server.stop()
+
+
+def _remote_map(address: int, case: str | None, map_json: Path | None) -> OutstationMap | None:
+    """The point map of the outstation at ``address`` from a case or the server's JSON line."""
+    from gridresponder.cyber.points import (
+        DeviceSpec,
+        OutstationMap,
+        PointDef,
+        as_specs,
+        build_point_map,
+    )
+
+    if case is not None and map_json is not None:
+        raise InputError("give at most one of --case and --map-json")
+    if case is not None:
+        from gridresponder.cases import load_case
+        from gridresponder.env.devices import dnp3_devices
+
+        for om in build_point_map(dnp3_devices(load_case(case))).outstations:
+            if om.address == address:
+                return om
+        raise InputError(f"case {case} has no outstation at DNP3 address {address}")
+    if map_json is None:
+        return None
+    try:
+        text = map_json.read_text().strip().splitlines()
+        info = json.loads(text[0] if text else "")
+        for o in info["outstations"]:
+            if int(o["address"]) != address:
+                continue
+            devs = as_specs([(str(n), str(k), str(o["name"])) for n, k in o["devices"]])
+            pts = {
+                t: tuple(PointDef(str(d), str(p), t, int(i)) for i, d, p in o["points"][t])
+                for t in ("ai", "bi", "ao", "crob")
+            }
+            return OutstationMap(
+                str(o["name"]),
+                address,
+                tuple(DeviceSpec(d.name, d.kind, d.outstation) for d in devs),
+                pts["ai"],
+                pts["bi"],
+                pts["ao"],
+                pts["crob"],  # type: ignore[arg-type]
+            )
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise InputError(f"cannot read the point map {map_json}: {exc}") from exc
+    raise InputError(f"{map_json} lists no outstation at DNP3 address {address}")
+
+
+def _parse_operate(spec: str, omap: OutstationMap | None) -> tuple[str, int, float, str | None]:
+    """``(type, index, value, device)`` of one ``--operate`` argument."""
+    lhs, sep, rhs = spec.partition("=")
+    try:
+        value = float(rhs)
+    except ValueError:
+        sep = ""
+    if not sep or not lhs:
+        raise InputError(f"bad --operate {spec!r}; expected POINT=VALUE or ao:INDEX=VALUE")
+    typ, colon, idx = lhs.partition(":")
+    if colon:
+        if typ not in ("ao", "crob") or not idx.isdigit():
+            raise InputError(f"bad --operate {spec!r}; expected ao:INDEX=VALUE or crob:INDEX=0|1")
+        return typ, int(idx), value, None
+    if omap is None:
+        raise InputError(f"--operate {lhs}=...: naming a point needs --case or --map-json")
+    hits = [p for p in (*omap.ao, *omap.crob) if p.point == lhs or f"{p.device}.{p.point}" == lhs]
+    if len(hits) != 1:
+        names = sorted({f"{p.device}.{p.point}" for p in (*omap.ao, *omap.crob)})
+        why = "is ambiguous" if hits else "is not a command point"
+        raise InputError(f"--operate {lhs!r} {why} of {omap.name}; known: {', '.join(names)}")
+    return hits[0].type, hits[0].index, value, hits[0].device
+
+
+async def _poll(
+    port: int, address: int, operate: list[str], timeout_s: float, omap: OutstationMap | None
+) -> dict[str, object]:
     from gridresponder.cyber.dnp3.objects import (
         OP_LATCH_OFF,
         OP_LATCH_ON,
@@ -116,9 +219,9 @@ async def _poll(port: int, address: int, operate: list[str], timeout_s: float) -
     from gridresponder.cyber.master import MasterConfig
     from gridresponder.cyber.points import OutstationMap
 
-    cmds = [_parse_operate(s) for s in operate]
-    omap = OutstationMap("remote", address, (), (), (), (), ())
-    master = LiveMaster(omap, port, MasterConfig(response_timeout_s=timeout_s))
+    cmds = [_parse_operate(s, omap) for s in operate]
+    target = omap or OutstationMap("remote", address, (), (), (), (), ())
+    master = LiveMaster(target, port, MasterConfig(response_timeout_s=timeout_s))
     try:
         await master.connect(reset_link=True)
     except (OSError, TimeoutError) as exc:
@@ -126,6 +229,7 @@ async def _poll(port: int, address: int, operate: list[str], timeout_s: float) -
     try:
         res = await master.transact(master.session.integrity_poll())
         out: dict[str, object] = {"port": port, "address": address, "rtt_ms": res.rtt_ms}
+        out["outstation"] = omap.name if omap is not None else None
         out["timed_out"] = res.timed_out
         if res.apdu is not None:
             out["iin"] = [res.apdu.iin1, res.apdu.iin2]
@@ -137,8 +241,10 @@ async def _poll(port: int, address: int, operate: list[str], timeout_s: float) -
                     elif isinstance(p, BinaryInput):
                         bi[str(p.index)] = p.value
             out["analog_inputs"], out["binary_inputs"] = ai, bi
+            if omap is not None:
+                out["points"] = master.session.measurements(res.apdu)
         results = []
-        for typ, idx, val in cmds:
+        for typ, idx, val, device in cmds:
             if typ == "ao":
                 blk = prefixed_block(41, 3, (AnalogOutput(idx, val),))
             else:
@@ -152,6 +258,7 @@ async def _poll(port: int, address: int, operate: list[str], timeout_s: float) -
             results.append(
                 {
                     "point": f"{typ}:{idx}",
+                    "device": device,
                     "value": val,
                     "status": status,
                     "rtt_ms": r.rtt_ms,

@@ -108,6 +108,7 @@ class Ids:
         self._syn_alerted: dict[str, float] = {}
         self._unsol: dict[str, deque[float]] = {}
         self._parsers: dict[tuple[str, str], LinkStreamParser] = {}
+        self._clean: set[bytes] = set()
 
     def drain(self) -> list[Alert]:
         """Alerts raised since the previous call."""
@@ -150,7 +151,15 @@ class Ids:
     # ---- DNP3 -------------------------------------------------------------------------------
 
     def inspect_frame(self, t_s: float, src: str, dst: str, frame: bytes) -> None:
-        """Inspect one link frame (octets as on the wire) seen from ``src`` to ``dst``."""
+        """Inspect one link frame (octets as on the wire) seen from ``src`` to ``dst``.
+
+        The verdict of the per-frame rules depends only on the octets (and the config), so a
+        frame that raised nothing before and feeds no stateful rule is passed at once.
+        """
+        clean = self._clean
+        if frame in clean:
+            return
+        n_alerts = len(self._alerts)
         try:
             if self.config.check_crc:
                 lf = decode_frame_cached(frame)
@@ -164,6 +173,12 @@ class Ids:
             self._decode_alert(t_s, src, dst, exc)
             return
         self.inspect_link(t_s, src, dst, lf)
+        ud = lf.user_data
+        stateful = len(ud) >= 3 and ud[2] == 0x82
+        if len(self._alerts) == n_alerts and not stateful:
+            if len(clean) >= 4096:
+                clean.clear()
+            clean.add(bytes(frame))
 
     def inspect_stream(self, t_s: float, src: str, dst: str, data: bytes) -> None:
         """Inspect stream octets of one TCP flow (reassembled per flow)."""

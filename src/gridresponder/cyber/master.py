@@ -31,6 +31,7 @@ from gridresponder.cyber.dnp3.objects import (
     prefixed_block,
 )
 from gridresponder.cyber.dnp3.transport import Reassembler, segment_apdu
+from gridresponder.cyber.master_parts import _BIT, _class0_layout, _GroupedLayout
 from gridresponder.cyber.points import COMMAND_POINT, MASTER_ADDRESS, OutstationMap
 from gridresponder.errors import InputError
 
@@ -132,6 +133,9 @@ class MasterSession:
         self._cmd_cache: dict[tuple[tuple[str, float], ...], tuple[ObjectBlock, ...]] = {}
         self._layout: tuple[bytes, int, bytes, struct.Struct, list[tuple[str, str]]] | None = None
         self._cache: dict[tuple[str, int, int, tuple[ObjectBlock, ...]], Request] = {}
+        self._polls: list[Request | None] = [None] * (16 * 64)
+        self._do_cache: dict[tuple[int, int, tuple[tuple[str, float], ...]], Request] = {}
+        self._grouped: _GroupedLayout | None = None
 
     def _next(self) -> tuple[int, int]:
         aseq, tseq = self._aseq, self._tseq
@@ -157,7 +161,7 @@ class MasterSession:
             self._cache[key] = req
             return req
         self._aseq = (self._aseq + 1) & 0x0F
-        self._tseq = (self._tseq + 1) & 0x3F
+        self._tseq = (self._tseq + len(req.frames)) & 0x3F
         return req
 
     # ---- requests ---------------------------------------------------------------------------
@@ -167,8 +171,35 @@ class MasterSession:
         return self._cached("integrity", FunctionCode.READ, _INTEGRITY)
 
     def class0_poll(self) -> Request:
-        """READ class 0 (g60v1 q06)."""
-        return self._cached("class0", FunctionCode.READ, _CLASS0)
+        """READ class 0 (g60v1 q06); one cached request per (application, transport) SEQ."""
+        key = (self._aseq << 6) | self._tseq
+        req = self._polls[key]
+        if req is None:
+            req = self._polls[key] = self._build("class0", FunctionCode.READ, _CLASS0)
+            return req
+        self._aseq = (self._aseq + 1) & 0x0F
+        self._tseq = (self._tseq + 1) & 0x3F
+        return req
+
+    def direct_operate_commands(self, commands: Mapping[str, float]) -> Request:
+        """DIRECT_OPERATE of device → value (see :meth:`command_points`), cached per SEQ.
+
+        Raises:
+            InputError: unknown device, or a device kind that takes no command.
+        """
+        key = (self._aseq, self._tseq, tuple(commands.items()))
+        req = self._do_cache.get(key)
+        if req is None:
+            if len(self._do_cache) > 4096:
+                self._do_cache.clear()
+            objects = self.command_points(commands)
+            req = self._do_cache[key] = self._build(
+                "direct_operate", FunctionCode.DIRECT_OPERATE, objects
+            )
+            return req
+        self._aseq = (self._aseq + 1) & 0x0F
+        self._tseq = (self._tseq + len(req.frames)) & 0x3F
+        return req
 
     def clear_restart(self) -> Request:
         """WRITE g80v1 index 7 = 0 (clear DEVICE_RESTART)."""
@@ -251,6 +282,34 @@ class MasterSession:
             return None
         return self._reasm.push(frame.user_data)
 
+    def feed_user_data(self, user_data: bytes) -> bytes | None:
+        """Push the user data of an unconfirmed user-data frame known to be from the outstation.
+
+        For transports that already hold the decoded frame (the simulated network hands over
+        the outstation's own user data); returns a completed fragment or None.
+        """
+        return self._reasm.push(user_data)
+
+    def device_values(self, frag: bytes) -> list[tuple[str, dict[str, float]]] | None:
+        """Per device (map order) point → value of a class-0 response in our layout.
+
+        Same layout check as :meth:`fast_measurements` (every header octet compared); None
+        for any other layout (then use :func:`decode_apdu` + :meth:`measurements`).
+        """
+        g = self._grouped
+        if g is None:
+            g = self._grouped = _GroupedLayout(self.map)
+        if len(frag) != g.size or frag[4 : g.bi_at] != g.bi_head:
+            return None
+        ai_at = g.bi_at + g.n_bi
+        if frag[ai_at : g.ai_values_at] != g.ai_head:
+            return None
+        flat = [_BIT[b] for b in frag[g.bi_at : ai_at]] if g.n_bi else []
+        flat += g.ai_struct.unpack_from(frag, g.ai_values_at)[1::2]
+        if g.single is not None:
+            return [(g.single, dict(zip(g.single_points, flat, strict=True)))]
+        return [(dev, {p: flat[k] for p, k in pts}) for dev, pts in g.groups]
+
     def fast_measurements(self, frag: bytes) -> dict[str, dict[str, float]] | None:
         """Decode a class-0 response laid out exactly as our outstation sends it.
 
@@ -304,15 +363,3 @@ class MasterSession:
                 elif isinstance(p, AnalogOutput) and p.index < len(self.map.ao):
                     out[self.map.ao[p.index].device] = p.status
         return out
-
-
-def _class0_layout(
-    omap: OutstationMap,
-) -> tuple[bytes, int, bytes, struct.Struct, list[tuple[str, str]]]:
-    n_bi, n_ai = len(omap.bi), len(omap.ai)
-    bi_head = bytes((1, 2, 0, 0, n_bi - 1)) if 0 < n_bi <= 256 else b""
-    ai_head = bytes((30, 5, 0, 0, n_ai - 1)) if 0 < n_ai <= 256 else b""
-    if (n_bi and not bi_head) or (n_ai and not ai_head):
-        bi_head, ai_head = b"\xff", b"\xff"  # > 256 points: never matches; generic decode
-    names = [(p.device, p.point) for p in omap.bi] + [(p.device, p.point) for p in omap.ai]
-    return bi_head, n_bi, ai_head, struct.Struct("<" + "Bf" * n_ai), names

@@ -1,9 +1,7 @@
 """Discrete-event model of the SCADA network that carries the real DNP3 frames.
 
-Topology (per :func:`build_topology`): control centre = SCADA master + CC switch + WAN router
-(3 nodes); per substation = router, firewall, switch, RTU/outstation (4 nodes); one IED node per
-field device behind its RTU. WSCC-9 (3 substations, 6 devices): 3 + 4·3 + 6 = **21 nodes**.
-An attacker node, when an attack needs one, hangs off the WAN router (node 22).
+The graph (nodes, links, link parameters, the 21-node WSCC-9 layout) is in
+:mod:`gridresponder.cyber.topology`, re-exported here.
 
 Links are full duplex with propagation latency, Gaussian jitter, bandwidth (serialisation of
 the real frame size) , a FIFO queue limit and Gilbert–Elliott loss. Delivery is computed
@@ -18,155 +16,38 @@ one ``np.random.Generator`` (drawn in blocks for speed).
 from __future__ import annotations
 
 import math
-from collections import deque
-from dataclasses import dataclass, field
-from typing import Literal
+from dataclasses import dataclass
 
 import numpy as np
 
-from gridresponder.cyber.points import PointMap
+from gridresponder.cyber.topology import (
+    LAN_LINK,
+    WAN_LINK,
+    GilbertElliott,
+    LinkParams,
+    Node,
+    NodeRole,
+    Topology,
+    build_topology,
+    substation_of_outstation,
+)
 from gridresponder.errors import InputError
 
-NodeRole = Literal["master", "switch", "router", "firewall", "rtu", "ied", "attacker"]
-
-
-@dataclass(frozen=True, slots=True)
-class GilbertElliott:
-    """Two-state bursty loss (netem ``gemodel p r 1-h 1-k``).
-
-    Attributes:
-        p_good_to_bad: per-packet probability of entering the bad state.
-        p_bad_to_good: per-packet probability of leaving it.
-        loss_good: loss probability in the good state.
-        loss_bad: loss probability in the bad state.
-    """
-
-    p_good_to_bad: float = 0.0
-    p_bad_to_good: float = 1.0
-    loss_good: float = 0.0
-    loss_bad: float = 1.0
-
-    @property
-    def lossless(self) -> bool:
-        """True when no packet can ever be lost."""
-        return self.loss_good == 0.0 and (self.p_good_to_bad == 0.0 or self.loss_bad == 0.0)
-
-
-@dataclass(frozen=True, slots=True)
-class LinkParams:
-    """One full-duplex link.
-
-    Attributes:
-        latency_s: one-way propagation + processing delay, s.
-        jitter_s: standard deviation of a Gaussian jitter, s (delay clipped at ≥ 0).
-        bandwidth_bps: bit rate, bit/s.
-        queue_limit_pkts: FIFO length; a frame arriving to a full queue is dropped.
-        loss: Gilbert–Elliott loss model.
-    """
-
-    latency_s: float = 0.0005
-    jitter_s: float = 0.0001
-    bandwidth_bps: float = 100e6
-    queue_limit_pkts: int = 256
-    loss: GilbertElliott = field(default_factory=GilbertElliott)
-
-
-#: Substation WAN access link: ~5 ms one way, 10 Mbit/s (DNP3.md §C.5, RTT ~15 ms).
-WAN_LINK = LinkParams(latency_s=0.005, jitter_s=0.0015, bandwidth_bps=10e6, queue_limit_pkts=200)
-#: LAN hop inside a substation or the control centre.
-LAN_LINK = LinkParams()
-
-
-@dataclass(frozen=True, slots=True)
-class Node:
-    """A network node; ``ip`` is used in IDS alerts."""
-
-    name: str
-    role: NodeRole
-    ip: str
-    substation: str | None = None
-
-
-@dataclass(frozen=True)
-class Topology:
-    """Nodes, links and the route tree of the SCADA network."""
-
-    nodes: tuple[Node, ...]
-    links: tuple[tuple[str, str, LinkParams], ...]
-    master: str
-    rtu_of: dict[str, str]  # outstation name → RTU node name
-    ip_of: dict[str, str] = field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        self.ip_of.update({n.name: n.ip for n in self.nodes})
-
-    def path(self, src: str, dst: str) -> list[tuple[str, str]]:
-        """Directed hops from ``src`` to ``dst`` (BFS over the link graph)."""
-        adj: dict[str, list[str]] = {n.name: [] for n in self.nodes}
-        for a, b, _ in self.links:
-            adj[a].append(b)
-            adj[b].append(a)
-        if src not in adj or dst not in adj:
-            raise InputError(f"no node {src!r} or {dst!r} in the topology")
-        prev: dict[str, str | None] = {src: None}
-        todo = deque([src])
-        while todo:
-            u = todo.popleft()
-            for v in adj[u]:
-                if v not in prev:
-                    prev[v] = u
-                    todo.append(v)
-        if dst not in prev:
-            raise InputError(f"no route from {src!r} to {dst!r}")
-        hops = []
-        node = dst
-        back = prev[node]
-        while back is not None:
-            hops.append((back, node))
-            node, back = back, prev[back]
-        return hops[::-1]
-
-
-def build_topology(
-    pmap: PointMap,
-    *,
-    wan: LinkParams = WAN_LINK,
-    lan: LinkParams = LAN_LINK,
-    attacker: bool = True,
-) -> Topology:
-    """The control-centre / WAN / substation network for a point map (see module docstring)."""
-    nodes = [
-        Node("scada-master", "master", "10.0.0.10"),
-        Node("cc-switch", "switch", "10.0.0.2"),
-        Node("wan-router", "router", "10.0.0.1"),
-    ]
-    links: list[tuple[str, str, LinkParams]] = [
-        ("scada-master", "cc-switch", lan),
-        ("cc-switch", "wan-router", lan),
-    ]
-    rtu_of = {}
-    for k, om in enumerate(pmap.outstations, start=1):
-        s = om.name
-        net = f"10.0.{k}"
-        names = (f"{s}-router", f"{s}-firewall", f"{s}-switch", f"{s}-rtu")
-        roles: tuple[NodeRole, ...] = ("router", "firewall", "switch", "rtu")
-        for j, (name, role) in enumerate(zip(names, roles, strict=True), start=1):
-            nodes.append(Node(name, role, f"{net}.{j if role != 'rtu' else 10}", s))
-        links += [
-            ("wan-router", names[0], wan),
-            (names[0], names[1], lan),
-            (names[1], names[2], lan),
-            (names[2], names[3], lan),
-        ]
-        for i, dev in enumerate(om.devices, start=1):
-            ied = f"{s}-ied-{dev.name}"
-            nodes.append(Node(ied, "ied", f"{net}.{100 + i}", s))
-            links.append((names[3], ied, lan))
-        rtu_of[s] = names[3]
-    if attacker:
-        nodes.append(Node("attacker", "attacker", "10.0.0.66"))
-        links.append(("attacker", "wan-router", lan))
-    return Topology(tuple(nodes), tuple(links), "scada-master", rtu_of)
+__all__ = [
+    "CALIBRATED_FLOOD",
+    "LAN_LINK",
+    "SEVERE_FLOOD",
+    "WAN_LINK",
+    "Flood",
+    "GilbertElliott",
+    "LinkParams",
+    "Node",
+    "NodeRole",
+    "SimNetwork",
+    "Topology",
+    "build_topology",
+    "substation_of_outstation",
+]
 
 
 @dataclass(frozen=True, slots=True)
@@ -320,6 +201,10 @@ class SimNetwork:
         """Directed links currently flooded."""
         return [k for k, lk in self._links.items() if lk.flood is not None]
 
+    def route(self, src: str, dst: str) -> _Path:
+        """The (cached) path object from ``src`` to ``dst``, for :meth:`send_on`."""
+        return self._path(src, dst)
+
     def transmit(self, src: str, dst: str, size_octets: int, t_s: float) -> float | None:
         """Arrival time at ``dst`` of a frame sent at ``t_s`` (None: TCP gave up).
 
@@ -329,11 +214,25 @@ class SimNetwork:
             size_octets: frame size on the wire (from the real encoded bytes).
             t_s: send time, s.
         """
-        path = self._path(src, dst)
+        return self.send_on(self._path(src, dst), size_octets, t_s)
+
+    def send_on(self, path: _Path, size_octets: int, t_s: float) -> float | None:
+        """:meth:`transmit` over a path from :meth:`route`."""
         self.frames_sent += 1
         self.octets_sent += size_octets
         if path.simple:
-            return self._simple(path, size_octets, t_s)
+            bn = path.bottleneck
+            tx = size_octets * bn.sec_per_octet
+            busy = bn.busy_until
+            start = t_s if t_s > busy else busy
+            if tx > 0 and (start - t_s) / tx > bn.params.queue_limit_pkts:
+                start = t_s  # busy_until was set by a later (retransmitted) frame: no FIFO
+            else:
+                bn.busy_until = start + tx
+            delay = path.latency + size_octets * path.sec_per_octet
+            delay += self._rand.normal() * path.jitter_sd
+            floor = 0.1 * path.latency
+            return start + (delay if delay > floor else floor)
         t = t_s
         rto = self.rto_initial_s
         for _ in range(self.max_tcp_retries + 1):
@@ -344,18 +243,6 @@ class SimNetwork:
             t += rto
             rto *= 2.0
         return None
-
-    def _simple(self, path: _Path, size: int, t: float) -> float | None:
-        bn = path.bottleneck
-        tx = size * bn.sec_per_octet
-        start = t if t > bn.busy_until else bn.busy_until
-        if tx > 0 and (start - t) / tx > bn.params.queue_limit_pkts:
-            start = t  # busy_until was set by a later (retransmitted) frame: no FIFO order
-        else:
-            bn.busy_until = start + tx
-        delay = path.latency + size * path.sec_per_octet + self._rand.normal() * path.jitter_sd
-        floor = 0.1 * path.latency
-        return start + (delay if delay > floor else floor)
 
     def _hops(self, path: _Path, size: int, t: float) -> float | None:
         rand = self._rand

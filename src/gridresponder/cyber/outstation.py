@@ -12,10 +12,10 @@ injected command is an attack the IDS must see, not something the outstation can
 from __future__ import annotations
 
 import logging
-import struct
 from collections import OrderedDict
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 
+from gridresponder.cyber.database import _BI_OCTET, PointDatabase
 from gridresponder.cyber.dnp3.app import IIN1, IIN2, FunctionCode, decode_apdu
 from gridresponder.cyber.dnp3.errors import Dnp3DecodeError
 from gridresponder.cyber.dnp3.link import (
@@ -33,14 +33,14 @@ from gridresponder.cyber.dnp3.objects import (
     Crob,
     IinBit,
     ObjectBlock,
+    ObjectHeader,
     Point,
 )
-from gridresponder.cyber.dnp3.transport import Reassembler, segment_apdu
+from gridresponder.cyber.dnp3.transport import MAX_PAYLOAD, Reassembler, segment_apdu
 from gridresponder.cyber.outstation_parts import (  # noqa: E402
     CommandEvent,
     OutstationStats,
     _echo,
-    _range_head,
 )
 from gridresponder.cyber.points import OutstationMap, PointDef
 
@@ -54,9 +54,17 @@ _CTRL_ACK = 0x00
 _CTRL_LINK_STATUS = 0x0B
 _COMMAND_FCS = frozenset({0x03, 0x04, 0x05, 0x06})
 _SUPPORTED = frozenset({0x00, 0x01, 0x02, 0x03, 0x04, 0x05, 0x06})
+#: READ class 0, and the integrity poll (class 1, 2, 3, 0): same answer without event buffers.
+_POLL_BODIES = frozenset(
+    {bytes.fromhex("01 3C 01 06"), bytes.fromhex("01 3C 02 06 3C 03 06 3C 04 06 3C 01 06")}
+)
+#: A learned request: source, application SEQ, command objects (None: poll), their octets.
+_Plan = tuple[int, int, tuple[ObjectBlock, ...] | None, bytes]
+_UNSEEN: _Plan = (-1, -1, None, b"")
+_CLASS0_READ = (ObjectBlock(ObjectHeader(60, 1, 0x06)),)
 
 
-class Outstation:
+class Outstation(PointDatabase):
     """One DNP3 outstation (sans-IO).
 
     Args:
@@ -75,7 +83,6 @@ class Outstation:
         select_timeout_s: float = 10.0,
         max_apdu: int = 2048,
     ) -> None:
-        self.map = omap
         self.address = omap.address
         self.on_command = on_command
         self.select_timeout_s = select_timeout_s
@@ -84,75 +91,17 @@ class Outstation:
         self.errors: list[tuple[float, Dnp3DecodeError]] = []
         self.commands: list[CommandEvent] = []
         self.restart = True
-        self._ai = [0.0] * len(omap.ai)
-        self._ai_flags = [0x01] * len(omap.ai)
-        self._bi = [False] * len(omap.bi)
-        self._ao = [0.0] * len(omap.ao)
-        self._ai_index = {(p.device, p.point): p.index for p in omap.ai}
-        self._bi_index = {(p.device, p.point): p.index for p in omap.bi}
-        self._ao_index = {(p.device, p.point): p.index for p in omap.ao}
-        n_ai, n_bi = len(omap.ai), len(omap.bi)
-        self._ai_struct = struct.Struct("<" + "Bf" * n_ai)
-        self._ai_head = _range_head(30, 5, n_ai)
-        self._bi_head = _range_head(1, 2, n_bi)
+        PointDatabase.__init__(self, omap)
         self._tseq = 0
         self._reasm: dict[int, Reassembler] = {}
         self._parsers: dict[object, LinkStreamParser] = {}
+        self._sent: dict[bytes, bytes] | None = None
+        self._echoes: dict[tuple[bytes, int, bool], list[tuple[bytes, bytes | None]]] = {}
         self._selected: tuple[int, int, bytes, float] | None = None  # src, seq, objs, time
+        self._plans: dict[bytes, _Plan | None] = {}  # request frame → fast-path plan
         self._apdu_cache: OrderedDict[bytes, tuple[int, int, tuple[ObjectBlock, ...]]] = (
             OrderedDict()
         )
-
-    # ---- database ---------------------------------------------------------------------------
-
-    def update(self, device: str, point: str, value: float) -> bool:
-        """Set one measured value; returns False when the outstation has no such point."""
-        i = self._ai_index.get((device, point))
-        if i is not None:
-            self._ai[i] = float(value)
-            hit = True
-        else:
-            hit = False
-        j = self._bi_index.get((device, point))
-        if j is not None:
-            self._bi[j] = bool(value >= 0.5)
-            hit = True
-        return hit
-
-    def update_many(self, truth: Mapping[str, Mapping[str, float]]) -> None:
-        """Set many measured values: device → point → value (unknown points are skipped)."""
-        ai_index, bi_index, ai, bi = self._ai_index, self._bi_index, self._ai, self._bi
-        for device, points in truth.items():
-            for point, value in points.items():
-                key = (device, point)
-                i = ai_index.get(key)
-                if i is not None:
-                    ai[i] = value
-                j = bi_index.get(key)
-                if j is not None:
-                    bi[j] = value >= 0.5
-
-    def update_device(self, device: str, points: Mapping[str, float]) -> None:
-        """Set one device's measured values (unknown points are skipped)."""
-        ai_index, bi_index = self._ai_index, self._bi_index
-        for point, value in points.items():
-            key = (device, point)
-            i = ai_index.get(key)
-            if i is not None:
-                self._ai[i] = value
-            else:
-                j = bi_index.get(key)
-                if j is not None:
-                    self._bi[j] = value >= 0.5
-
-    def values(self) -> dict[str, dict[str, float]]:
-        """The database as device → point → value (analog and binary inputs)."""
-        out: dict[str, dict[str, float]] = {}
-        for p in self.map.ai:
-            out.setdefault(p.device, {})[p.point] = self._ai[p.index]
-        for p in self.map.bi:
-            out.setdefault(p.device, {})[p.point] = float(self._bi[p.index])
-        return out
 
     # ---- byte / frame entry points ----------------------------------------------------------
 
@@ -177,6 +126,88 @@ class Outstation:
             self._error(exc, now_s)
             return []
         return self.handle_frame(lf, now_s)
+
+    def respond(self, frame: bytes, now_s: float) -> list[tuple[bytes, bytes | None]]:
+        """Like :meth:`handle_datagram`, pairing each response frame with its link user data.
+
+        The user data (``None`` for frames without any, e.g. an ACK) spares the receiver a
+        decode of octets this outstation has just encoded. A request frame seen before (a
+        single-segment class-0 / integrity READ or DIRECT_OPERATE) takes a fast path with the
+        same response octets, effects and counters, and no re-decoding.
+        """
+        plan = self._plans.get(frame, _UNSEEN)
+        if plan is not None and plan is not _UNSEEN:
+            src, seq, objects, body = plan
+            r = self._reasm.get(src)
+            if r is None or not r._parts:
+                st = self.stats
+                st.frames_in += 1
+                st.requests += 1
+                if objects is None:
+                    st.responses += 1
+                    t = self._tseq
+                    head = bytes((0xC0 | t, 0xC0 | seq, 0x81, 0x80 if self.restart else 0, 0))
+                    ud = head + self.static_objects()
+                    if len(ud) <= MAX_PAYLOAD + 1:
+                        self._tseq = (t + 1) & 0x3F
+                        return [(encode_frame(_CTRL_RESPONSE, src, self.address, ud), ud)]
+                    st.responses -= 1
+                    return self._pairs(self._frames(self._read(seq, _CLASS0_READ), src))
+                statuses = [self._operate(p, src, 0x05, now_s) for b in objects for p in b.points]
+                if any(statuses):
+                    echo = _echo(objects, iter(statuses))
+                    self._sent = {}
+                    return self._pairs(self._frames(self._response(seq, echo, 0), src))
+                key = (frame, self._tseq, self.restart)  # all SUCCESS: the echo is the body
+                pairs = self._echoes.get(key)
+                if pairs is None:
+                    self._sent = {}
+                    pairs = self._pairs(self._frames(self._response(seq, body, 0), src))
+                    if len(self._echoes) >= 4096:
+                        self._echoes.clear()
+                    self._echoes[key] = pairs
+                else:
+                    st.responses += 1
+                    self._tseq = (self._tseq + len(pairs)) & 0x3F
+                return list(pairs)
+        self._sent = {}
+        frames = self.handle_datagram(frame, now_s)
+        if plan is _UNSEEN and len(self._plans) < 4096:
+            self._plans[frame] = self._learn(frame)
+        return self._pairs(frames)
+
+    def _pairs(self, frames: list[bytes]) -> list[tuple[bytes, bytes | None]]:
+        sent = self._sent or {}
+        self._sent = None
+        return [(f, sent.get(f)) for f in frames]
+
+    def _learn(self, frame: bytes) -> _Plan | None:
+        """The fast-path plan of a single-segment READ (class 0 / integrity) or DIRECT_OPERATE."""
+        try:
+            lf = decode_frame_cached(frame)
+        except Dnp3DecodeError:
+            return None
+        ud = lf.user_data
+        if not (
+            lf.destination == self.address
+            and lf.control & 0x4F == 0x44
+            and len(ud) >= 3
+            and ud[0] & 0xC0 == 0xC0
+            and ud[1] & 0xF0 == 0xC0
+        ):
+            return None
+        src, seq, apdu = lf.source, ud[1] & 0x0F, ud[1:]
+        if ud[2:] in _POLL_BODIES:
+            return (src, seq, None, b"")
+        if ud[2] != FunctionCode.DIRECT_OPERATE or len(apdu) > self.max_apdu:
+            return None
+        try:
+            _, _, objects = self._decode(apdu)
+        except Dnp3DecodeError:
+            return None
+        if any(getattr(p, "status", 0) for b in objects for p in b.points):
+            return None
+        return (src, seq, objects, apdu[2:])
 
     def forget_peer(self, peer: object) -> None:
         """Drop the stream parser of a closed connection."""
@@ -224,7 +255,12 @@ class Outstation:
         self._tseq = (self._tseq + len(chunks)) & 0x3F
         self.stats.responses += 1
         enc = encode_frame_cached if cache else encode_frame
-        return [enc(_CTRL_RESPONSE, dest, self.address, c) for c in chunks]
+        frames = [enc(_CTRL_RESPONSE, dest, self.address, c) for c in chunks]
+        sent = self._sent
+        if sent is not None:  # respond() pairs each frame with its user data
+            for f, c in zip(frames, chunks, strict=True):
+                sent[f] = c
+        return frames
 
     def _error(self, exc: Dnp3DecodeError, now_s: float) -> None:
         self.stats.decode_errors[type(exc).__name__] += 1
@@ -302,19 +338,6 @@ class Outstation:
         head = bytes((0xC0 | (seq & 0x0F), FunctionCode.RESPONSE, iin1, iin2))
         return head + objects
 
-    def static_objects(self) -> bytes:
-        """Class-0 object data: all binary inputs (g1v2) and analog inputs (g30v5)."""
-        out = b""
-        if self._bi:
-            out += self._bi_head + bytes(0x81 if v else 0x01 for v in self._bi)
-        if self._ai:
-            flat: list[float] = []
-            for f, v in zip(self._ai_flags, self._ai, strict=True):
-                flat.append(f)
-                flat.append(v)
-            out += self._ai_head + self._ai_struct.pack(*flat)
-        return out
-
     def _read(self, seq: int, objects: tuple[ObjectBlock, ...]) -> bytes:
         data = b""
         iin2 = 0
@@ -325,14 +348,11 @@ class Outstation:
             if g == 60 and v == 1:
                 data += self.static_objects()
             elif g == 30 and v in (0, 5) and blk.header.qualifier == 0x06:
-                if self._ai:
-                    flat = [
-                        x for f, a in zip(self._ai_flags, self._ai, strict=True) for x in (f, a)
-                    ]
-                    data += self._ai_head + self._ai_struct.pack(*flat)
+                if self._ai_flat:
+                    data += self._ai_head + self._ai_struct.pack(*self._ai_flat)
             elif g == 1 and v in (0, 2) and blk.header.qualifier == 0x06:
                 if self._bi:
-                    data += self._bi_head + bytes(0x81 if b else 0x01 for b in self._bi)
+                    data += self._bi_head + bytes(self._bi).translate(_BI_OCTET)
             else:
                 iin2 |= IIN2.OBJECT_UNKNOWN
         return self._response(seq, data, iin2)

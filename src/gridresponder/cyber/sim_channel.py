@@ -12,7 +12,7 @@ import logging
 import math
 from collections import deque
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 
 import numpy as np
 
@@ -20,57 +20,27 @@ from gridresponder.cyber.attacks import CommandInjection, DosAttack
 from gridresponder.cyber.channel import CommandOutcome, Telemetry
 from gridresponder.cyber.dnp3.app import decode_apdu
 from gridresponder.cyber.dnp3.errors import Dnp3DecodeError
-from gridresponder.cyber.dnp3.link import decode_frame, decode_frame_cached
-from gridresponder.cyber.ids import Alert, Ids, IdsConfig
-from gridresponder.cyber.master import MasterConfig, MasterSession, Request, TransactionRecord
+from gridresponder.cyber.dnp3.link import decode_frame_cached
+from gridresponder.cyber.ids import Alert, Ids
+from gridresponder.cyber.master import (
+    MasterSession,
+    Request,
+    RequestKind,
+    TransactionRecord,
+)
 from gridresponder.cyber.netsim import (
-    LAN_LINK,
-    SEVERE_FLOOD,
-    WAN_LINK,
     Flood,
-    LinkParams,
     SimNetwork,
     build_topology,
 )
 from gridresponder.cyber.outstation import Outstation
-from gridresponder.cyber.points import DeviceSpec, OutstationMap, PointMap, build_point_map
+from gridresponder.cyber.points import DeviceSpec, PointMap, build_point_map
+from gridresponder.cyber.sim_parts import Dnp3ChannelConfig, _point_names, _Station
 from gridresponder.errors import InputError
 
 log = logging.getLogger(__name__)
 
-
-@dataclass(frozen=True, slots=True)
-class Dnp3ChannelConfig:
-    """Settings of the simulated DNP3 channel.
-
-    Attributes:
-        master: master parameters (timeout, retries).
-        wan: substation access (WAN) link parameters.
-        lan: LAN hop parameters.
-        dos_flood: flood model used by ``set_attacked`` (default: saturating).
-        outstation_processing_s: request handling time in an RTU, s.
-        ids: IDS parameters.
-        startup: run the opendnp3 start-up sequence (integrity poll, clear restart) on reset.
-    """
-
-    master: MasterConfig = field(default_factory=MasterConfig)
-    wan: LinkParams = WAN_LINK
-    lan: LinkParams = LAN_LINK
-    dos_flood: Flood = SEVERE_FLOOD
-    outstation_processing_s: float = 0.001
-    ids: IdsConfig = field(default_factory=IdsConfig)
-    startup: bool = True
-
-
-@dataclass(slots=True)
-class _Station:
-    map: OutstationMap
-    outstation: Outstation
-    session: MasterSession
-    rtu: str
-    ip: str
-    last: dict[str, dict[str, float]] = field(default_factory=dict)
-    age_s: float = math.inf
+__all__ = ["Dnp3Channel", "Dnp3ChannelConfig"]
 
 
 class Dnp3Channel:
@@ -94,7 +64,9 @@ class Dnp3Channel:
         self._rng = rng if rng is not None else np.random.default_rng(0)
         self.network = SimNetwork(self.topology, self._rng)
         self.ids = Ids(self.config.ids)
-        self.records: deque[TransactionRecord] = deque(maxlen=10_000)
+        self._log: deque[tuple[str, RequestKind, float, float, bool, int, int, int]] = deque(
+            maxlen=10_000
+        )
         self.rtt_ms: dict[str, float] = {}
         self.now_s = 0.0
         self._attacks: list[DosAttack] = []
@@ -103,6 +75,7 @@ class Dnp3Channel:
         self._stations: dict[str, _Station] = {}
         self._device_station: dict[str, _Station] = {}
         self._master_ip = self.topology.ip_of["scada-master"] + ":50000"
+        self._processing_s = self.config.outstation_processing_s
         self._build()
 
     @classmethod
@@ -130,8 +103,12 @@ class Dnp3Channel:
                 MasterSession(om, self.config.master),
                 rtu,
                 self.topology.ip_of[rtu] + ":20000",
+                tuple(d.name for d in om.devices),
             )
+            st.up = self.network.route(self.topology.master, rtu)
+            st.down = self.network.route(rtu, self.topology.master)
             self._stations[om.name] = st
+        self._station_list = list(self._stations.values())
         self._device_station = {
             d.name: self._stations[d.outstation] for d in self.point_map.devices
         }
@@ -151,7 +128,7 @@ class Dnp3Channel:
         self._rng = rng
         self.network.reset(rng)
         self.ids = Ids(self.config.ids)
-        self.records.clear()
+        self._log.clear()
         self.rtt_ms = {}
         self.now_s = 0.0
         self._attacks = []
@@ -192,8 +169,8 @@ class Dnp3Channel:
     def _flood_link(self, attack: DosAttack) -> tuple[str, str]:
         if attack.link is not None:
             return attack.link
-        rtu = self.topology.rtu_of[attack.outstation or ""]
-        return (rtu.replace("-rtu", "-switch"), rtu)
+        name = attack.outstation or ""
+        return (self.topology.switch_of[name], self.topology.rtu_of[name])
 
     def _apply_attacks(self, t_s: float) -> None:
         wanted: dict[tuple[str, str], Flood] = {}
@@ -222,17 +199,21 @@ class Dnp3Channel:
             InputError: unknown device or a device kind that takes no command.
         """
         by_station: dict[str, dict[str, float]] = {}
+        stations = self._device_station
         for device, value in commands.items():
-            st = self._device_station.get(device)
+            st = stations.get(device)
             if st is None:
                 raise InputError(f"Dnp3Channel has no device {device!r}")
-            by_station.setdefault(st.map.name, {})[device] = float(value)
+            cmds = by_station.get(st.map.name)
+            if cmds is None:
+                cmds = by_station[st.map.name] = {}
+            cmds[device] = float(value)
         out: dict[str, CommandOutcome] = {}
         t0 = self.now_s
         for name, cmds in by_station.items():
             st = self._stations[name]
-            req = st.session.direct_operate(st.session.command_points(cmds))
-            frag, rec = self._transact(st, req, t0)
+            req = st.session.direct_operate_commands(cmds)
+            frag, rtt_ms, timed_out = self._transact(st, req, t0)
             if frag is None:
                 statuses: dict[str, int] = {}
                 all_ok = False
@@ -241,7 +222,7 @@ class Dnp3Channel:
                 statuses = {} if all_ok else st.session.command_statuses(decode_apdu(frag))
             for device, value in cmds.items():
                 ok = all_ok or statuses.get(device) == 0
-                out[device] = CommandOutcome(device, value, ok, rec.rtt_ms, rec.timed_out)
+                out[device] = CommandOutcome(device, value, ok, rtt_ms, timed_out)
         return out
 
     def poll(self, truth: Mapping[str, Mapping[str, float]], dt_s: float) -> dict[str, Telemetry]:
@@ -259,24 +240,31 @@ class Dnp3Channel:
             if st0 is not None:
                 st0.outstation.update_device(device, points)
         out: dict[str, Telemetry] = {}
-        for st in self._stations.values():
-            frag, rec = self._transact(st, st.session.class0_poll(), t_now)
+        rtts = self.rtt_ms
+        for st in self._station_list:
+            frag, rtt_ms, timed_out = self._transact(st, st.session.class0_poll(), t_now)
             if frag is not None:
-                meas = st.session.fast_measurements(frag)
-                if meas is None:
+                groups = st.session.device_values(frag)
+                if groups is None:
                     meas = st.session.measurements(decode_apdu(frag))
-                st.last = meas
-                st.age_s = 0.0
+                    groups = [(d, meas.get(d, {})) for d in st.names]
+                st.last = dict(groups)
+                st.age_s = age = 0.0
             else:
-                st.age_s += dt_s
-            for d in st.map.devices:
-                name = d.name
-                self.rtt_ms[name] = rec.rtt_ms
-                vals = st.last.get(name)
+                st.age_s = age = st.age_s + dt_s
+            last = st.last
+            for name in st.names:
+                rtts[name] = rtt_ms
+                vals = last.get(name)
                 if vals is None:
                     vals = dict.fromkeys(_point_names(st.map, name), math.nan)
-                out[name] = Telemetry(name, vals, st.age_s, rec.rtt_ms, rec.timed_out)
+                out[name] = Telemetry(name, vals, age, rtt_ms, timed_out)
         return out
+
+    @property
+    def records(self) -> list[TransactionRecord]:
+        """The master's transaction log (RTT per request), oldest first (last 10 000)."""
+        return [TransactionRecord(*r) for r in self._log]
 
     # ---- extras -----------------------------------------------------------------------------
 
@@ -300,62 +288,84 @@ class Dnp3Channel:
             self.ids.inspect_frame(arr, self.topology.ip_of["attacker"] + ":40513", st.ip, f)
             st.outstation.handle_bytes(f, arr, peer="attacker")
 
-    def _transact(
-        self, st: _Station, req: Request, t0: float
-    ) -> tuple[bytes | None, TransactionRecord]:
+    def _transact(self, st: _Station, req: Request, t0: float) -> tuple[bytes | None, float, bool]:
         """One request/response over the network with the master's timeout and retries.
 
         Returns:
-            The response fragment (None on timeout) and the transaction record.
+            The response fragment (None on timeout), the RTT in ms (the timeout when it timed
+            out) and the timed-out flag; the transaction is logged in :attr:`records`.
         """
         cfg = self.config.master
-        net, ids = self.network, self.ids
         timeout = cfg.response_timeout_s
-        master = self.topology.master
-        is_poll = req.kind in ("class0", "integrity")
         t_send = t0
-        attempts = 0
-        for attempt in range(cfg.max_retries + 1):
-            attempts = attempt + 1
-            frag = None
-            t_resp = math.inf
-            arrived = t_send
-            ok = True
-            replies: list[bytes] = []
-            for f in req.frames:
-                arr = net.transmit(master, st.rtu, len(f), t_send)
-                if arr is None:
-                    ok = False
-                    break
-                arrived = arr
-                ids.inspect_frame(arr, self._master_ip, st.ip, f)
-                replies += st.outstation.handle_datagram(f, arr)
-            if ok:
-                t_out = arrived + self.config.outstation_processing_s
-                for rf in replies:
-                    arr = net.transmit(st.rtu, master, len(rf), t_out)
-                    if arr is None:
-                        break
-                    try:
-                        lf = decode_frame(rf) if is_poll else decode_frame_cached(rf)
-                        got = st.session.feed_frame_raw(lf)
-                    except Dnp3DecodeError as exc:  # pragma: no cover - our own frames
-                        log.warning("master: bad response from %s: %s", st.map.name, exc)
-                        continue
-                    if got is not None and len(got) >= 4 and (got[0] & 0x0F) == req.seq:
-                        frag, t_resp = got, arr
+        for attempt in range(1, cfg.max_retries + 2):
+            frag, t_resp = self._attempt(st, req, t_send)
             rtt = t_resp - t_send
             if frag is not None and rtt <= timeout:
-                rec = TransactionRecord(
-                    st.map.name, req.kind, t_send, rtt * 1e3, False, attempts, frag[2], frag[3]
+                self._log.append(
+                    (st.map.name, req.kind, t_send, rtt * 1e3, False, attempt, frag[2], frag[3])
                 )
-                self.records.append(rec)
-                return frag, rec
+                return frag, rtt * 1e3, False
             t_send += timeout + cfg.retry_period_s
-        rec = TransactionRecord(st.map.name, req.kind, t0, timeout * 1e3, True, attempts)
-        self.records.append(rec)
-        return None, rec
+        attempts = cfg.max_retries + 1
+        self._log.append((st.map.name, req.kind, t0, timeout * 1e3, True, attempts, 0, 0))
+        return None, timeout * 1e3, True
 
+    def _attempt(self, st: _Station, req: Request, t_send: float) -> tuple[bytes | None, float]:
+        """Send ``req`` once; the matching response fragment and its arrival time (or inf).
 
-def _point_names(omap: OutstationMap, device: str) -> list[str]:
-    return [p.point for p in (*omap.ai, *omap.bi) if p.device == device]
+        The outstation hands back each response frame with its user data, so the master
+        reassembles what the outstation encoded without decoding its own simulator's frames
+        again (frames without known user data are decoded, CRCs checked). A single-frame
+        request over lossless, unflooded paths takes a straight-line path.
+        """
+        net, ids, session = self.network, self.ids, st.session
+        up, down = st.up, st.down
+        frames = req.frames
+        if len(frames) == 1 and up.simple and down.simple:
+            f = frames[0]
+            arr = net.send_on(up, len(f), t_send)
+            assert arr is not None  # a simple path never loses a frame
+            ids.inspect_frame(arr, self._master_ip, st.ip, f)
+            replies = st.outstation.respond(f, arr)
+            if len(replies) == 1:
+                rf, ud = replies[0]
+                if ud is not None and rf[3] == 0x44:
+                    t_resp = net.send_on(down, len(rf), arr + self._processing_s)
+                    got = session.feed_user_data(ud)
+                    if got is not None and len(got) >= 4 and (got[0] & 0x0F) == req.seq:
+                        return got, t_resp  # type: ignore[return-value]
+                    return None, math.inf
+            return self._replies(st, req, replies, arr + self._processing_s)
+        arrived = t_send
+        replies = []
+        for f in frames:
+            arr = net.send_on(up, len(f), t_send)
+            if arr is None:
+                return None, math.inf
+            arrived = arr
+            ids.inspect_frame(arr, self._master_ip, st.ip, f)
+            replies += st.outstation.respond(f, arr)
+        return self._replies(st, req, replies, arrived + self._processing_s)
+
+    def _replies(
+        self, st: _Station, req: Request, replies: list[tuple[bytes, bytes | None]], t_out: float
+    ) -> tuple[bytes | None, float]:
+        """Carry response frames back to the master; the last matching fragment and time."""
+        frag, t_resp = None, math.inf
+        session = st.session
+        for rf, ud in replies:
+            arr = self.network.send_on(st.down, len(rf), t_out)
+            if arr is None:
+                break
+            try:
+                if ud is not None and rf[3] == 0x44:
+                    got = session.feed_user_data(ud)
+                else:
+                    got = session.feed_frame_raw(decode_frame_cached(rf))
+            except Dnp3DecodeError as exc:  # pragma: no cover - our own frames
+                log.warning("master: bad response from %s: %s", st.map.name, exc)
+                continue
+            if got is not None and len(got) >= 4 and (got[0] & 0x0F) == req.seq:
+                frag, t_resp = got, arr
+        return frag, t_resp

@@ -68,3 +68,24 @@ def crc16_dnp_fast(data: bytes | bytearray | memoryview) -> int:
     if n & 1:
         crc = _TABLE[(crc ^ data[n - 1]) & 0xFF] ^ (crc >> 8)
     return ~crc & 0xFFFF
+
+
+_W8 = struct.Struct("<8H")
+
+
+def block_crc_bytes(block: bytes | bytearray | memoryview) -> bytes:
+    """Wire CRC octets (low byte first) of one link data block of ≤ 16 octets.
+
+    Full 16-octet blocks take an unrolled two-octets-per-lookup path; shorter blocks use
+    :func:`crc16_dnp_fast`.
+    """
+    if len(block) == 16:
+        t = _TABLE16
+        w0, w1, w2, w3, w4, w5, w6, w7 = _W8.unpack(block)
+        c = t[t[t[t[t[t[t[t[w0] ^ w1] ^ w2] ^ w3] ^ w4] ^ w5] ^ w6] ^ w7] ^ 0xFFFF
+    else:
+        c = crc16_dnp_fast(block)
+    return _CRC_OCTETS[c]
+
+
+_CRC_OCTETS = [bytes((c & 0xFF, c >> 8)) for c in range(65536)]

@@ -10,7 +10,14 @@ import struct
 from dataclasses import dataclass
 from enum import IntEnum
 
-from gridresponder.cyber.dnp3.crc import crc16_dnp_fast
+from gridresponder.cyber.dnp3.crc import (
+    _CRC_OCTETS,
+    _TABLE16,
+    _W8,
+    block_crc_bytes,
+    crc16_dnp_fast,
+    crc_bytes,
+)
 from gridresponder.cyber.dnp3.errors import (
     BadCrc,
     BadLength,
@@ -139,17 +146,36 @@ def encode_frame(control: int, destination: int, source: int, user_data: bytes =
     if n > MAX_USER_DATA:
         msg = f"link user data is {n} octets; the maximum is {MAX_USER_DATA}"
         raise BadLength(msg)
-    out = bytearray(_HDR.pack(START, n + 5, control, destination, source))
-    crc = crc16_dnp_fast(out)
-    out.append(crc & 0xFF)
-    out.append(crc >> 8)
-    for i in range(0, n, BLOCK):
-        block = user_data[i : i + BLOCK]
-        crc = crc16_dnp_fast(block)
-        out += block
-        out.append(crc & 0xFF)
-        out.append(crc >> 8)
-    return bytes(out)
+    key = (n, control, destination, source)
+    head = _HEADERS.get(key)
+    if head is None:
+        raw = _HDR.pack(START, n + 5, control, destination, source)
+        head = raw + crc_bytes(raw)
+        if len(_HEADERS) >= _CACHE_MAX:
+            _HEADERS.clear()
+        _HEADERS[key] = head
+    if n < BLOCK:
+        return head + user_data + block_crc_bytes(user_data) if n else head
+    parts = [head]
+    t = _TABLE16
+    unpack = _W8.unpack_from
+    octets = _CRC_OCTETS
+    end = n - BLOCK
+    i = 0
+    while i <= end:  # full blocks: eight two-octet table steps, unrolled
+        w0, w1, w2, w3, w4, w5, w6, w7 = unpack(user_data, i)
+        c = t[t[t[t[t[t[t[t[w0] ^ w1] ^ w2] ^ w3] ^ w4] ^ w5] ^ w6] ^ w7]
+        parts.append(user_data[i : i + BLOCK])
+        parts.append(octets[c ^ 0xFFFF])
+        i += BLOCK
+    if i < n:
+        block = user_data[i:]
+        parts.append(block)
+        parts.append(block_crc_bytes(block))
+    return b"".join(parts)
+
+
+_HEADERS: dict[tuple[int, int, int, int], bytes] = {}
 
 
 def _check_header(buf: bytes | bytearray | memoryview) -> int:
@@ -171,21 +197,21 @@ def _check_header(buf: bytes | bytearray | memoryview) -> int:
 
 def _decode_body(buf: bytes | bytearray | memoryview, n_user: int) -> bytes:
     """User data from the CRC-protected blocks starting at ``buf[10]``."""
-    out = bytearray()
+    parts = []
     pos = HEADER_SIZE
     remaining = n_user
     while remaining > 0:
         size = BLOCK if remaining > BLOCK else remaining
-        block = buf[pos : pos + size]
-        crc = crc16_dnp_fast(block)
-        got = buf[pos + size] | (buf[pos + size + 1] << 8)
-        if crc != got:
+        block = bytes(buf[pos : pos + size])
+        if buf[pos + size : pos + size + 2] != block_crc_bytes(block):
+            crc = crc16_dnp_fast(block)
+            got = buf[pos + size] | (buf[pos + size + 1] << 8)
             msg = f"bad link data-block CRC {got:#06x} at offset {pos}; computed {crc:#06x}"
             raise BadCrc(msg)
-        out += block
+        parts.append(block)
         pos += size + 2
         remaining -= size
-    return bytes(out)
+    return parts[0] if len(parts) == 1 else b"".join(parts)
 
 
 def decode_frame(data: bytes | bytearray | memoryview) -> LinkFrame:

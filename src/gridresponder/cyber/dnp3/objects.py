@@ -37,6 +37,7 @@ class CommandStatus(IntEnum):
     ALREADY_ACTIVE = 5
     HARDWARE_ERROR = 6
     LOCAL = 7
+    OUT_OF_RANGE = 12  # IEEE 1815-2012 / opendnp3 CommandStatus (value outside the device's range)
 
 
 # CROB control code: operation type (bits 3-0) and trip/close code (bits 7-6).
