@@ -151,8 +151,13 @@ class ActionLayout:
                 for v, lo, hi in zip(x[nc : nc + no], self.tap_min, self.tap_max, strict=True)
             ]
             return Decoded(caps, taps, x[nc + no :])
-        ints = list(map(int, a))
-        if ints != a or min(ints) < 0 or not all(map(operator.lt, ints, self._nvec)):
+        is_int = isinstance(action, np.ndarray) and action.dtype.kind in "iu"
+        ints = a if is_int else list(map(int, a))
+        if (
+            (not is_int and ints != a)
+            or min(ints) < 0
+            or not all(map(operator.lt, ints, self._nvec))
+        ):
             msg = f"action {a} outside MultiDiscrete({self.nvec.tolist()})"
             raise InputError(msg)
         return Decoded(

@@ -166,12 +166,14 @@ def build_observation(
         vals = vm_pu.tolist()
         if min(vals) < VM_OBS_MIN_PU or max(vals) > VM_OBS_MAX_PU:
             vals = [min(max(v, VM_OBS_MIN_PU), VM_OBS_MAX_PU) for v in vals]
-    vals += [float(c) for c in cap]
-    vals += [
-        min(max(2.0 * (t - lo) / span - 1.0, -1.0), 1.0)
-        for t, (lo, span) in zip(tap, tap_norm, strict=True)
-    ]
-    vals += [min(max(s, 0.0), 1.0) for s in soc]
+    vals += cap  # 0/1 ints: np.array casts them
+    taps = [2.0 * (t - lo) / span - 1.0 for t, (lo, span) in zip(tap, tap_norm, strict=True)]
+    if taps and (min(taps) < -1.0 or max(taps) > 1.0):  # clip only what needs it
+        taps = [min(max(x, -1.0), 1.0) for x in taps]
+    vals += taps
+    if soc and (min(soc) < 0.0 or max(soc) > 1.0):
+        soc = [min(max(x, 0.0), 1.0) for x in soc]
+    vals += soc
     vals.append(hour_frac)
     if link is not None:
         vals += link.reachable
