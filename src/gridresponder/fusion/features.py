@@ -168,6 +168,8 @@ class LabelRule:
         use_overload: enable the branch-overload condition.
         use_divergence: enable the diverged-power-flow condition.
         use_channel_loss: enable the lost-control-channel condition.
+        tol_pu: a voltage counts as outside the band only beyond it by more than this, pu
+            (PV buses regulated at exactly 1.05 pu solve to 1.05 + 1e-12).
     """
 
     vm_min_pu: float = 0.95
@@ -177,8 +179,11 @@ class LabelRule:
     use_overload: bool = True
     use_divergence: bool = True
     use_channel_loss: bool = True
+    tol_pu: float = 1e-6
 
     def __post_init__(self) -> None:
+        if self.tol_pu < 0.0:
+            raise InputError(f"need tol_pu >= 0, got {self.tol_pu}")
         if not 0.0 < self.vm_min_pu < self.vm_max_pu:
             msg = f"need 0 < vm_min_pu < vm_max_pu, got {self.vm_min_pu}, {self.vm_max_pu}"
             raise InputError(msg)
@@ -224,7 +229,8 @@ def stability_labels(
         raise InputError(msg)
     unstable = np.zeros(n, dtype=bool)
     if rule.use_voltage:
-        unstable |= np.any((vm < rule.vm_min_pu) | (vm > rule.vm_max_pu), axis=1)
+        lo, hi = rule.vm_min_pu - rule.tol_pu, rule.vm_max_pu + rule.tol_pu
+        unstable |= np.any((vm < lo) | (vm > hi), axis=1)
     if rule.use_overload:
         unstable |= np.any(100.0 * cur / rating > rule.loading_max_percent, axis=1)
     if rule.use_divergence:

@@ -3,7 +3,9 @@
 Pipeline, run once with the physical features and once with the cyber-physical ones:
 
 1. log1p(``rtt_ms``), then standardise every column;
-2. PCA keeping 95 % of the variance, at most 50 components;
+2. PCA keeping 95 % of the variance, at most 50 components, over the physical columns (the
+   RTT is standardised and appended unrotated, as in the detectors: otherwise the 95 % rule
+   drops its ~1 % share of the variance and both feature sets give the same map);
 3. t-SNE to 2-D with openTSNE (``perplexity`` 30, PCA initialisation, seeded), so that new
    states can be placed on the fitted map (:meth:`PaperMap.transform`);
 4. cluster the 2-D map, k-means with k = 2 (or sklearn's HDBSCAN as an option);
@@ -174,6 +176,7 @@ def embed(
     *,
     seed: int,
     config: PaperConfig | None = None,
+    passthrough: tuple[str, ...] = (),
 ) -> tuple[PaperMap, npt.NDArray[np.float64], float]:
     """Preprocess and embed states with openTSNE.
 
@@ -182,6 +185,9 @@ def embed(
         columns: the d column names.
         seed: seeds PCA and t-SNE.
         config: paper-mode settings.
+        passthrough: columns standardised but kept out of PCA (the RTT: one column of 87
+            carries ~1 % of the variance, so the 95 % rule would drop it and the
+            cyber-physical map would equal the physical one).
 
     Returns:
         The fitted map, the (n, 2) embedding and the perplexity used.
@@ -194,7 +200,12 @@ def embed(
         raise InputError(msg)
     with threadpool_limits(limits=cfg.n_jobs):
         pre = fit_preprocessor(
-            arr, columns, variance=cfg.variance, max_components=cfg.max_components, seed=seed
+            arr,
+            columns,
+            variance=cfg.variance,
+            max_components=cfg.max_components,
+            passthrough=passthrough,
+            seed=seed,
         )
     z = pre.transform(arr)
     perplexity = min(cfg.perplexity, (n - 1) / 3.0)
@@ -258,7 +269,8 @@ def run_paper_mode(
     columns = spec.columns_for(mode)
     labels = df["label"].to_numpy(np.int64)
     x = feature_matrix(df, columns)
-    paper_map, emb, perplexity = embed(x, columns, seed=seed, config=cfg)
+    cyber = tuple(c for c in columns if c in spec.cyber_columns)
+    paper_map, emb, perplexity = embed(x, columns, seed=seed, config=cfg, passthrough=cyber)
     clusters = cluster_map(emb, seed=seed, config=cfg)
     _, predicted = majority_mapping(clusters, labels)
     scores = precision_recall_f1(labels, predicted)

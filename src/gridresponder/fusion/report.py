@@ -8,6 +8,7 @@
                            "cyber_physical": {...}},
                    "isolation_forest": {...}},
      "paper_by_use_case": {"UC1": {"physical": {...}, "cyber_physical": {...}}, ...},
+     "detectors_by_use_case": {"UC1": {"hgb": {"physical": {...}, ...}, ...}, ...},
      "meta": {"n_rows", "n_groups", "n_unstable", "seed", "paper_transductive", ...}}
 
 The ``paper`` scores are transductive (in-sample, see :mod:`gridresponder.fusion.paper`);
@@ -46,6 +47,8 @@ class FusionReport:
         detectors: detector → mode → out-of-fold scores.
         paper_by_use_case: use case → mode → paper-mode result on that use case's rows
             (the panels of the paper's figure); empty when no use cases were asked for.
+        detectors_by_use_case: use case → detector → mode → out-of-fold scores on that
+            use case's rows (grouped CV within them); empty without use cases.
         n_rows: rows analysed.
         n_groups: scenario-day groups.
         n_unstable: rows labelled unstable.
@@ -55,6 +58,9 @@ class FusionReport:
     paper: Mapping[str, PaperResult]
     detectors: Mapping[str, Mapping[str, DetectorScores]]
     paper_by_use_case: Mapping[str, Mapping[str, PaperResult]] = field(default_factory=dict)
+    detectors_by_use_case: Mapping[str, Mapping[str, Mapping[str, DetectorScores]]] = field(
+        default_factory=dict
+    )
     n_rows: int = 0
     n_groups: int = 0
     n_unstable: int = 0
@@ -71,6 +77,10 @@ class FusionReport:
             "paper_by_use_case": {
                 uc: {m: r.to_dict() for m, r in by_mode.items()}
                 for uc, by_mode in self.paper_by_use_case.items()
+            },
+            "detectors_by_use_case": {
+                uc: {d: {m: s.to_dict() for m, s in bm.items()} for d, bm in by_det.items()}
+                for uc, by_det in self.detectors_by_use_case.items()
             },
             "meta": {
                 "n_rows": self.n_rows,
@@ -116,8 +126,9 @@ def analyze(
             physical vs cyber-physical and hgb vs isolation forest compare on equal terms.
         paper_config: paper-mode settings.
         detector_config: detector settings.
-        use_cases: panel name → scenario names whose rows form that panel (paper mode only);
-            None = no per-use-case runs (see :func:`default_use_cases`).
+        use_cases: panel name → scenario names whose rows form that panel (paper mode, and
+            the detectors when ``run_detectors``); None = no per-use-case runs (see
+            :func:`default_use_cases`).
         run_paper: run paper mode on the whole table.
         run_detectors: run the grouped-CV detectors.
     """
@@ -125,6 +136,7 @@ def analyze(
     paper: dict[str, PaperResult] = {}
     detectors: dict[str, dict[str, DetectorScores]] = {}
     by_uc: dict[str, dict[str, PaperResult]] = {}
+    det_uc: dict[str, dict[str, dict[str, DetectorScores]]] = {}
     for mode in MODES:
         if run_paper:
             paper[mode] = run_paper_mode(
@@ -146,10 +158,26 @@ def analyze(
             )
             for mode in MODES
         }
+        if run_detectors:
+            det_uc[uc] = {
+                det: {
+                    mode: evaluate_detector(
+                        rows,
+                        spec,
+                        det,
+                        mode,
+                        seed=_sub_seed(seed, 3, u_idx),
+                        config=detector_config,
+                    )
+                    for mode in MODES
+                }
+                for det in DETECTORS
+            }
     return FusionReport(
         paper=paper,
         detectors=detectors,
         paper_by_use_case=by_uc,
+        detectors_by_use_case=det_uc,
         n_rows=len(df),
         n_groups=int(df["group"].nunique()),
         n_unstable=int(df["label"].sum()),
