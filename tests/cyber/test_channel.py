@@ -87,3 +87,45 @@ def test_reproducible_with_seed() -> None:
     a = [make(7).poll(TRUTH, 1.0)["Battery 1"].rtt_ms for _ in range(1)]
     b = [make(7).poll(TRUTH, 1.0)["Battery 1"].rtt_ms for _ in range(1)]
     assert a == b
+
+
+def test_fast_paths_send_real_frames() -> None:
+    """Learned plans and the user-data hand-off give the same octets as the generic path."""
+    from gridresponder.cyber.dnp3 import decode_frame
+    from gridresponder.cyber.outstation import Outstation
+
+    ch = make()
+    st = ch._stations["C"]
+    ref = Outstation(st.map)  # generic path only (handle_datagram), same inputs
+    ref.handle_datagram(st.session.integrity_poll().frames[0], 0.0)  # mirror the start-up
+    ref.handle_datagram(st.session.clear_restart().frames[0], 0.0)
+    for k in range(160):
+        truth = {"Battery 1": {"p_mw": k * 0.5, "q_mvar": -1.0, "soc": 0.5}}
+        st.outstation.update_many(truth)
+        ref.update_many(truth)
+        req = (
+            st.session.class0_poll()
+            if k % 2
+            else st.session.direct_operate_commands(
+                {"Battery 1": float(k % 8), "Capacitor 1": float(k % 16 < 8)}
+            )
+        )
+        (f,) = req.frames
+        pairs = st.outstation.respond(f, float(k))
+        assert [rf for rf, _ in pairs] == ref.handle_datagram(f, float(k))
+        for rf, ud in pairs:
+            assert ud is None or decode_frame(rf).user_data == ud
+    assert st.outstation.stats.requests == ref.stats.requests
+    assert st.outstation.stats.responses == ref.stats.responses
+    assert st.outstation.values() == ref.values()
+
+
+def test_ids_alerts_every_injected_frame() -> None:
+    ch = make()
+    ch.schedule(CommandInjection("Capacitor 1", 0.0, at_s=0.5))
+    ch.schedule(CommandInjection("Capacitor 1", 0.0, at_s=1.5))
+    ch.poll(TRUTH, 1.0)
+    ch.poll(TRUTH, 1.0)
+    assert [a.sid for a in ch.drain_alerts()] == [5000010, 5000010]
+    recs = ch.records
+    assert recs and all(not r.timed_out for r in recs)

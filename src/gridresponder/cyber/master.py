@@ -299,13 +299,18 @@ class MasterSession:
         g = self._grouped
         if g is None:
             g = self._grouped = _GroupedLayout(self.map)
-        if len(frag) != g.size or frag[4 : g.bi_at] != g.bi_head:
+        if len(frag) != g.size:
             return None
-        ai_at = g.bi_at + g.n_bi
-        if frag[ai_at : g.ai_values_at] != g.ai_head:
+        if g.n_bi:
+            ai_at = g.bi_at + g.n_bi
+            if frag[4 : g.bi_at] != g.bi_head or frag[ai_at : g.ai_values_at] != g.ai_head:
+                return None
+            flat = [_BIT[b] for b in frag[g.bi_at : ai_at]]
+            flat += g.ai_struct.unpack_from(frag, g.ai_values_at)[1::2]
+        elif frag[4 : g.ai_values_at] != g.ai_head:
             return None
-        flat = [_BIT[b] for b in frag[g.bi_at : ai_at]] if g.n_bi else []
-        flat += g.ai_struct.unpack_from(frag, g.ai_values_at)[1::2]
+        else:
+            flat = g.ai_struct.unpack_from(frag, g.ai_values_at)[1::2]  # type: ignore[assignment]
         if g.single is not None:
             return [(g.single, dict(zip(g.single_points, flat, strict=True)))]
         return [(dev, {p: flat[k] for p, k in pts}) for dev, pts in g.groups]

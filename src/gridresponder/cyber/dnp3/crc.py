@@ -76,16 +76,20 @@ _W8 = struct.Struct("<8H")
 def block_crc_bytes(block: bytes | bytearray | memoryview) -> bytes:
     """Wire CRC octets (low byte first) of one link data block of ≤ 16 octets.
 
-    Full 16-octet blocks take an unrolled two-octets-per-lookup path; shorter blocks use
-    :func:`crc16_dnp_fast`.
+    Eight two-octets-per-lookup steps, unrolled. A shorter block is left-padded with zero
+    octets: with the register initialised to 0 a leading zero octet leaves it at 0, so the
+    CRC is unchanged.
     """
-    if len(block) == 16:
-        t = _TABLE16
-        w0, w1, w2, w3, w4, w5, w6, w7 = _W8.unpack(block)
-        c = t[t[t[t[t[t[t[t[w0] ^ w1] ^ w2] ^ w3] ^ w4] ^ w5] ^ w6] ^ w7] ^ 0xFFFF
-    else:
-        c = crc16_dnp_fast(block)
-    return _CRC_OCTETS[c]
+    n = len(block)
+    if n != 16:
+        if n > 16:
+            msg = f"a link data block has at most 16 octets, got {n}"
+            raise ValueError(msg)
+        block = _ZEROS[n] + bytes(block)
+    t = _TABLE16
+    w0, w1, w2, w3, w4, w5, w6, w7 = _W8.unpack(block)
+    return _CRC_OCTETS[t[t[t[t[t[t[t[t[w0] ^ w1] ^ w2] ^ w3] ^ w4] ^ w5] ^ w6] ^ w7] ^ 0xFFFF]
 
 
+_ZEROS = [bytes(16 - n) for n in range(17)]
 _CRC_OCTETS = [bytes((c & 0xFF, c >> 8)) for c in range(65536)]
