@@ -171,7 +171,11 @@ class Outstation(PointDatabase):
                     self._tseq = (self._tseq + len(pairs)) & 0x3F
                 return list(pairs)
         self._sent = {}
-        frames = self.handle_datagram(frame, now_s)
+        try:
+            frames = self.handle_datagram(frame, now_s)
+        except BaseException:
+            self._sent = None
+            raise
         if plan is _UNSEEN and len(self._plans) < 4096:
             self._plans[frame] = self._learn(frame)
         return self._pairs(frames)
