@@ -75,9 +75,7 @@ def test_wscc9_winter_weekday_violates_without_control():
     over = under = hours = 0
     for h in range(24):
         hc = cond[h]
-        r = pf.solve(
-            base.with_(load_p_mw=hc.load_p_mw, load_q_mvar=hc.load_q_mvar, gen_p_mw=hc.gen_p_mw)
-        )
+        r = pf.solve(hc.apply(base))
         hours += r.violations(0.95, 1.05) > 0
         over += r.vm_pu.max() > 1.05 + 1e-6
         under += r.vm_pu.min() < 0.95 - 1e-6

@@ -1,5 +1,6 @@
 """VoltVarEnv: both env checkers, determinism, episode end, DoS, injections, UC1."""
 
+import dataclasses
 import warnings
 
 import gymnasium as gym
@@ -131,9 +132,7 @@ def test_injection_forces_the_device(monkeypatch):
     env.reset(seed=0)
     day = env._day
     inj = tuple({"Capacitor 1": 1.0, "OLTC 1-4": 5.0} if h == 0 else {} for h in range(24))
-    env._day = type(day)(
-        day.day, day.load_p_mw, day.load_q_mvar, day.gen_p_mw, day.outages, day.unreachable, inj
-    )
+    env._day = dataclasses.replace(day, injections=inj)
     *_, info = env.step(env.hold_action())
     assert info["cap_on"][0] == 1 and info["tap_pos"][0] == 5
     assert info["injected"] == {"Capacitor 1": 1.0, "OLTC 1-4": 5.0}

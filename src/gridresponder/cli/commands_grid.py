@@ -244,9 +244,7 @@ def profile(
     hours: list[dict[str, float]] = []
     for h in range(24):
         hc = cond[h]
-        r = pf.solve(
-            base.with_(load_p_mw=hc.load_p_mw, load_q_mvar=hc.load_q_mvar, gen_p_mw=hc.gen_p_mw)
-        )
+        r = pf.solve(hc.apply(base))
         hours.append(
             {
                 "hour": h,
@@ -306,9 +304,7 @@ def demo(
     vm = np.empty((24, c.n_bus))
     for h in range(24):
         hc = cond[h]
-        vm[h] = pf.solve(
-            base.with_(load_p_mw=hc.load_p_mw, load_q_mvar=hc.load_q_mvar, gen_p_mw=hc.gen_p_mw)
-        ).vm_pu
+        vm[h] = pf.solve(hc.apply(base)).vm_pu
     lo, hi = c.spec.vm_min_pu - 1e-6, c.spec.vm_max_pu + 1e-6
     bad = (vm < lo) | (vm > hi)
     ranked = screen(c, order=1)

@@ -27,9 +27,11 @@ def _register() -> None:
         commands_fusion,
         commands_grid,
         commands_hmi,
+        commands_respond,
         commands_rid,
     )
 
+    commands_respond.register(app)
     commands_grid.register(app)
     commands_env.register(app)
     commands_rid.register(app)

@@ -36,6 +36,7 @@ class DayArrays:
         load_p_mw: (24, n_load) active demand.
         load_q_mvar: (24, n_load) reactive demand.
         gen_p_mw: (24, n_gen) dispatch of ``net.gen`` rows.
+        sgen_p_mw: (24, n_sgen) output of ``net.sgen`` rows.
         outages: (24,) elements out of service.
         unreachable: (24,) devices under DoS.
         injections: (24,) device → forced value.
@@ -45,6 +46,7 @@ class DayArrays:
     load_p_mw: list[list[float]]
     load_q_mvar: list[list[float]]
     gen_p_mw: list[list[float]]
+    sgen_p_mw: list[list[float]]
     outages: tuple[frozenset[tuple[str, int]], ...]
     unreachable: tuple[frozenset[str], ...]
     injections: tuple[dict[str, float], ...]
@@ -56,6 +58,7 @@ def day_arrays(case: Case, profile: DayProfile, scenario: ResolvedScenario) -> D
     p0 = net.load.p_mw.to_numpy(dtype=float)
     q0 = net.load.q_mvar.to_numpy(dtype=float)
     g0 = net.gen.p_mw.to_numpy(dtype=float)
+    s0 = net.sgen.p_mw.to_numpy(dtype=float)
     scale = profile.multiplier[:, None] * profile.bus_factors
     lf = scenario.load_factor
     return DayArrays(
@@ -63,6 +66,7 @@ def day_arrays(case: Case, profile: DayProfile, scenario: ResolvedScenario) -> D
         (p0 * scale * lf).tolist(),
         (q0 * scale * lf).tolist(),
         (g0 * profile.multiplier[:, None]).tolist(),
+        (s0 * profile.multiplier[:, None]).tolist(),
         scenario.outages,
         scenario.unreachable,
         scenario.injections,
@@ -114,4 +118,5 @@ def setpoints_of(
         np.array(day.load_q_mvar[hour]),
         np.array(day.gen_p_mw[hour]),
         day.outages[hour],
+        np.array(day.sgen_p_mw[hour]),
     )

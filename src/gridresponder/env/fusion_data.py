@@ -361,6 +361,7 @@ def simulate_day(
             hc.load_q_mvar,
             hc.gen_p_mw,
             hc.outages,
+            hc.sgen_p_mw,
         )
         res = pf.solve(sp)
         dt = 3600.0 * h + POLL_OFFSET_S - channel.now_s

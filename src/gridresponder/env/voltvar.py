@@ -222,6 +222,7 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
                 d.load_q_mvar[h],
                 d.gen_p_mw[h],
                 d.outages[h],
+                d.sgen_p_mw[h] or None,
             )
             return vm, losses, self._pf.load_mw()
         from gridresponder.grid.reference import solve_reference
@@ -393,6 +394,42 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
         assert self._day is not None
         sp = setpoints_of(self._day, max(self._hour - 1, 0), self._tap, self._cap, self._bat_p)
         return self._pf.solve(sp)
+
+    # -- for the response engine ---------------------------------------------------------
+    def measure(self) -> Any:
+        """The grid at the hour the next action controls, current setpoints (no state change).
+
+        Returns the full :class:`~gridresponder.grid.PowerFlowResult` (voltages, angles,
+        branch currents and loading): what the SCADA system measures before this hour's
+        commands.
+        """
+        assert self._day is not None
+        h = min(self._hour, HOURS - 1)
+        return self._pf.solve(setpoints_of(self._day, h, self._tap, self._cap, self._bat_p))
+
+    def outaged_now(self) -> tuple[str, ...]:
+        """Names of the elements out of service in the hour the next action controls."""
+        if self._day is None or self._hour >= HOURS:
+            return ()
+        names = self._pf.branch_names(self.case)
+        net = self.case.net
+        out = []
+        for element, idx in sorted(self._day.outages[self._hour]):
+            if element == "gen":
+                out.append(f"Gen {int(net.gen.bus.at[idx]) + 1}")
+            else:
+                out.append(names.get((element, idx), f"{element} {idx}"))
+        return tuple(out)
+
+    def soc_now(self) -> tuple[float, ...]:
+        """Battery states of charge now (fractions), in device order."""
+        return tuple(self._soc)
+
+    def last_vm(self) -> npt.NDArray[np.float64]:
+        """(n_bus,) voltages of the last solve, p.u. (NaN after a diverged one)."""
+        if self._vm is None:
+            return np.full(self.case.n_bus, np.nan)
+        return np.asarray(self._vm, dtype=float).copy()
 
     def render(self) -> npt.NDArray[np.uint8] | None:  # type: ignore[override]
         """An RGB image of the bus-voltage profile against the limits, with device states."""

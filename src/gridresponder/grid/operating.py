@@ -1,8 +1,8 @@
 """The operating point of an hour: a day's profile and a scenario applied to the base case.
 
-Generation follows load: every dispatchable unit's active power is scaled by the same system
-multiplier as the loads (the slack balances the rest), so light-load hours do not push the
-whole surplus through the slack's lines.
+Generation follows load: every generator's and static generator's active power is scaled
+by the same system multiplier as the loads (the slack balances the rest), so light-load
+hours do not push the whole surplus through the slack's lines.
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ import numpy.typing as npt
 from gridresponder.cases import Case
 from gridresponder.cases.profiles import DayProfile
 from gridresponder.cases.scenarios import ResolvedScenario
+from gridresponder.grid.setpoints import Setpoints
 
 
 @dataclass(frozen=True, slots=True)
@@ -25,6 +26,7 @@ class HourConditions:
         load_p_mw: (n_load,) active demand.
         load_q_mvar: (n_load,) reactive demand (constant power factor per load).
         gen_p_mw: (n_gen,) dispatch of ``net.gen`` rows.
+        sgen_p_mw: (n_sgen,) output of ``net.sgen`` rows.
         outages: elements out of service this hour.
         unreachable: devices under DoS this hour.
         injections: device → value forced by a malicious command this hour.
@@ -33,9 +35,21 @@ class HourConditions:
     load_p_mw: npt.NDArray[np.float64]
     load_q_mvar: npt.NDArray[np.float64]
     gen_p_mw: npt.NDArray[np.float64]
+    sgen_p_mw: npt.NDArray[np.float64]
     outages: frozenset[tuple[str, int]]
     unreachable: frozenset[str]
     injections: dict[str, float]
+
+    def apply(self, base: Setpoints, load_scale: float = 1.0) -> Setpoints:
+        """``base`` with this hour's loads, dispatch and outages (optionally scaled)."""
+        s = load_scale
+        return base.with_(
+            load_p_mw=self.load_p_mw * s,
+            load_q_mvar=self.load_q_mvar * s,
+            gen_p_mw=self.gen_p_mw * s,
+            sgen_p_mw=self.sgen_p_mw * s,
+            outages=self.outages,
+        )
 
 
 class DayConditions:
@@ -52,11 +66,13 @@ class DayConditions:
         p0 = net.load.p_mw.to_numpy(dtype=float)
         q0 = net.load.q_mvar.to_numpy(dtype=float)
         g0 = net.gen.p_mw.to_numpy(dtype=float)
+        s0 = net.sgen.p_mw.to_numpy(dtype=float)
         self.hours: tuple[HourConditions, ...] = tuple(
             HourConditions(
                 load_p_mw=p0 * profile.load_scale(h) * scenario.load_factor[h],
                 load_q_mvar=q0 * profile.load_scale(h) * scenario.load_factor[h],
                 gen_p_mw=g0 * profile.multiplier[h],
+                sgen_p_mw=s0 * profile.multiplier[h],
                 outages=scenario.outages[h],
                 unreachable=scenario.unreachable[h],
                 injections=scenario.injections[h],

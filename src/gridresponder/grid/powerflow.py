@@ -179,6 +179,7 @@ class PowerFlow:
         self._a_lp: list[float] = sp.load_p_mw.tolist()
         self._a_lq: list[float] = sp.load_q_mvar.tolist()
         self._a_gp: list[float] = sp.gen_p_mw.tolist()
+        self._a_sg: list[float] = sp.sgen_p_mw.tolist()
         self._a_out: frozenset[tuple[str, int]] = frozenset()
         self._ratio0_l: list[float] = self._ratio0.tolist()
         self._oltc_pos_l: list[int] = self._oltc_pos.tolist()
@@ -198,6 +199,7 @@ class PowerFlow:
         lq: list[float],
         gp: list[float],
         outages: frozenset[tuple[str, int]],
+        sg: list[float] | None = None,
     ) -> None:
         """Push to the grid model the setpoint groups that differ from the last applied ones.
 
@@ -233,6 +235,9 @@ class PowerFlow:
         if gp != self._a_gp:
             _consume(map(gm.change_p_gen, self._gen_pos_l, [float(x) for x in gp]))
             self._a_gp = list(gp)
+        if sg is not None and sg != self._a_sg:
+            _consume(map(gm.change_p_sgen, range(len(sg)), [float(x) for x in sg]))
+            self._a_sg = list(sg)
         if outages != self._a_out:
             self._apply_outages(self._a_out, outages)
             self._a_out = outages
@@ -247,6 +252,7 @@ class PowerFlow:
             sp.load_q_mvar.tolist(),
             sp.gen_p_mw.tolist(),
             sp.outages,
+            sp.sgen_p_mw.tolist() if len(sp.sgen_p_mw) else None,
         )
 
     def _apply_outages(
@@ -338,6 +344,7 @@ class PowerFlow:
         load_q_mvar: list[float],
         gen_p_mw: list[float],
         outages: frozenset[tuple[str, int]] = frozenset(),
+        sgen_p_mw: list[float] | None = None,
     ) -> tuple[npt.NDArray[np.float64] | None, float]:
         """The hot-loop solve: plain lists in, bus voltages and losses out (no validation).
 
@@ -359,6 +366,7 @@ class PowerFlow:
             load_q_mvar,
             gen_p_mw,
             outages,
+            sgen_p_mw,
         )
         self.n_solves += 1
         if self._islanded:

@@ -35,6 +35,8 @@ def apply_to_net(
     net.load["p_mw"] = sp.load_p_mw
     net.load["q_mvar"] = sp.load_q_mvar
     net.gen["p_mw"] = sp.gen_p_mw
+    if len(sp.sgen_p_mw):
+        net.sgen["p_mw"] = sp.sgen_p_mw
     for table in ("line", "trafo", "gen", "load"):
         base = case.net[table].in_service
         net[table]["in_service"] = base

@@ -122,6 +122,7 @@ def base_setpoints(case: Case, load_scale: float) -> Setpoints:
         load_p_mw=sp.load_p_mw * load_scale,
         load_q_mvar=sp.load_q_mvar * load_scale,
         gen_p_mw=sp.gen_p_mw * load_scale,
+        sgen_p_mw=sp.sgen_p_mw * load_scale,
     )
 
 

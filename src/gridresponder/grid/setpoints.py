@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import numpy.typing as npt
@@ -26,6 +26,8 @@ class Setpoints:
         load_p_mw: (n_load,) active demand of each ``net.load`` row.
         load_q_mvar: (n_load,) reactive demand of each ``net.load`` row.
         gen_p_mw: (n_gen,) active dispatch of each ``net.gen`` row (the slack balances).
+        sgen_p_mw: (n_sgen,) active output of each ``net.sgen`` row (fixed-P units: the
+            RTS-24 has 22 of them); empty for a case without static generators.
         outages: ``(element, pandapower index)`` pairs out of service, element in
             :data:`OUTAGE_ELEMENTS`.
     """
@@ -38,6 +40,7 @@ class Setpoints:
     load_q_mvar: npt.NDArray[np.float64]
     gen_p_mw: npt.NDArray[np.float64]
     outages: frozenset[tuple[str, int]] = frozenset()
+    sgen_p_mw: npt.NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
 
     @classmethod
     def neutral(cls, case: Case) -> Setpoints:
@@ -51,6 +54,7 @@ class Setpoints:
             load_p_mw=net.load.p_mw.to_numpy(dtype=float).copy(),
             load_q_mvar=net.load.q_mvar.to_numpy(dtype=float).copy(),
             gen_p_mw=net.gen.p_mw.to_numpy(dtype=float).copy(),
+            sgen_p_mw=net.sgen.p_mw.to_numpy(dtype=float).copy(),
         )
 
     def with_(self, **changes: object) -> Setpoints:
@@ -74,10 +78,12 @@ def validate_setpoints(case: Case, sp: Setpoints) -> None:
         "load_q_mvar": len(net.load),
         "gen_p_mw": len(net.gen),
     }
-    for field, n in shapes.items():
-        arr = getattr(sp, field)
+    if len(sp.sgen_p_mw) or len(net.sgen):
+        shapes["sgen_p_mw"] = len(net.sgen)
+    for name, n in shapes.items():
+        arr = getattr(sp, name)
         if np.shape(arr) != (n,):
-            msg = f"setpoints.{field}: expected shape ({n},), got {np.shape(arr)}"
+            msg = f"setpoints.{name}: expected shape ({n},), got {np.shape(arr)}"
             raise InputError(msg)
     for o, pos in zip(case.oltcs, sp.tap_pos, strict=True):
         if not o.tap_min <= pos <= o.tap_max:

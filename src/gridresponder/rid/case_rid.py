@@ -193,13 +193,7 @@ def solve_hour(
 ) -> HourPoint | None:
     """Solve ``hour`` with devices at neutral and Q limits enforced; None if it diverges."""
     hc = day[hour]
-    s = settings.load_scale
-    sp = Setpoints.neutral(case).with_(
-        load_p_mw=hc.load_p_mw * s,
-        load_q_mvar=hc.load_q_mvar * s,
-        gen_p_mw=hc.gen_p_mw * s,
-        outages=hc.outages,
-    )
+    sp = hc.apply(Setpoints.neutral(case), settings.load_scale)
     net = apply_to_net(case, sp)
     for bus, lo, hi in settings.q_limit_overrides:
         rows = net.gen.index[net.gen.bus == bus - 1]

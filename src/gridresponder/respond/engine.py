@@ -1,0 +1,498 @@
+"""The response engine: the paper's Algorithm 1, hour by hour over a day.
+
+Each hour:
+
+1. **Read real-time data** through the DNP3 master (bus voltages and angles, branch currents,
+   device telemetry, RTT per outstation) and drain the IDS alerts.
+2. **Data fusion**: the fused feature row (physical + RTT) scored by the online detector.
+3. **State evaluation** (:func:`gridresponder.assess.assess_step`): normal or abnormal;
+   cyber, physical or cyber-physical; consequences.
+4. **If abnormal**: raise an alert, run **RID** for the hour (cached per topology and DoS
+   set), **reduce** the action space to the essential and critical controllers, and ask the
+   **policy** (a shipped pretrained agent, else the search optimum) for the hour's action.
+5. **Recommend**: one command per device that changes, each checked by a power flow of its
+   predicted effect (:mod:`gridresponder.respond.recommend`); a command predicted to worsen
+   the violations is held back.
+6. **HMI**: recommendations wait for an operator's approval (or are approved at once with
+   ``auto_apply``); every event is persisted in the SQLite store.
+7. **Apply** the approved commands through DNP3 (undelivered ones are retried next hour),
+   then the next hour.
+
+The grid and its SCADA network are simulated by :class:`~gridresponder.env.VoltVarEnv` with
+the DNP3 channel (the same simulator the agents train in); a second copy with no control runs
+the same day for the "without engine" figures.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from gridresponder.assess import StepEvidence, assess_step
+from gridresponder.cases.scenarios import get_scenario
+from gridresponder.env.voltvar import VoltVarEnv
+from gridresponder.errors import InputError
+from gridresponder.respond.events import PredictedEffect, Why
+from gridresponder.respond.recommend import Proposal, apply_values, device_values, propose
+from gridresponder.respond.store import EventStore
+from gridresponder.respond.summary import DaySummary, write_report
+
+logger = logging.getLogger(__name__)
+
+HOURS = 24
+
+
+@dataclass(frozen=True, slots=True)
+class EngineConfig:
+    """Everything a run needs.
+
+    Attributes:
+        case: case name.
+        scenario: scenario name.
+        day: day of the year (default: 8, a winter weekday held out from training).
+        seed: seeds the simulator's load variation and network.
+        comms: the simulated channel: ``"dnp3"`` (default) or ``"dos"``.
+        auto_apply: approve every recommendation at once (no operator).
+        decision_timeout_s: how long to wait each hour for operator decisions.
+        use_detector: fit and use the online detector (a few seconds at start).
+        policy: ``"pretrained"`` (the shipped agent, falling back to search), ``"search"``.
+    """
+
+    case: str = "wscc9"
+    scenario: str = "dos-battery1"
+    day: int = 8
+    seed: int = 0
+    comms: str = "dnp3"
+    auto_apply: bool = False
+    decision_timeout_s: float = 0.0
+    use_detector: bool = True
+    policy: str = "pretrained"
+
+
+@dataclass
+class _RunState:
+    vm_with: list[npt.NDArray[np.float64]] = field(default_factory=list)
+    loss_with: list[float] = field(default_factory=list)
+    timeline: list[dict[str, Any]] = field(default_factory=list)
+    decision_ms: list[float] = field(default_factory=list)
+    first_abnormal: int | None = None
+    first_detected: int | None = None
+    alerts: int = 0
+    sent: int = 0
+    delivered: int = 0
+    recs: int = 0
+    held: int = 0
+
+
+class ResponseEngine:
+    """Run a day of the response pipeline against the simulated grid.
+
+    Args:
+        config: the run's settings.
+        store: the event store (shared with the HMI).
+        policy: optional policy override (``Policy`` of :mod:`gridresponder.agents.baselines`).
+    """
+
+    def __init__(self, config: EngineConfig, store: EventStore, policy: Any | None = None) -> None:
+        self.config = config
+        self.store = store
+        if config.comms not in ("dnp3", "dos"):
+            msg = f"comms must be 'dnp3' or 'dos', got '{config.comms}'"
+            raise InputError(msg)
+        self.scenario = get_scenario(config.case, config.scenario)
+        self.env = VoltVarEnv(config.case, config.scenario, days=[config.day], comms=config.comms)
+        self.twin = VoltVarEnv(config.case, config.scenario, days=[config.day], comms="dos")
+        self.policy = policy if policy is not None else _make_policy(config)
+        self.detector = None
+        if config.use_detector:
+            from gridresponder.respond.detector import fit_engine_detector
+
+            self.detector = fit_engine_detector(config.case, config.scenario, seed=config.seed)
+        self._rid_cache: dict[tuple[Any, ...], Any] = {}
+
+    # -- one day ---------------------------------------------------------------------------
+    def run(
+        self,
+        *,
+        run_id: int | None = None,
+        report_dir: Path | None = None,
+        on_hour: Callable[[dict[str, Any]], None] | None = None,
+    ) -> DaySummary:
+        """Run (or resume) the day; returns its summary and writes the report.
+
+        Args:
+            run_id: resume this run (its hours already done are replayed, not redone).
+            report_dir: where the HTML + PNG report goes (None: no report).
+            on_hour: called with each hour's timeline entry (the CLI's live view).
+        """
+        c = self.config
+        obs, _ = self.env.reset(seed=c.seed, options={"day": c.day})
+        self.policy.reset(self.env)
+        state = _RunState()
+        start_hour = 0
+        if run_id is None:
+            run_id = self.store.start_run(c.case, c.scenario)
+        else:
+            obs, start_hour = self._replay(run_id, state)
+        for h in range(start_hour, HOURS):
+            entry = self._hour(run_id, h, obs, state)
+            obs = entry.pop("_obs")
+            self.store.update_run(run_id, hour=h + 1)
+            state.timeline.append(entry)
+            if on_hour is not None:
+                on_hour(entry)
+        self.store.update_run(run_id, status="finished", hour=HOURS)
+        return self._finish(run_id, state, report_dir)
+
+    def _hour(
+        self, run_id: int, h: int, obs: npt.NDArray[np.float32], st: _RunState
+    ) -> dict[str, Any]:
+        env, store = self.env, self.store
+        t0 = time.perf_counter()
+        measured = env.measure()
+        cyber = self._cyber()
+        store.append_event(run_id, h, "measurements", self._measurement_payload(measured, cyber))
+        for a in cyber["alerts"]:
+            store.append_event(run_id, h, "alert", a)
+        st.alerts += len(cyber["alerts"])
+        prob = None
+        if self.detector is not None and measured.converged:
+            prob = self.detector.probability(
+                measured.vm_pu,
+                measured.va_degree,
+                measured.i_ka,
+                cyber["rtt_ms"],
+                cyber["timed_out"],
+            )
+        outaged = tuple(sorted(n for n in env.outaged_now()))
+        ev = StepEvidence(
+            hour=h,
+            bus_numbers=tuple(int(b) for b in measured.bus_numbers),
+            vm_pu=np.asarray(measured.vm_pu, dtype=float),
+            branch_names=measured.branches.names,
+            loading_percent=np.nan_to_num(np.asarray(measured.loading_percent, dtype=float)),
+            converged=measured.converged,
+            ids_alerts=tuple((int(a["sid"]), str(a["msg"])) for a in cyber["alerts"]),
+            device_timed_out=cyber["device_timed_out"],
+            device_rtt_ms=cyber["device_rtt_ms"],
+            unreachable_controllers=tuple(sorted(cyber["unreachable"])),
+            outaged_elements=outaged,
+            detector_probability=prob,
+        )
+        assessment = assess_step(ev)
+        store.append_event(run_id, h, "assessment", _assessment_payload(assessment))
+        abnormal = assessment.is_abnormal
+        if st.first_detected is None and self._detects_event(h, assessment.disturbance):
+            st.first_detected = h
+        proposals: list[Proposal] = []
+        if abnormal:
+            if st.first_abnormal is None:
+                st.first_abnormal = h
+                msg = f"abnormal state: {assessment.disturbance} ({'; '.join(assessment.reasons)})"
+                store.append_event(
+                    run_id, h, "alert", {"source": "state", "sid": 0, "msg": msg, "priority": 1}
+                )
+                st.alerts += 1
+            acting, roles, sens = self._rid(run_id, h)
+            action = self.policy.act(obs, env)
+            proposals = propose(env, action, acting=acting, roles=roles, sensitivity=sens)
+        st.decision_ms.append((time.perf_counter() - t0) * 1e3)
+        rec_ids = []
+        for p in proposals:
+            rid = store.add_recommendation(
+                run_id,
+                h,
+                p.device,
+                p.value,
+                p.description,
+                p.effect,
+                p.why,
+                held_back=p.held_back,
+                held_reason=p.held_reason,
+            )
+            rec_ids.append(rid)
+            st.recs += 1
+            st.held += int(p.held_back)
+            if self.config.auto_apply and not p.held_back:
+                store.decide(rid, True, "auto-apply", "")
+        self._wait_for_decisions(run_id)
+        obs, info, applied = self._apply(run_id, h, st)
+        vm = np.asarray(info.get("vm_pu_after", np.full(env.case.n_bus, np.nan)))
+        st.vm_with.append(vm)
+        st.loss_with.append(float(info.get("loss_ratio", np.nan)))
+        return {
+            "hour": h,
+            "status": assessment.status,
+            "disturbance": assessment.disturbance,
+            "alerts": len(cyber["alerts"]),
+            "commands": ", ".join(applied) or "-",
+            "recommendations": len(proposals),
+            "_obs": obs,
+        }
+
+    def _detects_event(self, h: int, disturbance: str) -> bool:
+        """Does this hour's assessment see the scenario's event (its kind, once it started)?"""
+        start = self.scenario.first_event_hour
+        if start is None or h < start:
+            return False
+        wanted = (
+            ("cyber", "cyber_physical") if self.scenario.cyber else ("physical", "cyber_physical")
+        )
+        return disturbance in wanted
+
+    # -- pieces ----------------------------------------------------------------------------
+    def _cyber(self) -> dict[str, Any]:
+        env = self.env
+        link = env.link
+        names = env.case.devices.names
+        rtt = dict(zip(names, link.rtt_ms, strict=True))
+        reach = dict(zip(names, link.reachable, strict=True))
+        drain = getattr(link.channel, "drain_alerts", None)
+        alerts = []
+        for a in drain() if callable(drain) else []:
+            alerts.append(
+                {
+                    "source": "ids",
+                    "sid": int(a.sid),
+                    "msg": a.msg,
+                    "priority": int(a.priority),
+                    "line": a.to_fast_alert(),
+                }
+            )
+        timed_out = {n: reach[n] < 0.5 for n in names}
+        return {
+            "alerts": alerts,
+            "device_rtt_ms": rtt,
+            "device_timed_out": timed_out,
+            "unreachable": {n for n, t in timed_out.items() if t},
+            "rtt_ms": max(rtt.values(), default=0.0),
+            "timed_out": any(timed_out.values()),
+        }
+
+    def _measurement_payload(self, r: Any, cyber: dict[str, Any]) -> dict[str, Any]:
+        env = self.env
+        vm = [float(v) if np.isfinite(v) else 0.0 for v in r.vm_pu]
+        d = env.device_state()
+        names = env.case.devices.names
+        devices: dict[str, dict[str, float]] = {}
+        values = device_values(env, env.hold_action())
+        for n in names:
+            devices[n] = {"setting": float(values[n])}
+        for b, soc in zip(env.case.batteries, env.soc_now(), strict=True):
+            devices[b.name]["soc"] = float(soc)
+        del d
+        outstations = {
+            n: {
+                "rtt_ms": float(cyber["device_rtt_ms"][n]),
+                "timed_out": bool(cyber["device_timed_out"][n]),
+                "reachable": not cyber["device_timed_out"][n],
+            }
+            for n in names
+        }
+        return {
+            "vm_pu": vm,
+            "bus_numbers": [int(b) for b in r.bus_numbers],
+            "losses_mw": float(r.losses_mw) if np.isfinite(r.losses_mw) else 0.0,
+            "devices": devices,
+            "cyber": {"outstations": outstations, "links": []},
+        }
+
+    def _rid(
+        self, run_id: int, h: int
+    ) -> tuple[frozenset[str] | None, dict[str, str], dict[str, float]]:
+        from gridresponder.rid.case_report import case_rid_report
+        from gridresponder.rid.case_rid import rid_for_case
+
+        key = (frozenset(self.env.outaged_now()), self.env.unreachable_now())
+        if key not in self._rid_cache:
+            try:
+                res = rid_for_case(self.env.case, self.config.scenario, h)
+                self._rid_cache[key] = _finite(case_rid_report(res))
+            except Exception as exc:  # RID is advisory: the engine keeps every device then
+                logger.warning("RID failed at hour %d: %s", h, exc)
+                self._rid_cache[key] = None
+            if self._rid_cache[key] is not None:
+                self.store.append_event(run_id, h, "rid", self._rid_cache[key])
+        rep = self._rid_cache[key]
+        if rep is None:
+            return None, {}, {}
+        roles: dict[str, str] = {}
+        for role in ("redundant", "ineffective", "essential", "critical"):
+            for n in rep.get(role, []):
+                roles[n] = role
+        acting = frozenset(
+            rep.get("acting") or (set(rep.get("essential", [])) | set(rep.get("critical", [])))
+        )
+        sens = {k: float(v) for k, v in (rep.get("sensitivity") or {}).items()}
+        return (acting or None), roles, sens
+
+    def _wait_for_decisions(self, run_id: int) -> None:
+        deadline = time.monotonic() + self.config.decision_timeout_s
+        while self.store.pending(run_id) and time.monotonic() < deadline:
+            time.sleep(0.2)
+
+    def _apply(
+        self, run_id: int, h: int, st: _RunState
+    ) -> tuple[npt.NDArray[np.float32], dict[str, Any], list[str]]:
+        env, store = self.env, self.store
+        approved = store.approved_unapplied(run_id)
+        values = {r.device: r.value for r in approved}
+        action = apply_values(env, values)
+        obs, _, _, _, info = env.step(action)
+        delivered = set(info.get("delivered", ()))
+        applied = []
+        for r in approved:
+            ok = r.device in delivered
+            rtt = float(env.link.rtt_ms[env.case.devices.names.index(r.device)])
+            store.append_event(
+                run_id, h, "command", {"rec_id": r.id, "device": r.device, "value": r.value}
+            )
+            store.mark_applied(r.id, ok, rtt)
+            st.sent += 1
+            st.delivered += int(ok)
+            if ok:
+                applied.append(r.device)
+        store.append_event(
+            run_id,
+            h,
+            "report",
+            {"msg": "hour done", "action": [float(x) for x in np.ravel(action)]},
+        )
+        info = dict(info)
+        info["vm_pu_after"] = env.last_vm()
+        return obs, info, applied
+
+    def _replay(self, run_id: int, st: _RunState) -> tuple[npt.NDArray[np.float32], int]:
+        """Re-apply the hours a previous (killed) process completed; returns (obs, next hour)."""
+        obs, _ = self.env.reset(seed=self.config.seed, options={"day": self.config.day})
+        done = [
+            e for e in self.store.events(run_id, "report") if e.payload.get("msg") == "hour done"
+        ]
+        for e in done:
+            obs, _, _, _, info = self.env.step(
+                np.asarray(e.payload["action"]).astype(self.env.action_space.dtype)
+            )
+            st.vm_with.append(np.asarray(self.env.last_vm()))
+            st.loss_with.append(float(info.get("loss_ratio", np.nan)))
+        for e in self.store.events(run_id, "assessment"):
+            if not e.payload.get("normal", True) and st.first_abnormal is None:
+                st.first_abnormal = e.hour
+            if st.first_detected is None and self._detects_event(
+                e.hour, e.payload.get("disturbance", "")
+            ):
+                st.first_detected = e.hour
+        return obs, len(done)
+
+    def _without_engine(self) -> tuple[npt.NDArray[np.float64], list[float]]:
+        c = self.config
+        self.twin.reset(seed=c.seed, options={"day": c.day})
+        vms, losses = [], []
+        for _ in range(HOURS):
+            _, _, term, _, info = self.twin.step(self.twin.hold_action())
+            vms.append(np.asarray(self.twin.last_vm()))
+            losses.append(float(info.get("loss_ratio", np.nan)))
+            if term:
+                break
+        while len(vms) < HOURS:
+            vms.append(np.full(self.env.case.n_bus, np.nan))
+        return np.asarray(vms), losses
+
+    def _finish(self, run_id: int, st: _RunState, report_dir: Path | None) -> DaySummary:
+        case = self.env.case
+        lo, hi = case.spec.vm_min_pu, case.spec.vm_max_pu
+        vm_with = np.asarray(st.vm_with)
+        vm_without, loss_without = self._without_engine()
+
+        def viol(vm: npt.NDArray[np.float64]) -> int:
+            bad = ~np.isfinite(vm) | (vm < lo - 1e-6) | (vm > hi + 1e-6)
+            return int(bad.sum())
+
+        first_event = self.scenario.first_event_hour
+        delay = None
+        if first_event is not None and st.first_detected is not None:
+            delay = st.first_detected - first_event
+        rejected = len(self.store.recommendations(run_id, status="rejected"))
+        summary = DaySummary(
+            run_id=run_id,
+            case=case.name,
+            scenario=self.config.scenario,
+            day=self.config.day,
+            violations_with_engine=viol(vm_with),
+            violations_without_engine=viol(vm_without),
+            loss_ratio_with_engine=float(np.nanmean(st.loss_with)),
+            loss_ratio_without_engine=float(np.nanmean(loss_without)),
+            commands_sent=st.sent,
+            commands_delivered=st.delivered,
+            detection_delay_hours=delay,
+            alerts=st.alerts,
+            recommendations=st.recs,
+            held_back=st.held,
+            rejected=rejected,
+            decision_ms_median=float(np.median(st.decision_ms)) if st.decision_ms else 0.0,
+        )
+        self.store.append_event(
+            run_id, HOURS - 1, "report", {"msg": "day summary", **summary.to_dict()}
+        )
+        if report_dir is not None:
+            write_report(
+                report_dir, summary, case.bus_numbers, vm_with, vm_without, (lo, hi), st.timeline
+            )
+        return summary
+
+
+def _finite(obj: Any) -> Any:
+    """A JSON-safe copy: non-finite floats become None, tuples lists, numpy scalars Python."""
+    if isinstance(obj, float | np.floating):
+        return float(obj) if np.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {str(k): _finite(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple | set | frozenset):
+        return [_finite(v) for v in obj]
+    if isinstance(obj, np.integer | np.bool_):
+        return obj.item()
+    return obj
+
+
+def _assessment_payload(a: Any) -> dict[str, Any]:
+    d = a.to_dict()
+    return {
+        "normal": not a.is_abnormal,
+        "disturbance": a.disturbance,
+        "violated_buses": [[int(b), float(v)] for b, v in a.violated_buses],
+        "overloaded_branches": [[n, float(p)] for n, p in a.overloaded_branches],
+        "unreachable": list(a.unreachable_controllers),
+        "controllability_lost": bool(a.controllability_lost),
+        "reasons": list(a.reasons),
+        "detector_probability": d.get("detector_probability"),
+    }
+
+
+def _make_policy(config: EngineConfig) -> Any:
+    if config.policy not in ("pretrained", "search"):
+        msg = f"policy must be 'pretrained' or 'search', got '{config.policy}'"
+        raise InputError(msg)
+    if config.policy == "pretrained":
+        try:
+            from gridresponder.agents.pretrained import load_pretrained_policy
+
+            return load_pretrained_policy(config.case, config.scenario)
+        except (ImportError, InputError, FileNotFoundError) as exc:
+            logger.info(
+                "no pretrained policy for %s/%s (%s): using the search optimum",
+                config.case,
+                config.scenario,
+                exc,
+            )
+    from gridresponder.agents.baselines import SearchPolicy
+
+    return SearchPolicy()
+
+
+__all__ = ["EngineConfig", "PredictedEffect", "ResponseEngine", "Why"]
