@@ -40,6 +40,7 @@ from gridresponder.cases.scenarios import get_scenario
 from gridresponder.env.voltvar import VoltVarEnv
 from gridresponder.errors import InputError
 from gridresponder.respond.events import PredictedEffect, Why
+from gridresponder.respond.payloads import assessment_payload, finite
 from gridresponder.respond.recommend import Proposal, apply_values, device_values, propose
 from gridresponder.respond.store import EventStore
 from gridresponder.respond.summary import DaySummary, write_report
@@ -187,7 +188,7 @@ class ResponseEngine:
             detector_probability=prob,
         )
         assessment = assess_step(ev)
-        store.append_event(run_id, h, "assessment", _assessment_payload(assessment))
+        store.append_event(run_id, h, "assessment", assessment_payload(assessment))
         abnormal = assessment.is_abnormal
         if st.first_detected is None and self._detects_event(h, assessment.disturbance):
             st.first_detected = h
@@ -314,7 +315,7 @@ class ResponseEngine:
         if key not in self._rid_cache:
             try:
                 res = rid_for_case(self.env.case, self.config.scenario, h)
-                self._rid_cache[key] = _finite(case_rid_report(res))
+                self._rid_cache[key] = finite(case_rid_report(res))
             except Exception as exc:  # RID is advisory: the engine keeps every device then
                 logger.warning("RID failed at hour %d: %s", h, exc)
                 self._rid_cache[key] = None
@@ -445,33 +446,6 @@ class ResponseEngine:
                 report_dir, summary, case.bus_numbers, vm_with, vm_without, (lo, hi), st.timeline
             )
         return summary
-
-
-def _finite(obj: Any) -> Any:
-    """A JSON-safe copy: non-finite floats become None, tuples lists, numpy scalars Python."""
-    if isinstance(obj, float | np.floating):
-        return float(obj) if np.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {str(k): _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple | set | frozenset):
-        return [_finite(v) for v in obj]
-    if isinstance(obj, np.integer | np.bool_):
-        return obj.item()
-    return obj
-
-
-def _assessment_payload(a: Any) -> dict[str, Any]:
-    d = a.to_dict()
-    return {
-        "normal": not a.is_abnormal,
-        "disturbance": a.disturbance,
-        "violated_buses": [[int(b), float(v)] for b, v in a.violated_buses],
-        "overloaded_branches": [[n, float(p)] for n, p in a.overloaded_branches],
-        "unreachable": list(a.unreachable_controllers),
-        "controllability_lost": bool(a.controllability_lost),
-        "reasons": list(a.reasons),
-        "detector_probability": d.get("detector_probability"),
-    }
 
 
 def _make_policy(config: EngineConfig) -> Any:
