@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/gridresponder demo
+	$(BIN)/gridresponder run --case wscc9 --scenario dos-battery1 --auto-apply --db runs/demo.sqlite --report runs/demo-report
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests
