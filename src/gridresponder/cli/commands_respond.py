@@ -37,6 +37,7 @@ def run(
     from gridresponder.respond.engine import EngineConfig, ResponseEngine
     from gridresponder.respond.store import EventStore
 
+    db.parent.mkdir(parents=True, exist_ok=True)
     store = EventStore.open(db)
     cfg = EngineConfig(
         case=case,

@@ -7,7 +7,7 @@ import sys
 
 import typer
 
-from gridresponder.errors import InputError
+from gridresponder.errors import GridResponderError
 
 app = typer.Typer(
     name="gridresponder",
@@ -47,7 +47,7 @@ def main() -> None:
     _register()
     try:
         app(standalone_mode=False)
-    except InputError as exc:
+    except GridResponderError as exc:
         typer.echo(f"error: {exc}", err=True)
         sys.exit(2)
     except typer.Exit as exc:
