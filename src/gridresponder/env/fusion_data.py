@@ -40,19 +40,21 @@ import pandas as pd
 from gridresponder.cases import Case
 from gridresponder.cases.profiles import N_DAYS, day_profile
 from gridresponder.cases.scenarios import (
-    BreakerTrip,
-    DeviceUnreachable,
-    ResolvedScenario,
     Scenario,
-    SetpointInjection,
     get_scenario,
     resolve,
 )
-from gridresponder.cyber.attacks import CommandInjection, DosAttack
 from gridresponder.cyber.channel import Telemetry
 from gridresponder.cyber.ids import Alert
 from gridresponder.cyber.netsim import CALIBRATED_FLOOD, SEVERE_FLOOD, Flood
 from gridresponder.cyber.sim_channel import Dnp3Channel
+from gridresponder.env.fusion_cyber import (
+    CyberPlan,
+    cyber_plan,
+    outage_names,
+    outstation_truth,
+    schedule_attacks,
+)
 from gridresponder.errors import InputError
 from gridresponder.grid import PowerFlow, PowerFlowResult, Setpoints
 from gridresponder.grid.operating import DayConditions
@@ -61,7 +63,6 @@ logger = logging.getLogger(__name__)
 
 HOURS = 24
 POLL_OFFSET_S = 1.0
-INJECTION_OFFSET_S = 0.5
 
 
 @dataclass(frozen=True, slots=True)
@@ -111,30 +112,6 @@ class DatasetConfig:
             raise InputError(f"days must be a non-empty subset of 0..{N_DAYS - 1}")
 
 
-@dataclass(frozen=True, slots=True)
-class CyberPlan:
-    """The simulated SCADA network of a dataset.
-
-    Attributes:
-        devices: ``(device, kind, outstation)`` for :meth:`Dnp3Channel.for_devices`.
-        monitored: outstations whose poll RTT is the ``rtt_ms`` feature.
-        element_device: ``(element, buses)`` of a tripped element → its DNP3 device.
-    """
-
-    devices: tuple[tuple[str, str, str], ...]
-    monitored: tuple[str, ...]
-    element_device: tuple[tuple[tuple[str, tuple[int, ...]], str], ...]
-
-    def device_of(self, element: str, buses: tuple[int, ...]) -> str:
-        """The DNP3 device of a tripped element."""
-        key = (element, tuple(sorted(buses)))
-        return dict(self.element_device)[key]
-
-    def outstation_of(self, device: str) -> str:
-        """The outstation serving ``device``."""
-        return next(o for d, _, o in self.devices if d == device)
-
-
 @dataclass(frozen=True, slots=True, eq=False)
 class HourSample:
     """One simulated hour (what :func:`generate_dataset` turns into a row).
@@ -173,115 +150,6 @@ def _scenarios(case: Case, scenarios: Sequence[str | Scenario]) -> tuple[Scenari
     names = [s.name for s in out]
     if len(set(names)) != len(names):
         raise InputError(f"duplicate scenario names in {names}")
-    return out
-
-
-def cyber_plan(case: Case, scenarios: Sequence[Scenario], config: DatasetConfig) -> CyberPlan:
-    """One outstation per device, trip targets added, and the monitored outstations."""
-    devices: list[tuple[str, str, str]] = [(c.name, "capacitor", "") for c in case.capacitors]
-    devices += [(o.name, "oltc", "") for o in case.oltcs]
-    devices += [(b.name, "battery", "") for b in case.batteries]
-    elem_dev: dict[tuple[str, tuple[int, ...]], str] = {}
-    targets: list[str] = []
-    for sc in scenarios:
-        for e in sc.events:
-            if isinstance(e, BreakerTrip):
-                key = (e.element, tuple(sorted(e.buses)))
-                if key not in elem_dev:
-                    oltc = [o.name for o in case.oltcs if {o.hv_bus, o.lv_bus} == set(e.buses)]
-                    if e.element == "trafo" and oltc:
-                        name = oltc[0]
-                    elif e.element == "gen":
-                        name = f"Gen {e.buses[0]}"
-                        devices.append((name, "generator", ""))
-                    else:
-                        name = f"Breaker {e.element} {'-'.join(map(str, e.buses))}"
-                        devices.append((name, "breaker", ""))
-                    elem_dev[key] = name
-                targets.append(elem_dev[key])
-            elif isinstance(e, DeviceUnreachable | SetpointInjection):
-                targets.append(e.device)
-    table = tuple((d, k, f"OS {d}") for d, k, _ in devices)
-    stations = {d: o for d, _, o in table}
-    if config.monitored is not None:
-        unknown = sorted(set(config.monitored) - set(stations.values()))
-        if unknown:
-            raise InputError(f"monitored outstation(s) {unknown} are not in the device map")
-        monitored = tuple(config.monitored)
-    elif targets:
-        monitored = tuple(sorted({stations[t] for t in targets}))
-    else:
-        monitored = tuple(sorted(stations.values()))
-    return CyberPlan(table, monitored, tuple(elem_dev.items()))
-
-
-def _outage_keys(
-    case: Case, outages: frozenset[tuple[str, int]]
-) -> tuple[tuple[str, tuple[int, ...]], ...]:
-    """``(element, bus numbers)`` of each outage (gen: its bus; branches: from/HV, to/LV)."""
-    net = case.net
-    keys: list[tuple[str, tuple[int, ...]]] = []
-    for element, idx in sorted(outages):
-        row = net[element].loc[idx]
-        if element in ("gen", "load"):
-            keys.append((element, (int(row.bus) + 1,)))
-        elif element == "trafo":
-            keys.append((element, (int(row.hv_bus) + 1, int(row.lv_bus) + 1)))
-        else:
-            keys.append((element, (int(row.from_bus) + 1, int(row.to_bus) + 1)))
-    return tuple(keys)
-
-
-def _outage_names(case: Case, outages: frozenset[tuple[str, int]]) -> tuple[str, ...]:
-    return tuple(f"{e} {'-'.join(map(str, b))}" for e, b in _outage_keys(case, outages))
-
-
-def _schedule(
-    channel: Dnp3Channel, resolved: ResolvedScenario, plan: CyberPlan, cfg: DatasetConfig
-) -> dict[int, set[str]]:
-    """Schedule the scenario's cyber events; returns hour → attacked devices."""
-    attacked: dict[int, set[str]] = {}
-    for e in resolved.scenario.events:
-        t0, t1 = 3600.0 * e.start_hour, 3600.0 * e.end_hour
-        if isinstance(e, DeviceUnreachable | BreakerTrip):
-            dev = (
-                e.device if isinstance(e, DeviceUnreachable) else plan.device_of(e.element, e.buses)
-            )
-            flood = cfg.dos_flood if isinstance(e, DeviceUnreachable) else cfg.trip_flood
-            station = plan.outstation_of(dev)
-            channel.schedule(DosAttack(outstation=station, start_s=t0, end_s=t1, flood=flood))
-            for h in range(e.start_hour, e.end_hour):
-                attacked.setdefault(h, set()).add(dev)
-            if isinstance(e, BreakerTrip):
-                channel.schedule(CommandInjection(dev, 0.0, at_s=t0 + INJECTION_OFFSET_S))
-        elif isinstance(e, SetpointInjection):
-            channel.schedule(CommandInjection(e.device, e.value, at_s=t0 + INJECTION_OFFSET_S))
-    return attacked
-
-
-def _truth(
-    case: Case, plan: CyberPlan, sp: Setpoints, res: PowerFlowResult
-) -> dict[str, dict[str, float]]:
-    """The field values each outstation reports this hour."""
-    vm = res.vm_pu if res.converged else np.zeros(case.n_bus)
-    out: dict[str, dict[str, float]] = {}
-    for k, c in enumerate(case.capacitors):
-        on = float(sp.cap_on[k])
-        out[c.name] = {"status": on, "q_mvar": on * c.q_mvar * float(vm[c.bus - 1]) ** 2}
-    for k, o in enumerate(case.oltcs):
-        out[o.name] = {"tap_pos": float(sp.tap_pos[k])}
-    for k, b in enumerate(case.batteries):
-        out[b.name] = {"p_mw": float(sp.battery_p_mw[k]), "q_mvar": 0.0, "soc": 0.5}
-    off = {(e, tuple(sorted(b))) for e, b in _outage_keys(case, sp.outages)}
-    gen_bus = case.net.gen.bus.to_numpy()
-    for (element, buses), dev in plan.element_device:
-        status = 0.0 if (element, buses) in off else 1.0
-        if element == "gen":
-            rows = np.flatnonzero(gen_bus == buses[0] - 1)
-            p = float(sp.gen_p_mw[rows].sum()) * status
-            out[dev] = {"status": status, "p_mw": p, "vm_pu": float(vm[buses[0] - 1])}
-        elif dev not in out:
-            out[dev] = {"status": status}
     return out
 
 
@@ -336,7 +204,7 @@ def simulate_day(
     channel.reset(
         [d for d, _, _ in plan.devices], np.random.default_rng([seed, scenario_index, day, 2])
     )
-    attacked = _schedule(channel, resolved, plan, cfg)
+    attacked = schedule_attacks(channel, resolved, plan, cfg)
     index = {d: k for k, d in enumerate(case.devices.names)}
     n_cap, n_oltc = len(case.capacitors), len(case.oltcs)
     monitored_devices = [d for d, _, o in plan.devices if o in set(plan.monitored)]
@@ -365,7 +233,7 @@ def simulate_day(
         )
         res = pf.solve(sp)
         dt = 3600.0 * h + POLL_OFFSET_S - channel.now_s
-        tel = channel.poll(_truth(case, plan, sp, res), dt)
+        tel = channel.poll(outstation_truth(case, plan, sp, res), dt)
         mon = [tel[d] for d in monitored_devices]
         out.append(
             HourSample(
@@ -378,7 +246,7 @@ def simulate_day(
                 alerts=tuple(channel.drain_alerts()),
                 rtt_ms=max(t.rtt_ms for t in mon),
                 rtt_timed_out=any(t.timed_out for t in mon),
-                outaged=_outage_names(case, hc.outages),
+                outaged=outage_names(case, hc.outages),
                 attacked=tuple(sorted(attacked.get(h, ()))),
             )
         )
