@@ -119,6 +119,31 @@ def bench_env(
     )
 
 
+@bench_app.command("fusion")
+def bench_fusion(
+    rows: Annotated[int, typer.Option(help="rows × 87 features for PCA → t-SNE")] = 5000,
+    seed: Annotated[int, typer.Option()] = 0,
+    json_out: Annotated[bool, typer.Option("--json")] = False,
+) -> None:
+    """PCA → t-SNE → k-means on ``rows`` samples, the online detector, state evaluation."""
+    from gridresponder.assess.state import bench_assess
+    from gridresponder.errors import InputError
+    from gridresponder.fusion.bench import bench_tsne
+
+    if rows < 50:
+        msg = f"--rows must be ≥ 50, got {rows}"
+        raise InputError(msg)
+    out = dict(bench_tsne(rows, seed=seed))
+    out["assess_us_per_step"] = bench_assess()
+    if json_out:
+        print_json(out)
+        return
+    console.print(
+        f"t-SNE of {out['n_rows']} × {out['n_features']}: {out['tsne_s']:.1f} s; state "
+        f"evaluation {out['assess_us_per_step']:.0f} µs per step (ieee24-sized)"
+    )
+
+
 def register(app: typer.Typer) -> None:
     """Attach ``bench``."""
     app.add_typer(bench_app, name="bench")
