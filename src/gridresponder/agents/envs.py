@@ -1,0 +1,198 @@
+"""Training envs: the VoltVarEnv (optionally RID-reduced) as SB3 sees it.
+
+Each env copy is ``VoltVarEnv → [RidReduction] → [TapDelta] → TrainingView → Monitor``:
+
+* :class:`~gridresponder.agents.reduction.RidReduction` when the config asks for RID;
+* :class:`TapDelta` (OLTC actions as relative steps) when ``tap_delta_steps > 0``;
+* :class:`TrainingView` scales the reward for the learner (``reward_scale``) and adds the bus
+  voltages (``info["vm_pu"]``) for the per-bus training logs (Fig. 9);
+* SB3's ``Monitor`` (episode statistics for SB3's own ``rollout/`` logs).
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+import numpy.typing as npt
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
+
+from gridresponder.agents.config import TrainConfig
+from gridresponder.agents.reduction import RidReduction, monitored_buses_of
+from gridresponder.env.voltvar import VoltVarEnv
+
+_Obs = npt.NDArray[np.float32]
+_Act = npt.NDArray[Any]
+
+
+@dataclass(frozen=True)
+class RidSpec:
+    """What a RID-reduced agent acts on and observes (stored with the model).
+
+    Attributes:
+        acting: acting device names (env device order).
+        monitored_buses: case bus numbers whose voltages are observed.
+        action_space_reduction_percent: of the action vector length.
+        state_space_reduction_percent: of the observation vector length.
+    """
+
+    acting: tuple[str, ...]
+    monitored_buses: tuple[int, ...]
+    action_space_reduction_percent: float
+    state_space_reduction_percent: float
+
+    def wrap(self, env: VoltVarEnv) -> RidReduction:
+        """The reduced view of ``env``."""
+        return RidReduction(env, self.acting, self.monitored_buses)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready."""
+        return {
+            "acting": list(self.acting),
+            "monitored_buses": list(self.monitored_buses),
+            "action_space_reduction_percent": self.action_space_reduction_percent,
+            "state_space_reduction_percent": self.state_space_reduction_percent,
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> RidSpec:
+        """Inverse of :meth:`to_dict`."""
+        return cls(
+            tuple(d["acting"]),
+            tuple(int(b) for b in d["monitored_buses"]),
+            float(d["action_space_reduction_percent"]),
+            float(d["state_space_reduction_percent"]),
+        )
+
+
+@functools.lru_cache(maxsize=8)
+def rid_spec_for(case: str, scenario: str, comms: str = "auto") -> RidSpec:
+    """Run case-level RID for ``case``/``scenario`` and keep what the reduced env needs."""
+    from gridresponder.rid.case_rid import rid_for_case
+
+    rid = rid_for_case(case, scenario)
+    red = RidReduction(VoltVarEnv(case, scenario, comms=comms), rid.acting, monitored_buses_of(rid))
+    return RidSpec(
+        red.acting,
+        red.monitored_buses,
+        red.action_space_reduction_percent,
+        red.state_space_reduction_percent,
+    )
+
+
+class TrainingView(gym.Wrapper[_Obs, _Act, _Obs, _Act]):
+    """Scaled reward for the learner, bus voltages in ``info`` (see the module docstring).
+
+    Args:
+        env: a VoltVarEnv or its RID reduction.
+        reward_scale: multiplier on the reward the learner sees.
+    """
+
+    def __init__(self, env: gym.Env[_Obs, _Act], reward_scale: float) -> None:
+        super().__init__(env)
+        self.reward_scale = reward_scale
+        self._base: VoltVarEnv = env.unwrapped  # type: ignore[assignment]
+
+    def step(self, action: _Act) -> tuple[_Obs, SupportsFloat, bool, bool, dict[str, Any]]:
+        """Step; the reward is scaled and ``info["vm_pu"]`` holds the solved bus voltages."""
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        vm = getattr(self._base, "_vm", None)  # the env's solved voltages (None: diverged)
+        info["vm_pu"] = None if vm is None else np.asarray(vm, dtype=np.float32)
+        return obs, float(reward) * self.reward_scale, terminated, truncated, info
+
+
+def env_factory(
+    cfg: TrainConfig, rid: RidSpec | None, days: tuple[int, ...]
+) -> Callable[[], gym.Env[_Obs, _Act]]:
+    """A picklable thunk building one training env copy."""
+    return functools.partial(_build_env, cfg.case, cfg.scenario, cfg.comms, rid, days,
+                             cfg.reward_scale, cfg.tap_delta_steps)  # fmt: skip
+
+
+def _build_env(
+    case: str,
+    scenario: str,
+    comms: str,
+    rid: RidSpec | None,
+    days: tuple[int, ...],
+    reward_scale: float,
+    tap_delta_steps: int,
+) -> gym.Env[_Obs, _Act]:
+    base = VoltVarEnv(case, scenario, days=days, comms=comms)
+    return Monitor(TrainingView(agent_view(base, rid, tap_delta_steps), reward_scale))
+
+
+def make_vec_env(cfg: TrainConfig, rid: RidSpec | None) -> VecEnv:
+    """``cfg.n_envs`` copies on the training days, env ``i`` seeded ``cfg.seed + i``."""
+    fns = [env_factory(cfg, rid, cfg.train_days) for _ in range(cfg.n_envs)]
+    vec: VecEnv = DummyVecEnv(fns) if cfg.vec_env == "dummy" else SubprocVecEnv(fns)
+    vec.seed(cfg.seed)
+    return vec
+
+
+class TapDelta(gym.ActionWrapper[_Obs, _Act, _Act]):
+    """OLTC entries as relative steps ``k - max_steps`` (``k`` in ``0..2 max_steps``).
+
+    The env's taps are absolute positions (33 choices, "hold" is one exact choice); as a
+    delta, "hold" is always the middle choice, which a freshly initialized policy finds
+    quickly. Capacitor and battery entries are unchanged. Works on a VoltVarEnv or its
+    RID reduction (``MultiDiscrete`` only).
+
+    Args:
+        env: a VoltVarEnv or a :class:`RidReduction` of one.
+        max_steps: largest tap move per hour.
+    """
+
+    def __init__(self, env: gym.Env[_Obs, _Act], max_steps: int) -> None:
+        super().__init__(env)
+        base: VoltVarEnv = env.unwrapped  # type: ignore[assignment]
+        inner = env.action_space
+        assert isinstance(inner, gym.spaces.MultiDiscrete)
+        self._base = base
+        self.max_steps = max_steps
+        self._devs = (
+            env.acting_index if isinstance(env, RidReduction) else np.arange(base.layout.size)
+        ).tolist()
+        nc, no = base.layout.n_cap, base.layout.n_oltc
+        self._taps = [i for i, k in enumerate(self._devs) if nc <= k < nc + no]
+        self._inner_nvec = inner.nvec.copy()
+        nvec = inner.nvec.copy()
+        nvec[self._taps] = 2 * max_steps + 1
+        self.action_space = gym.spaces.MultiDiscrete(nvec)
+
+    def action(self, action: _Act) -> _Act:
+        """The inner env's (absolute) action."""
+        a = np.asarray(action, dtype=np.int64).copy()
+        if self._taps:
+            hold = self._base.hold_action()
+            for i in self._taps:
+                a[i] = min(max(hold[self._devs[i]] + a[i] - self.max_steps, 0),
+                           self._inner_nvec[i] - 1)  # fmt: skip
+        return a
+
+    def action_masks(self) -> npt.NDArray[np.bool_]:
+        """The inner mask with tap blocks as deltas (only "hold" when the tap is DoS'd)."""
+        inner: npt.NDArray[np.bool_] = self.env.get_wrapper_attr("action_masks")()
+        parts, pos = [], 0
+        width = 2 * self.max_steps + 1
+        for i, n in enumerate(self._inner_nvec.tolist()):
+            block = inner[pos : pos + n]
+            pos += n
+            if i in self._taps and not block.all():
+                block = np.zeros(width, dtype=bool)
+                block[self.max_steps] = True
+            elif i in self._taps:
+                block = np.ones(width, dtype=bool)
+            parts.append(block)
+        return np.concatenate(parts)
+
+
+def agent_view(env: VoltVarEnv, rid: RidSpec | None, tap_delta_steps: int) -> gym.Env[_Obs, _Act]:
+    """The env as the agent sees it: ``[RidReduction] → [TapDelta]`` over ``env``."""
+    view: gym.Env[_Obs, _Act] = rid.wrap(env) if rid is not None else env
+    return TapDelta(view, tap_delta_steps) if tap_delta_steps > 0 else view

@@ -1,0 +1,142 @@
+import json
+
+import pytest
+import typer
+from typer.testing import CliRunner
+
+from gridresponder.agents.config import make_config
+from gridresponder.agents.evaluate import METRICS
+from gridresponder.agents.evaluate_agent import evaluate_agent, held_out_days
+from gridresponder.agents.policy import AgentPolicy, load_agent, load_pretrained
+from gridresponder.agents.train import train
+from gridresponder.cli import commands_agents
+from gridresponder.env.voltvar import VoltVarEnv
+from gridresponder.errors import InputError
+
+TINY = {
+    "n_envs": 2,
+    "n_steps": 32,
+    "batch_size": 32,
+    "n_epochs": 1,
+    "net_arch": (16, 16),
+    "total_steps": 64,
+    "case": "wscc9",
+    "scenario": "dos-battery1",
+}
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("runs") / "tiny"
+    train(make_config(TINY), out)
+    return out
+
+
+@pytest.fixture(scope="module")
+def tiny_rid_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("runs") / "tiny_rid"
+    train(make_config({**TINY, "rid": True, "algo": "maskable-ppo"}), out)
+    return out
+
+
+def test_evaluate_returns_baseline_keys(tiny_run):
+    r = evaluate_agent(tiny_run / "model.zip", "wscc9", "dos-battery1", 2)
+    assert set(r["policies"]) == {"agent", "noop", "rule", "search"}
+    for m in r["policies"].values():
+        assert set(m) == set(METRICS)
+    assert set(r["days"]) <= set(make_config({}).held_out_days)
+
+
+def test_rid_masked_agent_acts_on_full_env(tiny_rid_run):
+    agent = load_agent(tiny_rid_run)
+    env = VoltVarEnv("wscc9", "dos-battery1")
+    obs, _ = env.reset(seed=0, options={"day": 4})
+    agent.reset(env)
+    a = agent.act(obs, env)
+    assert env.action_space.contains(a)
+    r = evaluate_agent(agent, "wscc9", "dos-battery1", [4, 9], baselines=("noop",))
+    assert set(r["policies"]) == {"agent", "noop"}
+
+
+def test_evaluate_errors(tiny_run, tmp_path):
+    with pytest.raises(InputError, match="not found"):
+        evaluate_agent(tmp_path / "missing.zip", "wscc9", "normal", 1)
+    with pytest.raises(InputError, match="trained on case wscc9"):
+        evaluate_agent(tiny_run, "ieee24", "uc1", 1)
+    with pytest.raises(InputError, match="training day"):
+        evaluate_agent(tiny_run, "wscc9", "dos-battery1", [0])
+    with pytest.raises(InputError, match="--days"):
+        held_out_days(load_agent(tiny_run), 1000)
+    with pytest.raises(InputError, match="no pretrained policy"):
+        load_pretrained("wscc9", "no-such-scenario")
+
+
+def test_pretrained_wscc9_dos():
+    agent = load_pretrained("wscc9", "dos-battery1")
+    assert isinstance(agent, AgentPolicy)
+    env = VoltVarEnv("wscc9", "dos-battery1", **agent.env_kwargs())
+    obs, _ = env.reset(seed=0, options={"day": 4})
+    assert env.action_space.contains(agent.act(obs, env))
+
+
+def _app() -> typer.Typer:
+    app = typer.Typer()
+    commands_agents.register(app)
+    return app
+
+
+def test_cli_evaluate_json(tiny_run):
+    res = CliRunner().invoke(
+        _app(),
+        [
+            "evaluate",
+            "--model",
+            str(tiny_run),
+            "--case",
+            "wscc9",
+            "--scenario",
+            "dos-battery1",
+            "--days",
+            "1",
+            "--json",
+        ],
+    )
+    assert res.exit_code == 0, res.output
+    assert set(json.loads(res.stdout)["policies"]) == {"agent", "noop", "rule", "search"}
+
+
+def test_cli_train_and_bad_input(tmp_path):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("n_envs = 2\nn_steps = 16\nbatch_size = 16\nn_epochs = 1\n")
+    out = tmp_path / "run"
+    args = [
+        "train",
+        "--case",
+        "wscc9",
+        "--scenario",
+        "normal",
+        "--algo",
+        "a2c",
+        "--config",
+        str(cfg),
+        "--total-steps",
+        "48",
+        "--out",
+        str(out),
+        "--json",
+    ]
+    res = CliRunner().invoke(_app(), args)
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.stdout)["num_timesteps"] == 48
+    res = CliRunner().invoke(
+        _app(), ["train", "--out", str(out), "--resume", "--total-steps", "96", "--json"]
+    )
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.stdout)["resumed_from_steps"] == 48
+    for bad in (["--algo", "dqn"], ["--config", str(tmp_path / "none.toml")]):
+        res = CliRunner().invoke(_app(), ["train", "--out", str(tmp_path / "x"), *bad])
+        assert isinstance(res.exception, InputError)
+    res = CliRunner().invoke(
+        _app(), ["evaluate", "--model", str(tmp_path / "none.zip"), "--case", "wscc9"]
+    )
+    assert isinstance(res.exception, InputError)
