@@ -288,7 +288,11 @@ class MasterSession:
         For transports that already hold the decoded frame (the simulated network hands over
         the outstation's own user data); returns a completed fragment or None.
         """
-        return self._reasm.push(user_data)
+        r = self._reasm
+        if user_data[:1] and user_data[0] & 0xC0 == 0xC0 and not r._parts:
+            if len(user_data) - 1 <= r.max_apdu:
+                return user_data[1:]  # single-segment fragment (Reassembler's common case)
+        return r.push(user_data)
 
     def device_values(self, frag: bytes) -> list[tuple[str, dict[str, float]]] | None:
         """Per device (map order) point → value of a class-0 response in our layout.

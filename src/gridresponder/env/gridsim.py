@@ -125,12 +125,7 @@ class GridSimulator:
             raise InputError(f"hour {hour} outside 0–23")
         hc = self._conditions[hour]
         self.hour = hour
-        self.setpoints = self.setpoints.with_(
-            load_p_mw=hc.load_p_mw,
-            load_q_mvar=hc.load_q_mvar,
-            gen_p_mw=hc.gen_p_mw,
-            outages=hc.outages,
-        )
+        self.setpoints = hc.apply(self.setpoints)
         return self.solve()
 
     def solve(self) -> PowerFlowResult:
