@@ -144,6 +144,31 @@ def bench_fusion(
     )
 
 
+@bench_app.command("respond")
+def bench_respond(
+    case: Annotated[str, typer.Option(help="case name")] = "ieee24",
+    scenario: Annotated[str, typer.Option(help="scenario name")] = "uc2",
+    day: Annotated[int, typer.Option(help="day of the year 0-363")] = 8,
+    seed: Annotated[int, typer.Option()] = 0,
+    live: Annotated[bool, typer.Option("--live", help="DNP3 over loopback TCP")] = False,
+    json_out: Annotated[bool, typer.Option("--json")] = False,
+) -> None:
+    """Response engine: per-hour decision time (data in → recommendation out), no training."""
+    from gridresponder.respond.bench import bench_respond as run
+
+    res = run(case, scenario, day=day, seed=seed, live=live)
+    if json_out:
+        print_json(res.to_dict())
+        return
+    first = "-" if res.first_rid_ms is None else f"{res.first_rid_ms:.0f} ms"
+    console.print(
+        f"{case}/{scenario}: decision median {res.decision_ms_median:.1f} ms, p95 "
+        f"{res.decision_ms_p95:.1f} ms over {res.hours} hours; first RID call {first} "
+        f"({res.rid_calls} RID calls); target median < {res.target_median_ms:.0f} ms: "
+        f"{'met' if res.meets_target else 'missed'}"
+    )
+
+
 def register(app: typer.Typer) -> None:
     """Attach ``bench``."""
     app.add_typer(bench_app, name="bench")

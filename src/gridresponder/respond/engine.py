@@ -26,6 +26,7 @@ the same day for the "without engine" figures.
 from __future__ import annotations
 
 import logging
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -64,6 +65,10 @@ class EngineConfig:
         decision_timeout_s: how long to wait each hour for operator decisions.
         use_detector: fit and use the online detector (a few seconds at start).
         policy: ``"pretrained"`` (the shipped agent, falling back to search), ``"search"``.
+        live: live mode: the grid simulator serves its DNP3 outstations over TCP on
+            127.0.0.1 and the engine is their master (:mod:`gridresponder.respond.testbed`);
+            the env stays the engine's model (digital twin).
+        live_base_port: first outstation port in live mode (0: free ports).
     """
 
     case: str = "wscc9"
@@ -75,6 +80,12 @@ class EngineConfig:
     decision_timeout_s: float = 0.0
     use_detector: bool = True
     policy: str = "pretrained"
+    live: bool = False
+    live_base_port: int = 0
+
+
+class EngineStoppedError(Exception):
+    """The engine was asked to stop before the day was over (the run stays resumable)."""
 
 
 @dataclass
@@ -99,16 +110,38 @@ class ResponseEngine:
         config: the run's settings.
         store: the event store (shared with the HMI).
         policy: optional policy override (``Policy`` of :mod:`gridresponder.agents.baselines`).
+        stop: when set, the run stops at the next hour boundary (:class:`EngineStoppedError`).
     """
 
-    def __init__(self, config: EngineConfig, store: EventStore, policy: Any | None = None) -> None:
+    def __init__(
+        self,
+        config: EngineConfig,
+        store: EventStore,
+        policy: Any | None = None,
+        *,
+        stop: threading.Event | None = None,
+    ) -> None:
         self.config = config
         self.store = store
+        self.stop = stop or threading.Event()
         if config.comms not in ("dnp3", "dos"):
             msg = f"comms must be 'dnp3' or 'dos', got '{config.comms}'"
             raise InputError(msg)
         self.scenario = get_scenario(config.case, config.scenario)
-        self.env = VoltVarEnv(config.case, config.scenario, days=[config.day], comms=config.comms)
+        comms: Any = config.comms
+        self.live: Any = None
+        if config.live:
+            from gridresponder.respond.testbed import LiveGrid
+
+            self.live = LiveGrid(
+                config.case,
+                config.scenario,
+                day=config.day,
+                seed=config.seed,
+                base_port=config.live_base_port,
+            )
+            comms = self.live.channel()
+        self.env = VoltVarEnv(config.case, config.scenario, days=[config.day], comms=comms)
         self.twin = VoltVarEnv(config.case, config.scenario, days=[config.day], comms="dos")
         self.policy = policy if policy is not None else _make_policy(config)
         self.detector = None
@@ -117,6 +150,7 @@ class ResponseEngine:
 
             self.detector = fit_engine_detector(config.case, config.scenario, seed=config.seed)
         self._rid_cache: dict[tuple[Any, ...], Any] = {}
+        self._resume_hour = 0
 
     # -- one day ---------------------------------------------------------------------------
     def run(
@@ -142,7 +176,10 @@ class ResponseEngine:
             run_id = self.store.start_run(c.case, c.scenario)
         else:
             obs, start_hour = self._replay(run_id, state)
+        self._resume_hour = start_hour
         for h in range(start_hour, HOURS):
+            if self.stop.is_set():
+                raise EngineStoppedError(f"stopped before hour {h}")
             entry = self._hour(run_id, h, obs, state)
             obs = entry.pop("_obs")
             self.store.update_run(run_id, hour=h + 1)
@@ -193,7 +230,13 @@ class ResponseEngine:
         if st.first_detected is None and self._detects_event(h, assessment.disturbance):
             st.first_detected = h
         proposals: list[Proposal] = []
-        if abnormal:
+        if not measured.converged:  # data, not an exception: alert, nothing to check against
+            msg = f"power flow diverged at hour {h}: no recommendation can be checked"
+            store.append_event(
+                run_id, h, "alert", {"source": "physics", "sid": 0, "msg": msg, "priority": 1}
+            )
+            st.alerts += 1
+        elif abnormal:
             if st.first_abnormal is None:
                 st.first_abnormal = h
                 msg = f"abnormal state: {assessment.disturbance} ({'; '.join(assessment.reasons)})"
@@ -336,7 +379,7 @@ class ResponseEngine:
 
     def _wait_for_decisions(self, run_id: int) -> None:
         deadline = time.monotonic() + self.config.decision_timeout_s
-        while self.store.pending(run_id) and time.monotonic() < deadline:
+        while self.store.pending(run_id) and time.monotonic() < deadline and not self.stop.is_set():
             time.sleep(0.2)
 
     def _apply(
@@ -344,9 +387,11 @@ class ResponseEngine:
     ) -> tuple[npt.NDArray[np.float32], dict[str, Any], list[str]]:
         env, store = self.env, self.store
         approved = store.approved_unapplied(run_id)
-        values = {r.device: r.value for r in approved}
+        values = {r.device: r.value for r in [*self._redone(run_id, h), *approved]}
         action = apply_values(env, values)
-        obs, _, _, _, info = env.step(action)
+        obs, _, terminated, _, info = env.step(action)
+        if terminated and env.hour < HOURS:
+            env._done = False  # a diverged power flow ends an episode, not the day
         delivered = set(info.get("delivered", ()))
         applied = []
         for r in approved:
@@ -370,6 +415,21 @@ class ResponseEngine:
         info["vm_pu_after"] = env.last_vm()
         return obs, info, applied
 
+    def _redone(self, run_id: int, h: int) -> list[Any]:
+        """Commands a killed process delivered in hour ``h`` before finishing it (resume only)."""
+        if h != self._resume_hour:
+            return []
+        ids = {
+            int(e.payload["rec_id"]) for e in self.store.events(run_id, "command") if e.hour == h
+        }
+        return [r for r in self.store.recommendations(run_id, "applied") if r.id in ids]
+
+    def close(self) -> None:
+        """Stop the live grid and its channel (live mode); nothing to do otherwise."""
+        if self.live is not None:
+            self.live.stop()
+            self.live = None
+
     def _replay(self, run_id: int, st: _RunState) -> tuple[npt.NDArray[np.float32], int]:
         """Re-apply the hours a previous (killed) process completed; returns (obs, next hour)."""
         obs, _ = self.env.reset(seed=self.config.seed, options={"day": self.config.day})
@@ -377,11 +437,20 @@ class ResponseEngine:
             e for e in self.store.events(run_id, "report") if e.payload.get("msg") == "hour done"
         ]
         for e in done:
-            obs, _, _, _, info = self.env.step(
+            obs, _, terminated, _, info = self.env.step(
                 np.asarray(e.payload["action"]).astype(self.env.action_space.dtype)
             )
+            if terminated and self.env.hour < HOURS:
+                self.env._done = False
             st.vm_with.append(np.asarray(self.env.last_vm()))
             st.loss_with.append(float(info.get("loss_ratio", np.nan)))
+        store = self.store
+        st.alerts = len(store.events(run_id, "alert"))
+        recs = store.recommendations(run_id)
+        st.recs, st.held = len(recs), sum(int(r.held_back) for r in recs)
+        ids = {r.id for r in recs}
+        cmds = [c for c in store.commands() if c.rec_id in ids]
+        st.sent, st.delivered = len(cmds), sum(int(c.delivered) for c in cmds)
         for e in self.store.events(run_id, "assessment"):
             if not e.payload.get("normal", True) and st.first_abnormal is None:
                 st.first_abnormal = e.hour
