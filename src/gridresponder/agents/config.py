@@ -42,6 +42,10 @@ class TrainConfig:
     tap_delta_steps: int = 2
     """OLTC actions as relative steps in ``-k..k`` (:class:`~gridresponder.agents.envs.TapDelta`);
     0 = the env's absolute tap positions"""
+    toggle_caps: bool = False
+    """capacitor actions as 0 = hold / 1 = switch (:class:`~gridresponder.agents.envs.TapDelta`)
+    instead of absolute on/off (wscc9/dos-battery1, 108k PPO steps: smoothed training reward
+    -0.021 toggling vs -0.032 absolute, but not yet measured to the end: off by default)"""
     comms: str = "auto"
     """env channel: ``auto`` (DoS channel when the scenario has a DoS), ``ideal``, ``dos``,
     ``dnp3``"""
@@ -57,7 +61,7 @@ class TrainConfig:
     """PPO: steps per env per rollout (rollout = ``n_steps * n_envs``)"""
     batch_size: int = 256
     """PPO: minibatch size"""
-    n_epochs: int = 5
+    n_epochs: int = 10
     """PPO: passes over each rollout"""
     learning_rate: float = 1e-3
     """PPO: Adam step size (linearly annealed to 0 when ``anneal_lr``)"""
@@ -75,7 +79,7 @@ class TrainConfig:
     """discount per hour (a day is 24 steps)"""
     gae_lambda: float = 0.95
     """GAE lambda (A2C too)"""
-    ent_coef: float = 0.003
+    ent_coef: float = 0.0
     """entropy bonus"""
     vf_coef: float = 0.5
     """value loss weight"""

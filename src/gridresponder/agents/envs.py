@@ -111,7 +111,7 @@ def env_factory(
 ) -> Callable[[], gym.Env[_Obs, _Act]]:
     """A picklable thunk building one training env copy."""
     return functools.partial(_build_env, cfg.case, cfg.scenario, cfg.comms, rid, days,
-                             cfg.reward_scale, cfg.tap_delta_steps)  # fmt: skip
+                             cfg.reward_scale, cfg.tap_delta_steps, cfg.toggle_caps)  # fmt: skip
 
 
 def _build_env(
@@ -122,9 +122,11 @@ def _build_env(
     days: tuple[int, ...],
     reward_scale: float,
     tap_delta_steps: int,
+    toggle_caps: bool,
 ) -> gym.Env[_Obs, _Act]:
     base = VoltVarEnv(case, scenario, days=days, comms=comms)
-    return Monitor(TrainingView(agent_view(base, rid, tap_delta_steps), reward_scale))
+    view = agent_view(base, rid, tap_delta_steps, toggle_caps)
+    return Monitor(TrainingView(view, reward_scale))
 
 
 def make_vec_env(cfg: TrainConfig, rid: RidSpec | None) -> VecEnv:
@@ -136,19 +138,21 @@ def make_vec_env(cfg: TrainConfig, rid: RidSpec | None) -> VecEnv:
 
 
 class TapDelta(gym.ActionWrapper[_Obs, _Act, _Act]):
-    """OLTC entries as relative steps ``k - max_steps`` (``k`` in ``0..2 max_steps``).
+    """Relative actions: OLTC steps ``k - max_steps`` (``k`` in ``0..2 max_steps``) and,
+    with ``toggle_caps``, capacitors as 0 = hold / 1 = switch.
 
-    The env's taps are absolute positions (33 choices, "hold" is one exact choice); as a
-    delta, "hold" is always the middle choice, which a freshly initialized policy finds
-    quickly. Capacitor and battery entries are unchanged. Works on a VoltVarEnv or its
-    RID reduction (``MultiDiscrete`` only).
+    The env's setpoints are absolute (33 tap choices; "hold" is one exact choice that
+    depends on the state); relative, "hold" is always the same choice, which a freshly
+    initialized policy finds quickly. Battery entries are unchanged. Works on a VoltVarEnv
+    or its RID reduction (``MultiDiscrete`` only).
 
     Args:
         env: a VoltVarEnv or a :class:`RidReduction` of one.
         max_steps: largest tap move per hour.
+        toggle_caps: capacitor entries as hold/switch.
     """
 
-    def __init__(self, env: gym.Env[_Obs, _Act], max_steps: int) -> None:
+    def __init__(self, env: gym.Env[_Obs, _Act], max_steps: int, toggle_caps: bool = False) -> None:
         super().__init__(env)
         base: VoltVarEnv = env.unwrapped  # type: ignore[assignment]
         inner = env.action_space
@@ -160,6 +164,7 @@ class TapDelta(gym.ActionWrapper[_Obs, _Act, _Act]):
         ).tolist()
         nc, no = base.layout.n_cap, base.layout.n_oltc
         self._taps = [i for i, k in enumerate(self._devs) if nc <= k < nc + no]
+        self._caps = [i for i, k in enumerate(self._devs) if k < nc] if toggle_caps else []
         self._inner_nvec = inner.nvec.copy()
         nvec = inner.nvec.copy()
         nvec[self._taps] = 2 * max_steps + 1
@@ -168,8 +173,10 @@ class TapDelta(gym.ActionWrapper[_Obs, _Act, _Act]):
     def action(self, action: _Act) -> _Act:
         """The inner env's (absolute) action."""
         a = np.asarray(action, dtype=np.int64).copy()
-        if self._taps:
+        if self._taps or self._caps:
             hold = self._base.hold_action()
+            for i in self._caps:
+                a[i] = hold[self._devs[i]] ^ int(a[i] != 0)
             for i in self._taps:
                 a[i] = min(max(hold[self._devs[i]] + a[i] - self.max_steps, 0),
                            self._inner_nvec[i] - 1)  # fmt: skip
@@ -183,7 +190,9 @@ class TapDelta(gym.ActionWrapper[_Obs, _Act, _Act]):
         for i, n in enumerate(self._inner_nvec.tolist()):
             block = inner[pos : pos + n]
             pos += n
-            if i in self._taps and not block.all():
+            if i in self._caps:
+                block = np.array([True, bool(block.all())])
+            elif i in self._taps and not block.all():
                 block = np.zeros(width, dtype=bool)
                 block[self.max_steps] = True
             elif i in self._taps:
@@ -192,7 +201,11 @@ class TapDelta(gym.ActionWrapper[_Obs, _Act, _Act]):
         return np.concatenate(parts)
 
 
-def agent_view(env: VoltVarEnv, rid: RidSpec | None, tap_delta_steps: int) -> gym.Env[_Obs, _Act]:
+def agent_view(
+    env: VoltVarEnv, rid: RidSpec | None, tap_delta_steps: int, toggle_caps: bool = False
+) -> gym.Env[_Obs, _Act]:
     """The env as the agent sees it: ``[RidReduction] → [TapDelta]`` over ``env``."""
     view: gym.Env[_Obs, _Act] = rid.wrap(env) if rid is not None else env
-    return TapDelta(view, tap_delta_steps) if tap_delta_steps > 0 else view
+    if tap_delta_steps > 0 or toggle_caps:
+        return TapDelta(view, tap_delta_steps, toggle_caps)
+    return view

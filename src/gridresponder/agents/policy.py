@@ -45,7 +45,9 @@ class AgentPolicy:
         self.scenario = str(meta["scenario"])
         self.comms = str(meta.get("comms", "auto"))
         self.rid = RidSpec.from_dict(meta["rid"]) if meta.get("rid") else None
-        self.tap_delta_steps = int(dict(meta.get("config", {})).get("tap_delta_steps", 0))
+        cfg = dict(meta.get("config", {}))
+        self.tap_delta_steps = int(cfg.get("tap_delta_steps", 0))
+        self.toggle_caps = bool(cfg.get("toggle_caps", False))
         self._masked = self.algo == "maskable-ppo"
         self._env: VoltVarEnv | None = None
         self._view: gym.Env[Any, Any] | None = None
@@ -58,7 +60,7 @@ class AgentPolicy:
 
     def reset(self, env: VoltVarEnv) -> None:
         """Bind to ``env`` (builds the agent's view of it: RID reduction, tap deltas)."""
-        view = agent_view(env, self.rid, self.tap_delta_steps)
+        view = agent_view(env, self.rid, self.tap_delta_steps, self.toggle_caps)
         expected = self.model.observation_space.shape
         if view.observation_space.shape != expected:
             msg = (
