@@ -138,8 +138,10 @@ def make_vec_env(cfg: TrainConfig, rid: RidSpec | None) -> VecEnv:
 
 
 class TapDelta(gym.ActionWrapper[_Obs, _Act, _Act]):
-    """Relative actions: OLTC steps ``k - max_steps`` (``k`` in ``0..2 max_steps``) and,
-    with ``toggle_caps``, capacitors as 0 = hold / 1 = switch.
+    """Relative actions: OLTC steps, optionally capacitor hold/switch.
+
+    OLTC entries are steps ``k - max_steps`` (``k`` in ``0..2 max_steps``); with
+    ``toggle_caps`` capacitor entries are 0 = hold / 1 = switch.
 
     The env's setpoints are absolute (33 tap choices; "hold" is one exact choice that
     depends on the state); relative, "hold" is always the same choice, which a freshly
