@@ -407,6 +407,15 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
         h = min(self._hour, HOURS - 1)
         return self._pf.solve(setpoints_of(self._day, h, self._tap, self._cap, self._bat_p))
 
+    def continue_after_divergence(self) -> None:
+        """Keep the day going after a diverged hour (terminated for training, not for operation).
+
+        The response engine treats a diverged power flow as data: the next hour is solved from
+        a flat start with whatever the devices then hold.
+        """
+        if self._day is not None and self._hour < HOURS:
+            self._done = False
+
     def outaged_now(self) -> tuple[str, ...]:
         """Names of the elements out of service in the hour the next action controls."""
         if self._day is None or self._hour >= HOURS:

@@ -8,8 +8,9 @@ Each hour:
 3. **State evaluation** (:func:`gridresponder.assess.assess_step`): normal or abnormal;
    cyber, physical or cyber-physical; consequences.
 4. **If abnormal**: raise an alert, run **RID** for the hour (cached per topology and DoS
-   set), **reduce** the action space to the essential and critical controllers, and ask the
-   **policy** (a shipped pretrained agent, else the search optimum) for the hour's action.
+   set) and ask the **policy** for the hour's action: a shipped pretrained agent (a
+   RID-trained one acts only on the essential and critical controllers, the reduced space),
+   else the search optimum. RID's roles and sensitivities are shown with each command.
 5. **Recommend**: one command per device that changes, each checked by a power flow of its
    predicted effect (:mod:`gridresponder.respond.recommend`); a command predicted to worsen
    the violations is held back.
@@ -29,20 +30,28 @@ import logging
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
-from gridresponder.assess import StepEvidence, assess_step
+from gridresponder.assess import assess_step
 from gridresponder.cases.scenarios import get_scenario
 from gridresponder.env.voltvar import VoltVarEnv
 from gridresponder.errors import InputError
 from gridresponder.respond.events import PredictedEffect, Why
 from gridresponder.respond.payloads import assessment_payload, finite
-from gridresponder.respond.recommend import Proposal, apply_values, device_values, propose
+from gridresponder.respond.recommend import Proposal, apply_values, propose
+from gridresponder.respond.resume import RunState, no_control_day, redone, replay
+from gridresponder.respond.sensing import (
+    detects_event,
+    measurement_payload,
+    read_cyber,
+    schedule_cyber_trace,
+    step_evidence,
+)
 from gridresponder.respond.store import EventStore
 from gridresponder.respond.summary import DaySummary, write_report
 
@@ -88,21 +97,6 @@ class EngineStoppedError(Exception):
     """The engine was asked to stop before the day was over (the run stays resumable)."""
 
 
-@dataclass
-class _RunState:
-    vm_with: list[npt.NDArray[np.float64]] = field(default_factory=list)
-    loss_with: list[float] = field(default_factory=list)
-    timeline: list[dict[str, Any]] = field(default_factory=list)
-    decision_ms: list[float] = field(default_factory=list)
-    first_abnormal: int | None = None
-    first_detected: int | None = None
-    alerts: int = 0
-    sent: int = 0
-    delivered: int = 0
-    recs: int = 0
-    held: int = 0
-
-
 class ResponseEngine:
     """Run a day of the response pipeline against the simulated grid.
 
@@ -141,9 +135,15 @@ class ResponseEngine:
                 base_port=config.live_base_port,
             )
             comms = self.live.channel()
-        self.env = VoltVarEnv(config.case, config.scenario, days=[config.day], comms=comms)
-        self.twin = VoltVarEnv(config.case, config.scenario, days=[config.day], comms="dos")
         self.policy = policy if policy is not None else _make_policy(config)
+        self.env = VoltVarEnv(
+            config.case,
+            config.scenario,
+            days=[config.day],
+            comms=comms,
+            observe_comms=_observes_comms(self.policy, config),
+        )
+        self.twin = VoltVarEnv(config.case, config.scenario, days=[config.day], comms="dos")
         self.detector = None
         if config.use_detector:
             from gridresponder.respond.detector import fit_engine_detector
@@ -169,13 +169,14 @@ class ResponseEngine:
         """
         c = self.config
         obs, _ = self.env.reset(seed=c.seed, options={"day": c.day})
+        schedule_cyber_trace(self.env, self.scenario)
         self.policy.reset(self.env)
-        state = _RunState()
+        state = RunState()
         start_hour = 0
         if run_id is None:
             run_id = self.store.start_run(c.case, c.scenario)
         else:
-            obs, start_hour = self._replay(run_id, state)
+            obs, start_hour = replay(self, run_id, state)
         self._resume_hour = start_hour
         for h in range(start_hour, HOURS):
             if self.stop.is_set():
@@ -190,13 +191,13 @@ class ResponseEngine:
         return self._finish(run_id, state, report_dir)
 
     def _hour(
-        self, run_id: int, h: int, obs: npt.NDArray[np.float32], st: _RunState
+        self, run_id: int, h: int, obs: npt.NDArray[np.float32], st: RunState
     ) -> dict[str, Any]:
         env, store = self.env, self.store
         t0 = time.perf_counter()
         measured = env.measure()
-        cyber = self._cyber()
-        store.append_event(run_id, h, "measurements", self._measurement_payload(measured, cyber))
+        cyber = read_cyber(env)
+        store.append_event(run_id, h, "measurements", measurement_payload(env, measured, cyber))
         for a in cyber["alerts"]:
             store.append_event(run_id, h, "alert", a)
         st.alerts += len(cyber["alerts"])
@@ -209,25 +210,11 @@ class ResponseEngine:
                 cyber["rtt_ms"],
                 cyber["timed_out"],
             )
-        outaged = tuple(sorted(n for n in env.outaged_now()))
-        ev = StepEvidence(
-            hour=h,
-            bus_numbers=tuple(int(b) for b in measured.bus_numbers),
-            vm_pu=np.asarray(measured.vm_pu, dtype=float),
-            branch_names=measured.branches.names,
-            loading_percent=np.nan_to_num(np.asarray(measured.loading_percent, dtype=float)),
-            converged=measured.converged,
-            ids_alerts=tuple((int(a["sid"]), str(a["msg"])) for a in cyber["alerts"]),
-            device_timed_out=cyber["device_timed_out"],
-            device_rtt_ms=cyber["device_rtt_ms"],
-            unreachable_controllers=tuple(sorted(cyber["unreachable"])),
-            outaged_elements=outaged,
-            detector_probability=prob,
-        )
+        ev = step_evidence(env, h, measured, cyber, prob)
         assessment = assess_step(ev)
         store.append_event(run_id, h, "assessment", assessment_payload(assessment))
         abnormal = assessment.is_abnormal
-        if st.first_detected is None and self._detects_event(h, assessment.disturbance):
+        if st.first_detected is None and detects_event(self.scenario, h, assessment.disturbance):
             st.first_detected = h
         proposals: list[Proposal] = []
         if not measured.converged:  # data, not an exception: alert, nothing to check against
@@ -246,7 +233,10 @@ class ResponseEngine:
                 st.alerts += 1
             acting, roles, sens = self._rid(run_id, h)
             action = self.policy.act(obs, env)
-            proposals = propose(env, action, acting=acting, roles=roles, sensitivity=sens)
+            # A RID-trained agent acts on its reduced space by construction; a full-space
+            # policy's action is coordinated, so it is not cut down after the fact.
+            reduced = acting if getattr(self.policy, "rid", None) is not None else None
+            proposals = propose(env, action, acting=reduced, roles=roles, sensitivity=sens)
         st.decision_ms.append((time.perf_counter() - t0) * 1e3)
         rec_ids = []
         for p in proposals:
@@ -281,73 +271,7 @@ class ResponseEngine:
             "_obs": obs,
         }
 
-    def _detects_event(self, h: int, disturbance: str) -> bool:
-        """Does this hour's assessment see the scenario's event (its kind, once it started)?"""
-        start = self.scenario.first_event_hour
-        if start is None or h < start:
-            return False
-        wanted = (
-            ("cyber", "cyber_physical") if self.scenario.cyber else ("physical", "cyber_physical")
-        )
-        return disturbance in wanted
-
     # -- pieces ----------------------------------------------------------------------------
-    def _cyber(self) -> dict[str, Any]:
-        env = self.env
-        link = env.link
-        names = env.case.devices.names
-        rtt = dict(zip(names, link.rtt_ms, strict=True))
-        reach = dict(zip(names, link.reachable, strict=True))
-        drain = getattr(link.channel, "drain_alerts", None)
-        alerts = []
-        for a in drain() if callable(drain) else []:
-            alerts.append(
-                {
-                    "source": "ids",
-                    "sid": int(a.sid),
-                    "msg": a.msg,
-                    "priority": int(a.priority),
-                    "line": a.to_fast_alert(),
-                }
-            )
-        timed_out = {n: reach[n] < 0.5 for n in names}
-        return {
-            "alerts": alerts,
-            "device_rtt_ms": rtt,
-            "device_timed_out": timed_out,
-            "unreachable": {n for n, t in timed_out.items() if t},
-            "rtt_ms": max(rtt.values(), default=0.0),
-            "timed_out": any(timed_out.values()),
-        }
-
-    def _measurement_payload(self, r: Any, cyber: dict[str, Any]) -> dict[str, Any]:
-        env = self.env
-        vm = [float(v) if np.isfinite(v) else 0.0 for v in r.vm_pu]
-        d = env.device_state()
-        names = env.case.devices.names
-        devices: dict[str, dict[str, float]] = {}
-        values = device_values(env, env.hold_action())
-        for n in names:
-            devices[n] = {"setting": float(values[n])}
-        for b, soc in zip(env.case.batteries, env.soc_now(), strict=True):
-            devices[b.name]["soc"] = float(soc)
-        del d
-        outstations = {
-            n: {
-                "rtt_ms": float(cyber["device_rtt_ms"][n]),
-                "timed_out": bool(cyber["device_timed_out"][n]),
-                "reachable": not cyber["device_timed_out"][n],
-            }
-            for n in names
-        }
-        return {
-            "vm_pu": vm,
-            "bus_numbers": [int(b) for b in r.bus_numbers],
-            "losses_mw": float(r.losses_mw) if np.isfinite(r.losses_mw) else 0.0,
-            "devices": devices,
-            "cyber": {"outstations": outstations, "links": []},
-        }
-
     def _rid(
         self, run_id: int, h: int
     ) -> tuple[frozenset[str] | None, dict[str, str], dict[str, float]]:
@@ -383,15 +307,18 @@ class ResponseEngine:
             time.sleep(0.2)
 
     def _apply(
-        self, run_id: int, h: int, st: _RunState
+        self, run_id: int, h: int, st: RunState
     ) -> tuple[npt.NDArray[np.float32], dict[str, Any], list[str]]:
         env, store = self.env, self.store
         approved = store.approved_unapplied(run_id)
-        values = {r.device: r.value for r in [*self._redone(run_id, h), *approved]}
+        values = {
+            r.device: r.value
+            for r in [*redone(self.store, run_id, h, self._resume_hour), *approved]
+        }
         action = apply_values(env, values)
         obs, _, terminated, _, info = env.step(action)
         if terminated and env.hour < HOURS:
-            env._done = False  # a diverged power flow ends an episode, not the day
+            env.continue_after_divergence()  # a diverged hour ends an episode, not the day
         delivered = set(info.get("delivered", ()))
         applied = []
         for r in approved:
@@ -415,70 +342,17 @@ class ResponseEngine:
         info["vm_pu_after"] = env.last_vm()
         return obs, info, applied
 
-    def _redone(self, run_id: int, h: int) -> list[Any]:
-        """Commands a killed process delivered in hour ``h`` before finishing it (resume only)."""
-        if h != self._resume_hour:
-            return []
-        ids = {
-            int(e.payload["rec_id"]) for e in self.store.events(run_id, "command") if e.hour == h
-        }
-        return [r for r in self.store.recommendations(run_id, "applied") if r.id in ids]
-
     def close(self) -> None:
         """Stop the live grid and its channel (live mode); nothing to do otherwise."""
         if self.live is not None:
             self.live.stop()
             self.live = None
 
-    def _replay(self, run_id: int, st: _RunState) -> tuple[npt.NDArray[np.float32], int]:
-        """Re-apply the hours a previous (killed) process completed; returns (obs, next hour)."""
-        obs, _ = self.env.reset(seed=self.config.seed, options={"day": self.config.day})
-        done = [
-            e for e in self.store.events(run_id, "report") if e.payload.get("msg") == "hour done"
-        ]
-        for e in done:
-            obs, _, terminated, _, info = self.env.step(
-                np.asarray(e.payload["action"]).astype(self.env.action_space.dtype)
-            )
-            if terminated and self.env.hour < HOURS:
-                self.env._done = False
-            st.vm_with.append(np.asarray(self.env.last_vm()))
-            st.loss_with.append(float(info.get("loss_ratio", np.nan)))
-        store = self.store
-        st.alerts = len(store.events(run_id, "alert"))
-        recs = store.recommendations(run_id)
-        st.recs, st.held = len(recs), sum(int(r.held_back) for r in recs)
-        ids = {r.id for r in recs}
-        cmds = [c for c in store.commands() if c.rec_id in ids]
-        st.sent, st.delivered = len(cmds), sum(int(c.delivered) for c in cmds)
-        for e in self.store.events(run_id, "assessment"):
-            if not e.payload.get("normal", True) and st.first_abnormal is None:
-                st.first_abnormal = e.hour
-            if st.first_detected is None and self._detects_event(
-                e.hour, e.payload.get("disturbance", "")
-            ):
-                st.first_detected = e.hour
-        return obs, len(done)
-
-    def _without_engine(self) -> tuple[npt.NDArray[np.float64], list[float]]:
-        c = self.config
-        self.twin.reset(seed=c.seed, options={"day": c.day})
-        vms, losses = [], []
-        for _ in range(HOURS):
-            _, _, term, _, info = self.twin.step(self.twin.hold_action())
-            vms.append(np.asarray(self.twin.last_vm()))
-            losses.append(float(info.get("loss_ratio", np.nan)))
-            if term:
-                break
-        while len(vms) < HOURS:
-            vms.append(np.full(self.env.case.n_bus, np.nan))
-        return np.asarray(vms), losses
-
-    def _finish(self, run_id: int, st: _RunState, report_dir: Path | None) -> DaySummary:
+    def _finish(self, run_id: int, st: RunState, report_dir: Path | None) -> DaySummary:
         case = self.env.case
         lo, hi = case.spec.vm_min_pu, case.spec.vm_max_pu
         vm_with = np.asarray(st.vm_with)
-        vm_without, loss_without = self._without_engine()
+        vm_without, loss_without = no_control_day(self.twin, self.config.seed, self.config.day)
 
         def viol(vm: npt.NDArray[np.float64]) -> int:
             bad = ~np.isfinite(vm) | (vm < lo - 1e-6) | (vm > hi + 1e-6)
@@ -517,15 +391,24 @@ class ResponseEngine:
         return summary
 
 
+def _observes_comms(policy: Any, config: EngineConfig) -> bool | None:
+    """Whether the policy was trained with the cyber blocks in its observation (None: any)."""
+    kwargs = getattr(policy, "env_kwargs", None)
+    if not callable(kwargs):
+        return None
+    probe = VoltVarEnv(config.case, config.scenario, days=[config.day], **kwargs())
+    return bool(probe.obs_layout.comms)
+
+
 def _make_policy(config: EngineConfig) -> Any:
     if config.policy not in ("pretrained", "search"):
         msg = f"policy must be 'pretrained' or 'search', got '{config.policy}'"
         raise InputError(msg)
     if config.policy == "pretrained":
         try:
-            from gridresponder.agents.pretrained import load_pretrained_policy
+            from gridresponder.agents.policy import load_pretrained
 
-            return load_pretrained_policy(config.case, config.scenario)
+            return load_pretrained(config.case, config.scenario)
         except (ImportError, InputError, FileNotFoundError) as exc:
             logger.info(
                 "no pretrained policy for %s/%s (%s): using the search optimum",

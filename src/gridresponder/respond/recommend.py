@@ -5,8 +5,10 @@ set-point) that differs from the device's current setting. Before it is shown, t
 predicts its effect with the environment's own one-hour model (:meth:`VoltVarEnv.simulate`:
 the same power flow and battery model, no state change): bus voltages, losses and voltage
 violations before and after. A command the simulation predicts to *worsen* the voltage
-violations (a larger sum of per-unit band excess) is **held back** and flagged; it is never
-applied.
+violations (a larger sum of per-unit band excess) — on its own *and* as part of the hour's
+set of commands (the set does better without it) — is **held back** and flagged; it is never
+applied. A command that only helps together with the others is kept: coordinated control
+(two taps moving together, a capacitor with a tap) is the point of the policy.
 """
 
 from __future__ import annotations
@@ -122,14 +124,19 @@ def propose(
     wanted = device_values(env, action)
     down = env.unreachable_now()
     lo, hi, n_bus = env.case.spec.vm_min_pu, env.case.spec.vm_max_pu, env.case.n_bus
+    changes = {
+        d: v
+        for d, v in wanted.items()
+        if abs(v - current[d]) > 1e-9 and d not in down and (acting is None or d in acting)
+    }
+    if not changes:
+        return []
     before = env.simulate(hold)
     vm_b = before.vm_pu
+    full = apply_values(env, changes)
+    excess_full = _band_excess(env.simulate(full).vm_pu, lo, hi, n_bus)
     out: list[Proposal] = []
-    for device, value in wanted.items():
-        if abs(value - current[device]) < 1e-9 or device in down:
-            continue
-        if acting is not None and device not in acting:
-            continue
+    for device, value in changes.items():
         single = with_device(env, hold, device, value)
         after = env.simulate(single)
         vm_a = after.vm_pu
@@ -143,7 +150,11 @@ def propose(
             violations_after=_violations(vm_a, lo, hi, n_bus),
             bus_numbers=tuple(int(b) for b in env.case.bus_numbers),
         )
-        worse = _band_excess(vm_a, lo, hi, n_bus) > _band_excess(vm_b, lo, hi, n_bus) + 1e-9
+        alone_worse = _band_excess(vm_a, lo, hi, n_bus) > _band_excess(vm_b, lo, hi, n_bus) + 1e-9
+        without = {d: v for d, v in changes.items() if d != device}
+        vm_without = env.simulate(apply_values(env, without)).vm_pu
+        harmful = excess_full > _band_excess(vm_without, lo, hi, n_bus) + 1e-9
+        worse = alone_worse and (harmful or len(changes) == 1)
         reason = (
             "predicted to worsen voltage violations "
             f"({effect.violations_before} → {effect.violations_after} buses outside the band)"
