@@ -21,6 +21,7 @@ app = typer.Typer(
 def _register() -> None:
     """Attach the sub-commands (kept in one place so the order of --help is stable)."""
     from gridresponder.cli import (
+        commands_agents,
         commands_bench,
         commands_dnp3,
         commands_env,
@@ -29,11 +30,14 @@ def _register() -> None:
         commands_hmi,
         commands_respond,
         commands_rid,
+        commands_sweep,
     )
 
     commands_respond.register(app)
     commands_grid.register(app)
     commands_env.register(app)
+    commands_agents.register(app)
+    commands_sweep.register(app)
     commands_rid.register(app)
     commands_dnp3.register(app)
     commands_fusion.register(app)
