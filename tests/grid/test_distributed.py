@@ -22,7 +22,7 @@ def test_ray_screen_matches_local():
     from gridresponder.grid.distributed import screen_ray
 
     case = load_case("ieee24")
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
         remote = screen_ray(case, order=2, n_batches=6)
     finally:

@@ -76,7 +76,8 @@ def screen_ray(
         combos += list(itertools.combinations(elements, 2))
     started_here = not ray.is_initialized()
     if started_here:
-        ray.init(address=address, include_dashboard=False, log_to_driver=False)
+        # address=None: a new local instance, never some other cluster found on the machine
+        ray.init(address=address or "local", include_dashboard=False, log_to_driver=False)
     try:
         cpus = int(ray.cluster_resources().get("CPU", 1))
         batches = _batches(combos, n_batches or 4 * cpus)
