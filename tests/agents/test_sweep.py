@@ -174,16 +174,31 @@ def test_ray_sweep_matches_local_and_leaves_nothing(local_sweep, tmp_path):
         with make_executor("ray") as ex:
             assert ex.workers == 2
             remote = run_sweep(spec, tmp_path / "ray", ex)
-            bad = parse_sweep(tiny(pairs=[["wscc9", "no-such-scenario"]], rid=[False]))
-            failed = run_sweep(bad, tmp_path / "bad", ex)
+        assert ray.is_initialized()  # the executor leaves a Ray it did not start alone
     finally:
         ray.shutdown()
     assert comparable(remote.rows) == comparable(local.rows)  # same seeds → same metrics
     for job in spec.jobs:  # ... because the same weights were trained
         a, b = params(local_out / "jobs" / job.id), params(tmp_path / "ray" / "jobs" / job.id)
         assert a.keys() == b.keys() and all((a[k] == b[k]).all() for k in a)
+    wait_no_ray()
+
+
+def test_ray_started_by_the_sweep_reports_failures_and_is_shut_down(tmp_path):
+    ray = pytest.importorskip("ray")
+    bad = parse_sweep(tiny(pairs=[["wscc9", "no-such-scenario"]], rid=[False]))
+    assert not ray.is_initialized()
+    with make_executor("ray", workers=1) as ex:
+        assert ray.is_initialized() and ex.workers == 1
+        failed = run_sweep(bad, tmp_path, ex)
+    assert not ray.is_initialized()
     (row,) = failed.rows
-    assert row["failed"].startswith("InputError: ") and row["attempts"] == 2
+    assert row["failed"].startswith("InputError: ") and "no-such-scenario" in row["failed"]
+    assert row["attempts"] == 2 and "\n" not in row["failed"]
+    wait_no_ray()
+
+
+def wait_no_ray():
     for _ in range(40):  # bounded wait for the workers to exit
         if _ray_processes() == 0:
             break

@@ -165,12 +165,13 @@ class RayExecutor:
         ray = self._ray
         if not ray.is_initialized():
             kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
-            if self.address is None:
-                kwargs["num_cpus"] = self.workers
+            if self.address is None:  # "local": a private Ray, even beside a `ray start` one
+                kwargs.update(address="local", num_cpus=self.workers)
+            where = f"Ray at {self.address}" if self.address else "a local Ray"
             try:
-                ray.init(address=self.address, **kwargs)
+                ray.init(**({"address": self.address} | kwargs))
             except (ConnectionError, RuntimeError, ValueError) as exc:
-                raise InputError(f"cannot reach Ray at {self.address}: {one_line(exc)}") from None
+                raise InputError(f"cannot reach {where}: {one_line(exc)}") from None
             self._started_here = True
         cpus = int(ray.cluster_resources().get("CPU", 1))
         self.workers = min(self._limit, cpus) if self._limit else cpus
