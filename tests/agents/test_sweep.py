@@ -169,7 +169,7 @@ def test_ray_sweep_matches_local_and_leaves_nothing(local_sweep, tmp_path):
     ray = pytest.importorskip("ray")
     spec, local_out, local = local_sweep
     assert not ray.is_initialized()
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
         with make_executor("ray") as ex:
             assert ex.workers == 2
