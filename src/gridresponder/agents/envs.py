@@ -12,6 +12,7 @@ Each env copy is ``VoltVarEnv → [RidReduction] → [TapDelta] → TrainingView
 from __future__ import annotations
 
 import functools
+import logging
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, SupportsFloat
@@ -26,6 +27,8 @@ from gridresponder.agents.config import TrainConfig
 from gridresponder.agents.reduction import RidReduction, monitored_buses_of
 from gridresponder.env.voltvar import VoltVarEnv
 
+logger = logging.getLogger(__name__)
+
 _Obs = npt.NDArray[np.float32]
 _Act = npt.NDArray[Any]
 
@@ -39,12 +42,16 @@ class RidSpec:
         monitored_buses: case bus numbers whose voltages are observed.
         action_space_reduction_percent: of the action vector length.
         state_space_reduction_percent: of the observation vector length.
+        taps: how the OLTCs entered: ``"rid"`` (ranked by RID with ``include_taps``),
+            ``"all"`` (every OLTC acts: RID with taps failed, see :func:`rid_spec_for`) or
+            ``"excluded"`` (RID without taps; models trained before taps were included).
     """
 
     acting: tuple[str, ...]
     monitored_buses: tuple[int, ...]
     action_space_reduction_percent: float
     state_space_reduction_percent: float
+    taps: str = "excluded"
 
     def wrap(self, env: VoltVarEnv) -> RidReduction:
         """The reduced view of ``env``."""
@@ -57,6 +64,7 @@ class RidSpec:
             "monitored_buses": list(self.monitored_buses),
             "action_space_reduction_percent": self.action_space_reduction_percent,
             "state_space_reduction_percent": self.state_space_reduction_percent,
+            "taps": self.taps,
         }
 
     @classmethod
@@ -67,21 +75,41 @@ class RidSpec:
             tuple(int(b) for b in d["monitored_buses"]),
             float(d["action_space_reduction_percent"]),
             float(d["state_space_reduction_percent"]),
+            str(d.get("taps", "excluded")),
         )
 
 
 @functools.lru_cache(maxsize=8)
 def rid_spec_for(case: str, scenario: str, comms: str = "auto") -> RidSpec:
-    """Run case-level RID for ``case``/``scenario`` and keep what the reduced env needs."""
+    """Case-level RID of ``case``/``scenario`` with the OLTCs as candidate controllers.
+
+    The case specs leave taps out of RID by default (``[rid].include_taps``), which left
+    every OLTC out of the reduced agent's actions: on ieee24/uc2 the RID-reduced PPO then
+    converged to -1.04 vs -0.33 without RID. The agent's reduction therefore asks for
+    ``include_taps=True``. Where the RID layer cannot rank the taps (on ieee24 its tap
+    sensitivity raises an ``IndexError``: the tap's internal branch index is past the
+    operating point's branch arrays), the RID result without taps is kept and every OLTC is
+    added to the acting devices (``taps = "all"``, logged); the monitored buses are RID's
+    states either way (they do not depend on the controllers).
+    """
     from gridresponder.rid.case_rid import rid_for_case
 
-    rid = rid_for_case(case, scenario)
-    red = RidReduction(VoltVarEnv(case, scenario, comms=comms), rid.acting, monitored_buses_of(rid))
+    full = VoltVarEnv(case, scenario, comms=comms)
+    oltcs = tuple(o.name for o in full.case.oltcs)
+    try:
+        rid = rid_for_case(case, scenario, include_taps=True)
+        acting, taps = tuple(rid.acting), "rid"
+    except (IndexError, ValueError) as exc:
+        logger.warning("RID with taps failed on %s/%s (%s): all OLTCs act", case, scenario, exc)
+        rid = rid_for_case(case, scenario, include_taps=False)
+        acting, taps = tuple(rid.acting) + tuple(o for o in oltcs if o not in rid.acting), "all"
+    red = RidReduction(full, acting, monitored_buses_of(rid))
     return RidSpec(
         red.acting,
         red.monitored_buses,
         red.action_space_reduction_percent,
         red.state_space_reduction_percent,
+        taps if oltcs else "rid",
     )
 
 
@@ -106,12 +134,17 @@ class TrainingView(gym.Wrapper[_Obs, _Act, _Obs, _Act]):
         return obs, float(reward) * self.reward_scale, terminated, truncated, info
 
 
+EnvWrapper = Callable[[gym.Env[_Obs, _Act]], gym.Env[_Obs, _Act]]
+"""Wraps the agent's view of one env copy (under ``TrainingView``); must be picklable."""
+
+
 def env_factory(
-    cfg: TrainConfig, rid: RidSpec | None, days: tuple[int, ...]
+    cfg: TrainConfig, rid: RidSpec | None, days: tuple[int, ...], wrap: EnvWrapper | None = None
 ) -> Callable[[], gym.Env[_Obs, _Act]]:
     """A picklable thunk building one training env copy."""
     return functools.partial(_build_env, cfg.case, cfg.scenario, cfg.comms, rid, days,
-                             cfg.reward_scale, cfg.tap_delta_steps, cfg.toggle_caps)  # fmt: skip
+                             cfg.reward_scale, cfg.tap_delta_steps, cfg.toggle_caps,
+                             wrap)  # fmt: skip
 
 
 def _build_env(
@@ -123,15 +156,18 @@ def _build_env(
     reward_scale: float,
     tap_delta_steps: int,
     toggle_caps: bool,
+    wrap: EnvWrapper | None = None,
 ) -> gym.Env[_Obs, _Act]:
     base = VoltVarEnv(case, scenario, days=days, comms=comms)
     view = agent_view(base, rid, tap_delta_steps, toggle_caps)
+    if wrap is not None:
+        view = wrap(view)
     return Monitor(TrainingView(view, reward_scale))
 
 
-def make_vec_env(cfg: TrainConfig, rid: RidSpec | None) -> VecEnv:
+def make_vec_env(cfg: TrainConfig, rid: RidSpec | None, wrap: EnvWrapper | None = None) -> VecEnv:
     """``cfg.n_envs`` copies on the training days, env ``i`` seeded ``cfg.seed + i``."""
-    fns = [env_factory(cfg, rid, cfg.train_days) for _ in range(cfg.n_envs)]
+    fns = [env_factory(cfg, rid, cfg.train_days, wrap) for _ in range(cfg.n_envs)]
     vec: VecEnv = DummyVecEnv(fns) if cfg.vec_env == "dummy" else SubprocVecEnv(fns)
     vec.seed(cfg.seed)
     return vec

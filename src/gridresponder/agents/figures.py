@@ -128,19 +128,30 @@ def plot_reward_curves(
     ``references`` (panel → label → reward) draws dashed horizontal lines (e.g. the search
     baseline's held-out reward).
     """
-    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.2), dpi=_DPI,
+    fig, axes = plt.subplots(1, len(panels), figsize=(max(4.6 * len(panels), 6.4), 3.6), dpi=_DPI,
                              squeeze=False)  # fmt: skip
+    colors = {"PPO": "tab:blue", "A2C": "tab:orange", "MASKABLE-PPO": "tab:green"}
     for ax, (name, curves) in zip(axes[0], panels.items(), strict=True):
+        shown: list[float] = []
         for label, c in curves.items():
-            ax.plot(c.timesteps, c.smoothed(window), label=label, lw=1.2)
+            y = c.smoothed(window)
+            algo = label.removesuffix("-RID")
+            ax.plot(c.timesteps, y, label=label, lw=1.3, color=colors.get(algo),
+                    ls="--" if label.endswith("-RID") else "-")  # fmt: skip
+            shown += list(y[len(y) // 10 :]) if len(y) > 10 else list(y)
         for label, r in ((references or {}).get(name) or {}).items():
-            ax.axhline(r, ls="--", lw=0.8, color="grey", label=label)
+            ax.axhline(r, ls=":", lw=1.0, color="k", label=label)
+            shown.append(r)
+        if shown:  # early episodes (random policy) would squash the interesting part
+            lo, hi = float(np.nanmin(shown)), float(np.nanmax(shown))
+            pad = 0.08 * max(hi - lo, 1e-4)
+            ax.set_ylim(lo - pad, hi + pad)
         ax.set_title(name, fontsize=9)
         ax.set_xlabel("training steps")
-        ax.set_ylabel("episode reward")
-        ax.set_yscale("symlog", linthresh=0.05)
+        ax.set_ylabel(f"day reward (mean of {window} episodes)", fontsize=8)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+        ax.ticklabel_format(axis="x", style="sci", scilimits=(3, 3))
+        ax.legend(fontsize=7, loc="lower right")
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     fig.savefig(path)
@@ -169,15 +180,26 @@ def plot_bus_voltages(
     cols = 2 if n > 1 else 1
     rows = (n + cols - 1) // cols
     fig, axes = plt.subplots(rows, cols, figsize=(5 * cols, 3 * rows), dpi=_DPI, squeeze=False)
+    cmap = plt.get_cmap("viridis")
     for ax, (label, run) in zip(axes.flat, runs.items(), strict=False):
-        t, vm, _ = read_voltages(run / "voltages.csv")
-        for j in range(vm.shape[1]):
-            ax.plot(t, trailing_mean(vm[:, j], window), lw=0.7)
+        t, vm, buses = read_voltages(run / "voltages.csv")
+        nb = vm.shape[1]
+        final = [float(trailing_mean(vm[:, j], window)[-1]) for j in range(nb)]
+        extremes = set(np.argsort(final)[:2].tolist()) | set(np.argsort(final)[-1:].tolist())
+        for j in range(nb):
+            y = trailing_mean(vm[:, j], window)
+            ax.plot(t, y, lw=1.1 if j in extremes else 0.6, color=cmap(j / max(nb - 1, 1)))
+            if j in extremes:  # name the lowest two and the highest bus at the right end
+                name = buses[j].removeprefix("bus")
+                ax.annotate(f"bus {name}", (t[-1], y[-1]), xytext=(3, 0), fontsize=7,
+                            textcoords="offset points", va="center")  # fmt: skip
         for lim in limits_pu:
             ax.axhline(lim, ls="--", lw=0.8, color="k")
-        ax.set_title(label, fontsize=9)
+        ax.set_xlim(t[0], t[-1] + 0.14 * (t[-1] - t[0] + 1))
+        ax.set_title(f"{label} (colour: bus 1 → {buses[-1].removeprefix('bus')})", fontsize=9)
         ax.set_xlabel("training steps")
-        ax.set_ylabel("daily mean |V| (p.u.)")
+        ax.set_ylabel(f"daily mean |V| (p.u., {window} ep.)", fontsize=8)
+        ax.ticklabel_format(axis="x", style="sci", scilimits=(3, 3))
         ax.grid(alpha=0.3)
     for ax in list(axes.flat)[n:]:
         ax.set_visible(False)

@@ -56,7 +56,10 @@ class Budget:
     overrides: tuple[tuple[str, Any], ...] = ()
 
 
-FULL = Budget(wscc9_steps=300_000, ieee24_steps=300_000, eval_days=20, uc1=True)
+# FULL fits about 40 minutes on the 2 shared CPU cores here (measured under load: WSCC-9
+# PPO ~1000-1500 and A2C ~2400 steps/s; IEEE-24 PPO ~800, A2C ~1500; ~20 s of evaluation per
+# run): 4 x 100k WSCC-9 + 8 x 200k IEEE-24 steps. The paper trains longer.
+FULL = Budget(wscc9_steps=100_000, ieee24_steps=200_000, eval_days=20, uc1=True)
 QUICK = Budget(wscc9_steps=1_536, ieee24_steps=1_536, eval_days=2, uc1=False,
                overrides=(("n_envs", 4), ("n_steps", 32), ("batch_size", 64), ("n_epochs", 2),
                           ("checkpoint_every_steps", 100_000)))  # fmt: skip
@@ -104,6 +107,7 @@ def reproduce(
             "run": run, "curve": curve, "eval": ev["policies"], "days": ev["days"],
             "wall_time_s": meta["wall_time_s"], "num_timesteps": meta["num_timesteps"],
             "steps_to_95": steps_to_fraction(curve, 0.95, window), "window": window,
+            "rid": meta.get("rid"),
         }  # fmt: skip
     fig_dir = out
     figs: list[Path] = []
@@ -209,6 +213,18 @@ def _write_summary(
         "|---|---|---|---|",
     ]
     for k, s in savings.items():
-        lines.append(f"| {k} | {s['without_rid']} | {s['with_rid']} | {s['saved']} |")
+        wo, wi = s["without_rid"], s["with_rid"]
+        pct = "" if wo is None or wi is None or wo == 0 else f" ({100 * (wo - wi) / wo:.0f} %)"
+        lines.append(f"| {k} | {wo} | {wi} | {s['saved']}{pct} |")
+    lines += ["", "## RID reduction of the agent's spaces", "",
+              "| run | acting | monitored buses | action space −% | state space −% | taps |",
+              "|---|---|---|---|---|---|"]  # fmt: skip
+    for key, r in runs.items():
+        spec = r.get("rid")
+        if spec:
+            lines.append(f"| {key} | {len(spec['acting'])} | {len(spec['monitored_buses'])} | "
+                         f"{spec['action_space_reduction_percent']:.1f} | "
+                         f"{spec['state_space_reduction_percent']:.1f} | "
+                         f"{spec.get('taps', 'excluded')} |")  # fmt: skip
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return path

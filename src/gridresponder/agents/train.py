@@ -42,7 +42,7 @@ from gridresponder.agents.callbacks import (
     truncate_csv,
 )
 from gridresponder.agents.config import TrainConfig, load_config
-from gridresponder.agents.envs import RidSpec, make_vec_env, rid_spec_for
+from gridresponder.agents.envs import EnvWrapper, RidSpec, make_vec_env, rid_spec_for
 from gridresponder.cases import load_case
 from gridresponder.errors import InputError
 
@@ -143,6 +143,10 @@ def train(
     progress: bool = False,
     command: str = "",
     callbacks: Sequence[BaseCallback] = (),
+    init_model: BaseAlgorithm | None = None,
+    rid: RidSpec | None = None,
+    env_wrapper: EnvWrapper | None = None,
+    extra_meta: dict[str, Any] | None = None,
 ) -> TrainResult:
     """Train ``cfg.algo`` on ``cfg.case`` / ``cfg.scenario`` into ``out_dir``.
 
@@ -154,6 +158,10 @@ def train(
         progress: show a progress bar on stderr.
         command: the command line that started the run (stored in ``model.json``).
         callbacks: extra SB3 callbacks (tests use one to interrupt a run).
+        init_model: start from this model's weights (fine-tuning) instead of fresh ones.
+        rid: the RID spec to train on (default: :func:`rid_spec_for` when ``cfg.rid``).
+        env_wrapper: wraps each env copy's agent view (e.g. the feedback penalty).
+        extra_meta: extra keys for ``model.json``.
 
     Returns:
         The :class:`TrainResult`.
@@ -188,13 +196,17 @@ def train(
 
     # -- envs -------------------------------------------------------------------------------
     case = load_case(cfg.case)
-    rid: RidSpec | None = rid_spec_for(cfg.case, cfg.scenario, cfg.comms) if cfg.rid else None
-    recorder = EpisodeRecorder(make_vec_env(cfg, rid))
+    if rid is None and cfg.rid:
+        rid = rid_spec_for(cfg.case, cfg.scenario, cfg.comms)
+    recorder = EpisodeRecorder(make_vec_env(cfg, rid, env_wrapper))
     recorder.timesteps = start_steps
 
     # -- model ------------------------------------------------------------------------------
     if resume:
         model = algo_class(cfg.algo).load(ckpt_dir / "latest.zip", env=recorder, device="cpu")
+    elif init_model is not None:
+        model = init_model
+        model.set_env(recorder)
     else:
         model = make_model(cfg, recorder)
     model.set_logger(Logger(str(out), [AppendCsvWriter(out / "progress.csv")]))
@@ -240,6 +252,7 @@ def train(
         "steps_per_s": round(n / wall_s, 1) if wall_s > 0 else None,
         "command": command,
         "config": cfg.to_dict(),
+        **(extra_meta or {}),
     }
     (out / "model.json").write_text(json.dumps(sidecar, indent=2), encoding="utf-8")
     logger.info("trained %s on %s/%s: %d steps in %.1f s", cfg.algo, cfg.case, cfg.scenario,

@@ -26,11 +26,28 @@ def train(
     total_steps: Annotated[int | None, typer.Option("--total-steps", help="env steps")] = None,
     seed: Annotated[int | None, typer.Option("--seed", help="seed")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+    feedback: Annotated[
+        Path | None, typer.Option("--feedback", help="event store DB: fine-tune on rejections")
+    ] = None,
+    model: Annotated[
+        str | None, typer.Option("--model", help="with --feedback: run folder, .zip, 'pretrained'")
+    ] = None,
+    penalty: Annotated[float, typer.Option("--feedback-penalty", help="env reward units")] = 0.05,
+    radius_pu: Annotated[float, typer.Option("--feedback-radius-pu", help="L2, p.u.")] = 0.05,
+    hours: Annotated[int, typer.Option("--feedback-hours", help="hour window ±")] = 1,
 ) -> None:
-    """Train a Volt-Var agent (SB3 on CPU); logs, checkpoints and the model go to --out."""
+    """Train a Volt-Var agent (SB3 on CPU); logs, checkpoints and the model go to --out.
+
+    With ``--feedback DB --model M``: fine-tune ``M`` for ``--total-steps`` (default 20000)
+    with the operator's rejected actions penalized in similar states (docs/agents.md).
+    """
     from gridresponder.agents.config import load_config
     from gridresponder.agents.train import train as run_train
 
+    if feedback is not None or model is not None:
+        _finetune(out, feedback, model, case, scenario, total_steps, seed,
+                  (penalty, radius_pu, hours), json_out)  # fmt: skip
+        return
     if resume:
         if config is not None:
             raise InputError("--resume reads the run's own config.toml: drop --config")
@@ -62,6 +79,41 @@ def train(
     )
 
 
+def _finetune(
+    out: Path, db: Path | None, model: str | None, case: str | None, scenario: str | None,
+    total_steps: int | None, seed: int | None, fb: tuple[float, float, int], json_out: bool,
+) -> None:  # fmt: skip
+    from gridresponder.agents.evaluate_agent import resolve_agent
+    from gridresponder.agents.feedback import FeedbackSettings, read_rejections
+    from gridresponder.agents.finetune import finetune
+
+    if db is None or model is None:
+        raise InputError("fine-tuning needs both --feedback DB and --model")
+    if model == "pretrained" and (case is None or scenario is None):
+        raise InputError("--model pretrained needs --case and --scenario")
+    if case is not None:
+        agent = resolve_agent(model, case, scenario or "normal")
+    else:
+        from gridresponder.agents.policy import load_agent
+
+        agent = load_agent(model)
+    rejections = read_rejections(db, agent.case)
+    settings = FeedbackSettings(*fb)
+    result = finetune(agent, model, rejections, out, total_steps or 20_000, settings, seed=seed,
+                      command="gridresponder " + " ".join(sys.argv[1:]),
+                      progress=err_console.is_terminal)  # fmt: skip
+    summary = {"out": str(result.out_dir), "model": str(result.model_path),
+               "rejections": len(rejections), "num_timesteps": result.num_timesteps,
+               "wall_time_s": round(result.wall_time_s, 2)}  # fmt: skip
+    if json_out:
+        print_json(summary)
+        return
+    console.print(
+        f"fine-tuned {model} on {len(rejections)} rejection(s): "
+        f"{result.num_timesteps} steps in {result.wall_time_s:.1f} s → {out}"
+    )
+
+
 def evaluate(
     model: Annotated[str, typer.Option("--model", help="model .zip, run folder or 'pretrained'")],
     case: Annotated[str, typer.Option("--case", help="case name")],
@@ -69,8 +121,18 @@ def evaluate(
     days: Annotated[int, typer.Option("--days", help="held-out days spread over the year")] = 20,
     seed: Annotated[int, typer.Option("--seed", help="day i is reset with seed + i")] = 0,
     json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+    feedback: Annotated[
+        Path | None, typer.Option("--feedback", help="event store DB: rejected-action check")
+    ] = None,
+    penalty: Annotated[float, typer.Option("--feedback-penalty", help="(unused here)")] = 0.05,
+    radius_pu: Annotated[float, typer.Option("--feedback-radius-pu", help="L2, p.u.")] = 0.05,
+    hours: Annotated[int, typer.Option("--feedback-hours", help="hour window ±")] = 1,
 ) -> None:
-    """Evaluate a trained agent and the baselines on the same held-out days."""
+    """Evaluate a trained agent and the baselines on the same held-out days.
+
+    With ``--feedback DB``: also how often the model (and, for a fine-tuned model, its base)
+    commands a rejected action in a rejected state on those days (``"feedback"`` key).
+    """
     from gridresponder.agents.baselines import POLICY_NAMES
     from gridresponder.agents.evaluate import METRICS
     from gridresponder.agents.evaluate_agent import evaluate_agent
@@ -84,6 +146,9 @@ def evaluate(
         result = evaluate_agent(
             model, case, scenario, days, seed, progress=lambda n: progress.advance(task, n)
         )
+    if feedback is not None:
+        result["feedback"] = _feedback_check(model, case, scenario, feedback, result["days"],
+                                             seed, (penalty, radius_pu, hours))  # fmt: skip
     if json_out:
         print_json(result)
         return
@@ -91,6 +156,29 @@ def evaluate(
     for name, m in result["policies"].items():
         table.add_row(name, *(f"{m[k]:.4g}" for k in METRICS))
     console.print(table)
+    for name, chk in result.get("feedback", {}).items():
+        console.print(f"feedback ({name}): rejected action in {chk['commanded_hours']} of "
+                      f"{chk['near_hours']} rejected-state hours (rate {chk['rate']:.3f}), "
+                      f"{chk['violations_per_day']:.3g} violations/day")  # fmt: skip
+
+
+def _feedback_check(
+    model: str, case: str, scenario: str, db: Path, days: list[int], seed: int,
+    fb: tuple[float, float, int],
+) -> dict[str, dict[str, object]]:  # fmt: skip
+    from gridresponder.agents.evaluate_agent import resolve_agent
+    from gridresponder.agents.feedback import FeedbackSettings, read_rejections
+    from gridresponder.agents.finetune import feedback_check
+
+    settings = FeedbackSettings(*fb)
+    rejections = read_rejections(db, case)
+    agent = resolve_agent(model, case, scenario)
+    out = {"model": feedback_check(agent, rejections, days, settings, seed).to_dict()}
+    base = agent.meta.get("fine_tuned_from")
+    if base:
+        base_agent = resolve_agent(str(base), case, scenario)
+        out["base"] = feedback_check(base_agent, rejections, days, settings, seed).to_dict()
+    return out
 
 
 def reproduce(
