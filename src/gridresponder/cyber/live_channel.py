@@ -65,18 +65,26 @@ class LiveChannelConfig:
         flood_connections: connections the attacker opens per flooded outstation (bounded).
         flood_duration_s: the flood's time bound, s.
         call_timeout_s: bound on any one blocking call into the master's loop, s.
+        wan_rtt_ms: emulated substation-WAN round trip, ms. Loopback answers in ~0.1 ms, a
+            SCADA WAN in ~15 ms (the simulated network's median): like netem in an emulated
+            testbed, a transaction that comes back sooner is held to this RTT, so live RTTs
+            (an agent's observation, the detector's feature) look like the field's. 0: raw
+            loopback.
     """
 
-    response_timeout_s: float = 2.0
+    response_timeout_s: float = 5.0
     connect_timeout_s: float = 1.0
     dos_wait_s: float = 0.05
     flood_connections: int = 200
     flood_duration_s: float = 1.0
     call_timeout_s: float = 30.0
+    wan_rtt_ms: float = 15.0
 
     def __post_init__(self) -> None:
         if min(self.response_timeout_s, self.connect_timeout_s, self.call_timeout_s) <= 0:
             raise InputError("live channel timeouts must be > 0")
+        if self.wan_rtt_ms < 0:
+            raise InputError("wan_rtt_ms must be ≥ 0")
         if self.dos_wait_s < 0 or self.flood_connections < 0 or self.flood_duration_s < 0:
             raise InputError("live channel DoS settings must be ≥ 0")
 
@@ -209,6 +217,10 @@ class LiveDnp3Channel:
             with contextlib.suppress(Exception):
                 await m.close()
             return LiveResult(None, timeout_ms, True)
+        wan = self.config.wan_rtt_ms
+        if not res.timed_out and res.rtt_ms < wan:
+            await asyncio.sleep((wan - res.rtt_ms) / 1e3)
+            res = LiveResult(res.apdu, wan, False)
         return res
 
     def _attacked_stations(self) -> set[str]:
