@@ -269,6 +269,8 @@ def select_controllers(case: Case, pt: HourPoint, settings: RidSettings) -> list
     if settings.include_taps:
         for o in case.oltcs:
             k = int(internal_branch(net, "trafo", o.trafo_index)[0])
+            if k < 0:
+                continue  # the transformer is out of service this hour: no tap to move
             out.append(Controller(o.name, "tap", k, step=o.step_percent / 100, device=o.name))
     pq = set(op.pq.tolist())
     for bus in settings.controllable_gens:

@@ -87,7 +87,11 @@ def internal_bus(net: pp.pandapowerNet, pp_bus: int | IntArray) -> IntArray:
 
 
 def internal_branch(net: pp.pandapowerNet, element: str, idx: int | IntArray) -> IntArray:
-    """Internal branch index of pandapower ``line`` / ``trafo`` row position(s) ``idx``.
+    """Internal branch index of pandapower ``line`` / ``trafo`` row(s) ``idx``; -1 when out.
+
+    pandapower's internal arrays (``_ppc["internal"]``, which :class:`OperatingPoint` is built
+    from) keep only in-service branches, in ``_ppc["branch"]`` order: a branch's internal
+    index is the number of in-service branches before it. An out-of-service branch has none.
 
     Args:
         net: solved net.
@@ -99,7 +103,10 @@ def internal_branch(net: pp.pandapowerNet, element: str, idx: int | IntArray) ->
     pos = table.index.get_indexer(np.atleast_1d(idx))
     if np.any(pos < 0):
         raise ValueError(f"unknown {element} index {idx!r}")
-    return (start + pos).astype(np.int64)
+    status = net._ppc["branch"][:, 10].real > 0  # BR_STATUS
+    internal = np.cumsum(status) - 1
+    k = start + pos
+    return np.where(status[k], internal[k], -1).astype(np.int64)
 
 
 def bus_number(net: pp.pandapowerNet, pp_bus: int) -> int:
