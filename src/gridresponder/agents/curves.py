@@ -96,3 +96,22 @@ def steps_to_fraction(
     target = r_start + fraction * (r_final - r_start)
     hit = np.nonzero(sm >= target)[0]
     return int(curve.timesteps[hit[0]]) if hit.size else None
+
+
+def final_reward(curve: Curve, final_frac: float = 0.1) -> float:
+    """Mean episode reward over the last ``final_frac`` of the episodes."""
+    n = curve.reward.size
+    return float(np.mean(curve.reward[-max(1, math.ceil(n * final_frac)) :]))
+
+
+def steps_to_level(curve: Curve, level: float, window: int = 50) -> int | None:
+    """Training steps until the smoothed reward first reaches ``level`` (None: never)."""
+    hit = np.nonzero(curve.smoothed(window) >= level)[0]
+    return int(curve.timesteps[hit[0]]) if hit.size else None
+
+
+def target_level(curve: Curve, fraction: float = 0.95, window: int = 50) -> float:
+    """The reward level :func:`steps_to_fraction` waits for (start + fraction × improvement)."""
+    n = curve.reward.size
+    r_start = float(np.mean(curve.reward[: max(1, min(window, n // 10))]))
+    return r_start + fraction * (final_reward(curve) - r_start)

@@ -21,7 +21,13 @@ from pathlib import Path
 from typing import Any
 
 from gridresponder.agents.config import make_config
-from gridresponder.agents.curves import read_curve, steps_to_fraction
+from gridresponder.agents.curves import (
+    final_reward,
+    read_curve,
+    steps_to_fraction,
+    steps_to_level,
+    target_level,
+)
 from gridresponder.agents.evaluate import METRICS
 from gridresponder.agents.evaluate_agent import evaluate_agent, held_out_days
 from gridresponder.agents.figures import (
@@ -171,24 +177,34 @@ def _heatmap(run: Path, case: str, scenario: str, path: Path, title: str) -> Pat
     return plot_heatmap(trace, path, title, env.case.spec.vm_min_pu, env.case.spec.vm_max_pu)
 
 
-def _rid_savings(runs: dict[str, dict[str, Any]]) -> dict[str, dict[str, int | None]]:
-    out: dict[str, dict[str, int | None]] = {}
+def _rid_savings(runs: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Steps to 95 % of each run's own final reward, and to the non-RID run's 95 % level.
+
+    A run that converges to a worse reward reaches 95 % of its *own* improvement sooner, so
+    the second count (``with_rid_to_full_level``: when the RID run reaches the level the
+    full run needed ``without_rid`` steps for; None = never) is the honest saving.
+    """
+    out: dict[str, dict[str, Any]] = {}
     for scen in ("uc1", "uc2"):
         for algo in ("ppo", "a2c"):
             full, red = runs.get(f"ieee24-{scen}-{algo}"), runs.get(f"ieee24-{scen}-{algo}-rid")
             if full is None or red is None:
                 continue
             a, r = full["steps_to_95"], red["steps_to_95"]
+            level = target_level(full["curve"], 0.95, full["window"])
             out[f"{scen}-{algo}"] = {
                 "without_rid": a,
                 "with_rid": r,
                 "saved": None if a is None or r is None else a - r,
+                "final_without_rid": final_reward(full["curve"]),
+                "final_with_rid": final_reward(red["curve"]),
+                "with_rid_to_full_level": steps_to_level(red["curve"], level, full["window"]),
             }
     return out
 
 
 def _write_summary(
-    path: Path, runs: dict[str, dict[str, Any]], savings: dict[str, dict[str, int | None]],
+    path: Path, runs: dict[str, dict[str, Any]], savings: dict[str, dict[str, Any]],
     b: Budget, figs: list[Path],
 ) -> Path:  # fmt: skip
     lines = ["# Reproduction of the paper's RL results", "",
@@ -196,6 +212,14 @@ def _write_summary(
              f"{b.eval_days} held-out days per evaluation (same days and seeds for every policy).",
              "", "## Figures", ""]  # fmt: skip
     lines += [f"![{p.stem}]({p.name})" for p in figs]
+    lines += ["", "## Overview: agent vs the search baseline (held-out per-day means)", "",
+              "| run | agent reward | search reward | agent violations | search violations "
+              "| training s | steps to 95 % |", "|---|---|---|---|---|---|---|"]  # fmt: skip
+    for key, r in runs.items():
+        ag, se = r["eval"]["agent"], r["eval"]["search"]
+        lines.append(f"| {key} | {ag['mean_reward']:.4f} | {se['mean_reward']:.4f} | "
+                     f"{ag['violations']:.3g} | {se['violations']:.3g} | "
+                     f"{r['wall_time_s']:.0f} | {r['steps_to_95']} |")  # fmt: skip
     lines += ["", "## Held-out evaluation (per-day means)", ""]
     for key, r in runs.items():
         lines += [f"### {key}", "",
@@ -209,13 +233,21 @@ def _write_summary(
     lines += [
         "## RID step savings (steps to 95 % of the final reward)",
         "",
-        "| run | without RID | with RID | saved |",
-        "|---|---|---|---|",
+        "Each run's own 95 % (of its improvement from the first episodes to its last 10 %), and",
+        "the steps the RID run needs to reach the *non-RID* run's 95 % level (the honest saving:",
+        "a run converging lower reaches its own 95 % sooner).",
+        "",
+        "| run | without RID | with RID | saved | final reward w/o / with RID "
+        "| RID run to the non-RID level |",
+        "|---|---|---|---|---|---|",
     ]
     for k, s in savings.items():
         wo, wi = s["without_rid"], s["with_rid"]
         pct = "" if wo is None or wi is None or wo == 0 else f" ({100 * (wo - wi) / wo:.0f} %)"
-        lines.append(f"| {k} | {wo} | {wi} | {s['saved']}{pct} |")
+        lvl = s["with_rid_to_full_level"]
+        lines.append(f"| {k} | {wo} | {wi} | {s['saved']}{pct} | "
+                     f"{s['final_without_rid']:.4f} / {s['final_with_rid']:.4f} | "
+                     f"{'never' if lvl is None else lvl} |")  # fmt: skip
     lines += ["", "## RID reduction of the agent's spaces", "",
               "| run | acting | monitored buses | action space −% | state space −% | taps |",
               "|---|---|---|---|---|---|"]  # fmt: skip
