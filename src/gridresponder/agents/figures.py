@@ -98,14 +98,23 @@ def plot_heatmap(
     im = ax1.imshow(trace.vm_pu.T, aspect="auto", cmap="RdBu_r", vmin=vm_min_pu - 0.01,
                     vmax=vm_max_pu + 0.01, interpolation="nearest")  # fmt: skip
     ax1.set_yticks(range(n_bus), [f"bus {b}" for b in trace.bus_numbers], fontsize=6)
+    hh, bb = np.nonzero((trace.vm_pu < vm_min_pu) | (trace.vm_pu > vm_max_pu))
+    if hh.size:  # mark the violations: the colour scale alone hides 0.949 vs 0.951
+        ax1.scatter(hh, bb, marker="x", s=12, lw=0.8, color="k",
+                    label=f"outside [{vm_min_pu}, {vm_max_pu}]")  # fmt: skip
+        ax1.legend(fontsize=6, loc="upper right", framealpha=0.8)
     ax1.set_title(f"{title} (day {trace.day}, {trace.violations:.0f} violations)", fontsize=9)
     fig.colorbar(im, ax=ax1, label="|V| (p.u.)", pad=0.01)
     im2 = ax2.imshow(dev, aspect="auto", cmap="PuOr", vmin=-1, vmax=1, interpolation="nearest")
+    nc, nb = trace.cap_on.shape[1], trace.battery_frac.shape[1]
     labels = [
-        ("cap " if i < trace.cap_on.shape[1] else
-         "bat " if i < trace.cap_on.shape[1] + trace.battery_frac.shape[1] else "reg ") + n
+        ("cap " if i < nc else "bat " if i < nc + nb else "reg ")
+        + n.removeprefix("Capacitor ").removeprefix("Battery ").removeprefix("OLTC ")
         for i, n in enumerate(trace.device_names)
-    ]  # fmt: skip
+    ]
+    for edge in (nc, nc + nb):  # separate the cap / bat / reg groups
+        if 0 < edge < len(labels):
+            ax2.axhline(edge - 0.5, color="k", lw=0.8)
     ax2.set_yticks(range(len(labels)), labels, fontsize=6)
     ax2.set_xticks(range(0, 24, 2))
     ax2.set_xlabel("hour")
