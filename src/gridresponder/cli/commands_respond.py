@@ -18,7 +18,9 @@ from gridresponder.cli._common import console, err_console, print_json
 def run(
     case: Annotated[str, typer.Option(help="case name")] = "wscc9",
     scenario: Annotated[str, typer.Option(help="scenario name")] = "dos-battery1",
-    day: Annotated[int, typer.Option(help="day of the year 0-363")] = 8,
+    day: Annotated[
+        int, typer.Option(help="day of the year 0-363 (default: a held-out winter weekday)")
+    ] = 9,
     seed: Annotated[int, typer.Option(help="simulator seed")] = 0,
     auto_apply: Annotated[
         bool, typer.Option("--auto-apply", help="approve every recommendation")
@@ -194,7 +196,9 @@ def testbed(
         int, typer.Option(help="first DNP3 outstation port on 127.0.0.1 (0: free ports)")
     ] = 20000,
     db: Annotated[Path, typer.Option(help="SQLite event store")] = Path("gridresponder.sqlite"),
-    day: Annotated[int, typer.Option(help="day of the year 0-363")] = 8,
+    day: Annotated[
+        int, typer.Option(help="day of the year 0-363 (default: a held-out winter weekday)")
+    ] = 9,
     seed: Annotated[int, typer.Option(help="simulator seed")] = 0,
     policy: Annotated[str, typer.Option(help="pretrained or search")] = "pretrained",
     json_out: Annotated[bool, typer.Option("--json")] = False,

@@ -86,7 +86,7 @@ class _TimedEngine(ResponseEngine):
 
 
 def bench_respond(
-    case: str = "ieee24", scenario: str = "uc2", *, day: int = 8, seed: int = 0, live: bool = False
+    case: str = "ieee24", scenario: str = "uc2", *, day: int = 9, seed: int = 0, live: bool = False
 ) -> RespondBench:
     """Run one day of the engine (auto-apply) and time every hour's decision.
 

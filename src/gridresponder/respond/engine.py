@@ -67,7 +67,8 @@ class EngineConfig:
     Attributes:
         case: case name.
         scenario: scenario name.
-        day: day of the year (default: 8, a winter weekday held out from training).
+        day: day of the year (default: 9, a winter Wednesday, one of the held-out days the
+            agents never train on: day % 5 == 4).
         seed: seeds the simulator's load variation and network.
         comms: the simulated channel: ``"dnp3"`` (default) or ``"dos"``.
         auto_apply: approve every recommendation at once (no operator).
@@ -82,7 +83,7 @@ class EngineConfig:
 
     case: str = "wscc9"
     scenario: str = "dos-battery1"
-    day: int = 8
+    day: int = 9
     seed: int = 0
     comms: str = "dnp3"
     auto_apply: bool = False

@@ -281,7 +281,7 @@ class TestbedConfig:
     duration_s: float | None = None
     port: int = 8000
     base_port: int = DEFAULT_BASE_PORT
-    day: int = 8
+    day: int = 9
     seed: int = 0
     policy: str = "pretrained"
     use_detector: bool = True
