@@ -87,10 +87,9 @@ def rid_spec_for(case: str, scenario: str, comms: str = "auto") -> RidSpec:
     every OLTC out of the reduced agent's actions: on ieee24/uc2 the RID-reduced PPO then
     converged to -1.04 vs -0.33 without RID. The agent's reduction therefore asks for
     ``include_taps=True``. Where the RID layer cannot rank the taps (on ieee24 its tap
-    sensitivity raises an ``IndexError``: the tap's internal branch index is past the
-    operating point's branch arrays), the RID result without taps is kept and every OLTC is
-    added to the acting devices (``taps = "all"``, logged); the monitored buses are RID's
-    states either way (they do not depend on the controllers).
+    sensitivity raised an ``IndexError`` before rid commit 96c794f), the RID result without
+    taps is kept and every OLTC is added to the acting devices (``taps = "all"``, logged);
+    the monitored buses are RID's states either way (they do not depend on the controllers).
     """
     from gridresponder.rid.case_rid import rid_for_case
 
