@@ -117,7 +117,7 @@ def reproduce(
         }  # fmt: skip
     fig_dir = out
     figs: list[Path] = []
-    w = runs["wscc9-normal-ppo"]["window"]
+    w = _plot_window(runs["wscc9-normal-ppo"])
     figs.append(plot_reward_curves(
         {sc: {a.upper(): runs[f"wscc9-{sc}-{a}"]["curve"] for a in ("ppo", "a2c")}
          for sc in ("normal", "dos-battery1")},
@@ -139,7 +139,7 @@ def reproduce(
            if k.startswith("ieee24-uc2-")}  # fmt: skip
     figs.append(plot_reward_curves(
         {"UC2": {k: r["curve"] for k, r in uc2.items()}}, fig_dir / "fig7_ieee24_uc2_rewards.png",
-        "Fig. 7: IEEE-24 UC2, PPO and A2C with/without RID", runs["ieee24-uc2-ppo"]["window"],
+        "Fig. 7: IEEE-24 UC2, PPO and A2C with/without RID", _plot_window(runs["ieee24-uc2-ppo"]),
         {"UC2": {"search (held-out)": runs["ieee24-uc2-ppo"]["eval"]["search"]["mean_reward"]}},
     ))  # fmt: skip
     figs.append(
@@ -156,6 +156,7 @@ def reproduce(
             {k: r["run"] for k, r in uc2.items()},
             fig_dir / "fig9_ieee24_uc2_voltages.png",
             "Fig. 9: IEEE-24 UC2 bus voltages during training",
+            window=_plot_window(runs["ieee24-uc2-ppo"]),
         )
     )
     savings = _rid_savings(runs)
@@ -168,6 +169,15 @@ def reproduce(
                  for k, r in runs.items()},
         "rid_savings": savings,
     }  # fmt: skip
+
+
+def _plot_window(run: dict[str, Any]) -> int:
+    """Smoothing of the drawn curves (episodes): ~1/40 of the run, at least its 95 % window.
+
+    Day-to-day load changes make single episodes noisy; the steps-to-95 % counts keep their
+    own (shorter) window.
+    """
+    return max(int(run["window"]), len(run["curve"].reward) // 40)
 
 
 def _heatmap(run: Path, case: str, scenario: str, path: Path, title: str) -> Path:
