@@ -124,7 +124,6 @@ def evaluate(
     feedback: Annotated[
         Path | None, typer.Option("--feedback", help="event store DB: rejected-action check")
     ] = None,
-    penalty: Annotated[float, typer.Option("--feedback-penalty", help="(unused here)")] = 0.05,
     radius_pu: Annotated[float, typer.Option("--feedback-radius-pu", help="L2, p.u.")] = 0.05,
     hours: Annotated[int, typer.Option("--feedback-hours", help="hour window ±")] = 1,
 ) -> None:
@@ -148,7 +147,7 @@ def evaluate(
         )
     if feedback is not None:
         result["feedback"] = _feedback_check(model, case, scenario, feedback, result["days"],
-                                             seed, (penalty, radius_pu, hours))  # fmt: skip
+                                             seed, (radius_pu, hours))  # fmt: skip
     if json_out:
         print_json(result)
         return
@@ -164,13 +163,13 @@ def evaluate(
 
 def _feedback_check(
     model: str, case: str, scenario: str, db: Path, days: list[int], seed: int,
-    fb: tuple[float, float, int],
+    fb: tuple[float, int],
 ) -> dict[str, dict[str, object]]:  # fmt: skip
     from gridresponder.agents.evaluate_agent import resolve_agent
     from gridresponder.agents.feedback import FeedbackSettings, read_rejections
     from gridresponder.agents.finetune import feedback_check
 
-    settings = FeedbackSettings(*fb)
+    settings = FeedbackSettings(radius_pu=fb[0], hour_window=fb[1])
     rejections = read_rejections(db, case)
     agent = resolve_agent(model, case, scenario)
     out = {"model": feedback_check(agent, rejections, days, settings, seed).to_dict()}
