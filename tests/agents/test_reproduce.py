@@ -1,5 +1,4 @@
 import numpy as np
-import pytest
 
 from gridresponder.agents.config import make_config
 from gridresponder.agents.curves import Curve, read_curve, steps_to_fraction, trailing_mean
@@ -55,7 +54,6 @@ def test_figures_from_a_tiny_run(tmp_path):
         assert p.stat().st_size > 1000
 
 
-@pytest.mark.slow
 def test_reproduce_quick(tmp_path):
     from gridresponder.agents.reproduce import reproduce
 
