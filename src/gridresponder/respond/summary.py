@@ -98,7 +98,7 @@ def write_report(
         bad = (vm < lo - 1e-6) | (vm > hi + 1e-6)
         hs, bs = np.nonzero(bad)
         ax.scatter(hs, bs, marker="x", c="k", s=12, linewidths=0.8)
-        ax.set_title(f"{title}: {int(bad.sum())} bus-hours outside {lo}–{hi} pu")
+        ax.set_title(f"{title}\n{int(bad.sum())} bus-hours outside {lo}–{hi} pu", fontsize=10)
         ax.set_xlabel("hour")
     axes[0].set_yticks(range(len(bus_numbers)), [str(b) for b in bus_numbers])
     axes[0].set_ylabel("bus")
