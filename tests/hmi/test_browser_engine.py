@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import threading
@@ -105,8 +106,9 @@ def test_operator_flow_with_the_real_engine(tmp_path: Path) -> None:
             assert all(fb.get(r) for r in pending[1:]), fb
 
             approved_hour = store.recommendation(pending[0]).hour
+            recovered = None
             deadline = time.monotonic() + 60
-            while time.monotonic() < deadline:
+            while recovered is None and time.monotonic() < deadline:
                 last = store.latest_run()
                 assert last is not None
                 m = store.latest(last.id, "assessment")
@@ -115,11 +117,28 @@ def test_operator_flow_with_the_real_engine(tmp_path: Path) -> None:
                     and m.payload.get("violated_buses") == []
                     and m.hour > approved_hour
                 ):
+                    recovered = m.hour
                     break
                 _ = [store.decide(r.id, True, USER) for r in store.pending(last.id)]
                 time.sleep(0.1)
+            assert recovered is not None, "the voltages did not recover"
+            stop.set()  # hold the engine still so the page and the store agree
+            worker.join(60)
+            # the grid view shows the recovered hour inside the band
+            page.goto(base + "/api/grid")
+            grid = json.loads(page.locator("body").inner_text())
+            col = grid["hours"].index(recovered)
+            vms = [row[col] for row in grid["vm"]]
+            assert all(0.95 - 1e-6 <= v <= 1.05 + 1e-6 for v in vms), vms
+            # and the banner says what the latest measurement says
+            last = store.latest_run()
+            assert last is not None
+            meas = store.latest(last.id, "measurements")
+            assert meas is not None
+            ok = all(0.95 - 1e-6 <= v <= 1.05 + 1e-6 for v in meas.payload["vm_pu"])
             page.goto(base + "/")
-            expect(page.locator("#st-vm")).to_contain_text("all buses within band")
+            banner = "all buses within band" if ok else "out of band"
+            expect(page.locator("#st-vm")).to_contain_text(banner)
             page.close()
         finally:
             stop.set()

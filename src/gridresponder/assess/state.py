@@ -51,6 +51,8 @@ class AssessConfig:
     Attributes:
         vm_min_pu: lowest normal bus voltage, per unit.
         vm_max_pu: highest normal bus voltage, per unit.
+        vm_tol_pu: band tolerance, p.u. (a PV bus held exactly at 1.05 is in band; the same
+            1e-6 as the power-flow results and the env).
         loading_max_percent: a branch above this loading (% of rating) is overloaded.
         rtt_anomaly_ms: a device RTT at or above this is a cyber anomaly, ms (normal WAN
             RTT is 10-30 ms, a flooded link 125-165 ms; DNP3.md §C.5).
@@ -59,6 +61,7 @@ class AssessConfig:
 
     vm_min_pu: float = 0.95
     vm_max_pu: float = 1.05
+    vm_tol_pu: float = 1e-6
     loading_max_percent: float = 100.0
     rtt_anomaly_ms: float = 100.0
     detector_threshold: float = 0.5
@@ -234,7 +237,8 @@ def assess_step(evidence: StepEvidence, config: AssessConfig | None = None) -> S
     violated: tuple[tuple[int, float], ...] = ()
     overloaded: tuple[tuple[str, float], ...] = ()
     if ev.converged:
-        bad_v = np.flatnonzero((vm < cfg.vm_min_pu) | (vm > cfg.vm_max_pu))
+        lo, hi = cfg.vm_min_pu - cfg.vm_tol_pu, cfg.vm_max_pu + cfg.vm_tol_pu
+        bad_v = np.flatnonzero((vm < lo) | (vm > hi))
         violated = tuple((int(ev.bus_numbers[i]), float(vm[i])) for i in bad_v)
         bad_b = np.flatnonzero(loading > cfg.loading_max_percent)
         overloaded = tuple((ev.branch_names[i], float(loading[i])) for i in bad_b)

@@ -28,6 +28,8 @@ class HmiSettings:
         max_form_bytes: largest accepted form body.
         vm_min_pu: low end of the normal voltage band.
         vm_max_pu: high end of the normal voltage band.
+        vm_tol_pu: band tolerance (a PV bus held exactly at the edge is in band), as
+            everywhere else in GridResponder.
         rtt_slow_ms: an outstation RTT at or above this is shown as slow.
     """
 
@@ -41,4 +43,5 @@ class HmiSettings:
     max_form_bytes: int = 64 * 1024
     vm_min_pu: float = 0.95
     vm_max_pu: float = 1.05
+    vm_tol_pu: float = 1e-6
     rtt_slow_ms: float = 100.0

@@ -55,7 +55,9 @@ def vm_state(vm: float | None, s: HmiSettings) -> VmState:
     """Colour class of a bus voltage."""
     if vm is None:
         return "unknown"
-    return "low" if vm < s.vm_min_pu else "high" if vm > s.vm_max_pu else "ok"
+    if vm < s.vm_min_pu - s.vm_tol_pu:
+        return "low"
+    return "high" if vm > s.vm_max_pu + s.vm_tol_pu else "ok"
 
 
 def _vm(payload: dict[str, Any]) -> tuple[list[int], list[float | None]]:
