@@ -1,8 +1,8 @@
 """One episode's operating conditions, precomputed at reset as plain per-hour lists.
 
-Same numbers as :class:`gridresponder.grid.operating.DayConditions` (same formulas, same
-floating-point order; ``tests/env`` checks it) but laid out for the hot loop: ``load_p_mw[h]``
-is a Python list the power-flow engine consumes without conversion.
+Built from :class:`gridresponder.grid.operating.DayInjections` (the one formula for the
+hours' loads and dispatch, which ``DayConditions`` uses too) but laid out for the hot loop:
+``load_p_mw[h]`` is a Python list the power-flow engine consumes without conversion.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ from gridresponder.cases.profiles import N_DAYS, DayProfile
 from gridresponder.cases.scenarios import ResolvedScenario
 from gridresponder.errors import InputError
 from gridresponder.grid import Setpoints
+from gridresponder.grid.operating import DayInjections
 
 HOURS = 24
 
@@ -53,20 +54,14 @@ class DayArrays:
 
 
 def day_arrays(case: Case, profile: DayProfile, scenario: ResolvedScenario) -> DayArrays:
-    """The day's conditions (the vectorized equivalent of ``DayConditions``)."""
-    net = case.net
-    p0 = net.load.p_mw.to_numpy(dtype=float)
-    q0 = net.load.q_mvar.to_numpy(dtype=float)
-    g0 = net.gen.p_mw.to_numpy(dtype=float)
-    s0 = net.sgen.p_mw.to_numpy(dtype=float)
-    scale = profile.multiplier[:, None] * profile.bus_factors
-    lf = scenario.load_factor
+    """The day's :class:`DayInjections` as plain lists (what the step's hot path reads)."""
+    d = DayInjections.of(case, profile, scenario)
     return DayArrays(
         profile.day,
-        (p0 * scale * lf).tolist(),
-        (q0 * scale * lf).tolist(),
-        (g0 * profile.multiplier[:, None]).tolist(),
-        (s0 * profile.multiplier[:, None]).tolist(),
+        d.load_p_mw.tolist(),
+        d.load_q_mvar.tolist(),
+        d.gen_p_mw.tolist(),
+        d.sgen_p_mw.tolist(),
         scenario.outages,
         scenario.unreachable,
         scenario.injections,

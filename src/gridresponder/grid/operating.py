@@ -52,6 +52,38 @@ class HourConditions:
         )
 
 
+@dataclass(frozen=True, slots=True)
+class DayInjections:
+    """The day's loads and dispatch as (24, n) arrays (one formula for every consumer).
+
+    Attributes:
+        load_p_mw, load_q_mvar: (24, n_load) demand.
+        gen_p_mw: (24, n_gen) dispatch of ``net.gen`` rows.
+        sgen_p_mw: (24, n_sgen) output of ``net.sgen`` rows.
+    """
+
+    load_p_mw: npt.NDArray[np.float64]
+    load_q_mvar: npt.NDArray[np.float64]
+    gen_p_mw: npt.NDArray[np.float64]
+    sgen_p_mw: npt.NDArray[np.float64]
+
+    @classmethod
+    def of(cls, case: Case, profile: DayProfile, scenario: ResolvedScenario) -> DayInjections:
+        """Loads: base × profile multiplier × per-load factor × scenario load factor.
+
+        Generation: base × the profile multiplier.
+        """
+        net = case.net
+        scale = profile.multiplier[:, None] * profile.bus_factors * scenario.load_factor
+        m = profile.multiplier[:, None]
+        return cls(
+            net.load.p_mw.to_numpy(dtype=float) * scale,
+            net.load.q_mvar.to_numpy(dtype=float) * scale,
+            net.gen.p_mw.to_numpy(dtype=float) * m,
+            net.sgen.p_mw.to_numpy(dtype=float) * m,
+        )
+
+
 class DayConditions:
     """All 24 :class:`HourConditions` of one day, precomputed.
 
@@ -62,17 +94,13 @@ class DayConditions:
     """
 
     def __init__(self, case: Case, profile: DayProfile, scenario: ResolvedScenario) -> None:
-        net = case.net
-        p0 = net.load.p_mw.to_numpy(dtype=float)
-        q0 = net.load.q_mvar.to_numpy(dtype=float)
-        g0 = net.gen.p_mw.to_numpy(dtype=float)
-        s0 = net.sgen.p_mw.to_numpy(dtype=float)
+        d = DayInjections.of(case, profile, scenario)
         self.hours: tuple[HourConditions, ...] = tuple(
             HourConditions(
-                load_p_mw=p0 * profile.load_scale(h) * scenario.load_factor[h],
-                load_q_mvar=q0 * profile.load_scale(h) * scenario.load_factor[h],
-                gen_p_mw=g0 * profile.multiplier[h],
-                sgen_p_mw=s0 * profile.multiplier[h],
+                load_p_mw=d.load_p_mw[h],
+                load_q_mvar=d.load_q_mvar[h],
+                gen_p_mw=d.gen_p_mw[h],
+                sgen_p_mw=d.sgen_p_mw[h],
                 outages=scenario.outages[h],
                 unreachable=scenario.unreachable[h],
                 injections=scenario.injections[h],

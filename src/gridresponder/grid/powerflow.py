@@ -156,7 +156,6 @@ class PowerFlow:
         self._applied_load_in = np.ones(len(ref.load), dtype=bool)
         self._islanded = False
         self._island_cache: dict[frozenset[tuple[str, int]], bool] = {}
-        self.n_solves = 0
 
     def _flat_start(self) -> npt.NDArray[np.complex128]:
         v = np.ones(self._gm.total_bus(), dtype=np.complex128)
@@ -320,7 +319,6 @@ class PowerFlow:
         if self.validate:
             validate_setpoints(self.case, sp)
         self._apply(sp)
-        self.n_solves += 1
         if self._islanded:
             return self._diverged(sp, islanded=True)
         try:
@@ -368,7 +366,6 @@ class PowerFlow:
             outages,
             sgen_p_mw,
         )
-        self.n_solves += 1
         if self._islanded:
             return None, float("nan")
         try:

@@ -6,7 +6,6 @@ never the inner loop.
 
 from __future__ import annotations
 
-import copy
 import logging
 
 import numpy as np
@@ -85,8 +84,3 @@ def solve_reference(case: Case, sp: Setpoints, *, tol_mva: float = 1e-9) -> Powe
         case.bus_numbers,
         branch_values=branch_values,
     )
-
-
-def copy_case_net(case: Case) -> pp.pandapowerNet:
-    """A deep copy of the case's network (kept for callers that batch reference solves)."""
-    return copy.deepcopy(case.net)

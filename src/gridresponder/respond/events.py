@@ -45,7 +45,7 @@ engine's note that it is sending one (``{"rec_id", "device", "value"}``); ``repo
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 from gridresponder.errors import GridResponderError
 
@@ -61,20 +61,9 @@ EventKind = Literal[
     "report",
     "error",
 ]
-EVENT_KINDS: tuple[str, ...] = (
-    "measurements",
-    "alert",
-    "assessment",
-    "rid",
-    "recommendation",
-    "approval",
-    "command",
-    "delivery",
-    "report",
-    "error",
-)
+EVENT_KINDS: tuple[str, ...] = get_args(EventKind)
 RecStatus = Literal["pending", "approved", "rejected", "applied", "held"]
-REC_STATUSES: tuple[str, ...] = ("pending", "approved", "rejected", "applied", "held")
+REC_STATUSES: tuple[str, ...] = get_args(RecStatus)
 RUN_STATUSES: tuple[str, ...] = ("running", "finished", "failed", "aborted")
 
 
