@@ -23,11 +23,10 @@ from importlib import resources
 import numpy as np
 import numpy.typing as npt
 
+from gridresponder.cases.calendar import HOURS, N_DAYS
 from gridresponder.cases.spec import ProfileSpec
 from gridresponder.errors import InputError
 
-N_DAYS = 364
-HOURS = 24
 _WEEKDAYS = ("monday", "tuesday", "wednesday", "thursday", "friday", "saturday", "sunday")
 
 

@@ -12,8 +12,8 @@ from typing import Any, TypeVar
 
 from gridresponder.cases import Case
 from gridresponder.rid.analysis import RidDelta, RidResult
-from gridresponder.rid.case_rid import CaseRidResult, RidSettings
 from gridresponder.rid.psi import PsiMatrix
+from gridresponder.rid.situation import CaseRidResult, RidSettings
 
 T = TypeVar("T")
 
