@@ -46,3 +46,12 @@ def test_rid_spec_keeps_the_oltcs_on_ieee24_uc2() -> None:
     assert RidSpec.from_dict(spec.to_dict()) == spec
     old = {k: v for k, v in spec.to_dict().items() if k != "taps"}  # sidecars before taps
     assert RidSpec.from_dict(old).taps == "excluded"
+
+
+def test_tap_delta_uses_the_policy_coding():
+    from gridresponder.policy.transforms import TapDeltaCoding
+
+    env = VoltVarEnv("wscc9", "normal")
+    view = TapDelta(env, 3)
+    assert view.coding == TapDeltaCoding.of(env.layout, range(6), 3, False)
+    assert view.action_space.nvec.tolist() == [2, 2, 7, 7, 7, 33]

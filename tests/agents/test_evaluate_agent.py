@@ -9,6 +9,7 @@ from gridresponder.agents.evaluate import METRICS
 from gridresponder.agents.evaluate_agent import evaluate_agent, held_out_days
 from gridresponder.agents.policy import AgentPolicy, load_agent, load_pretrained
 from gridresponder.agents.train import train
+from gridresponder.cases.calendar import TEST_DAYS
 from gridresponder.cli import commands_agents
 from gridresponder.env.voltvar import VoltVarEnv
 from gridresponder.errors import InputError
@@ -54,7 +55,7 @@ def test_rid_masked_agent_acts_on_full_env(tiny_rid_run):
     agent.reset(env)
     a = agent.act(obs, env)
     assert env.action_space.contains(a)
-    r = evaluate_agent(agent, "wscc9", "dos-battery1", [4, 9], baselines=("noop",))
+    r = evaluate_agent(agent, "wscc9", "dos-battery1", list(TEST_DAYS[:2]), baselines=("noop",))
     assert set(r["policies"]) == {"agent", "noop"}
 
 

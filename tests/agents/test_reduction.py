@@ -85,3 +85,14 @@ def test_bad_input() -> None:
         w.step(np.array([1, 0]))
     with pytest.raises(InputError):
         RidReduction.from_rid(VoltVarEnv("ieee24", "normal"), rid_for_case("wscc9", "normal"))
+
+
+def test_wrapper_and_loader_share_the_reduction() -> None:
+    from gridresponder.policy.transforms import Reduction
+
+    env = VoltVarEnv("wscc9", "dos-battery1")
+    w = RidReduction(env, ["Battery 1", "Capacitor 1"], [9, 4])
+    assert w.reduction == Reduction.of(
+        env.layout, env.obs_layout, ["Capacitor 1", "Battery 1"], [4, 9]
+    )
+    assert w.acting == ("Capacitor 1", "Battery 1") and w.monitored_buses == (4, 9)

@@ -35,9 +35,11 @@ def test_defaults_split_matches_env():
     cfg = TrainConfig()
     assert cfg.train_days == TRAIN_DAYS and cfg.held_out_days == TEST_DAYS
     assert not set(cfg.train_days) & set(cfg.held_out_days)
-    other = make_config({"holdout_every": 7, "holdout_offset": 3})
-    assert not set(other.train_days) & set(other.held_out_days)
-    assert len(other.train_days) + len(other.held_out_days) == 364
+    legacy = make_config({"holdout_every": 5, "holdout_offset": 4})  # the shipped sidecars
+    assert len(legacy.train_days) == 364 - 364 // 5 - (1 if 364 % 5 > 4 else 0)
+    assert not set(legacy.train_days) & set(legacy.held_out_days)
+    assert set(legacy.held_out_days) <= set(TEST_DAYS)
+    assert all(d % 5 == 4 for d in legacy.held_out_days)
 
 
 def test_toml_overrides_and_cli_overrides(tmp_path):

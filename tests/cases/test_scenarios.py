@@ -4,8 +4,10 @@ import pytest
 
 from gridresponder.cases import load_case
 from gridresponder.cases.scenarios import (
+    BreakerTrip,
     DeviceUnreachable,
     LoadLoss,
+    MeasurementInjection,
     Outage,
     Scenario,
     get_scenario,
@@ -66,3 +68,83 @@ def test_unknown_or_misplaced_scenario():
         get_scenario("wscc9", "zzz")
     with pytest.raises(InputError, match="defined for ieee24, ieee24-rid, not wscc9"):
         get_scenario("wscc9", "uc1")
+
+
+def test_names_keep_their_order_and_cover_every_case():
+    assert scenario_names("wscc9") == ("normal", "dos-battery1", "line-outage", "load-loss")
+    assert scenario_names("ieee24-rid") == ("normal", "uc1", "uc2", "line-outage", "load-loss")
+    assert scenario_names("case14") == ("normal",)
+    assert scenario_names() == ("normal", "dos-battery1", "uc1", "uc2", "line-outage", "load-loss")
+
+
+def test_predefined_scenarios_equal_the_published_definitions():
+    """The shipped files hold exactly the scenarios the docs describe (written out here)."""
+    expect = {
+        ("wscc9", "dos-battery1"): (DeviceUnreachable("Battery 1", 6),),
+        ("wscc9", "line-outage"): (Outage("line", (6, 7), 6),),
+        ("wscc9", "load-loss"): (LoadLoss(7, 0.6, 6),),
+        ("ieee24", "uc1"): (BreakerTrip("trafo", (24, 3), 6),),
+        ("ieee24", "uc2"): (BreakerTrip("gen", (22,), 6), BreakerTrip("trafo", (24, 3), 6)),
+        ("ieee24", "line-outage"): (Outage("line", (3, 9), 6),),
+        ("ieee24", "load-loss"): (LoadLoss(18, 0.6, 6),),
+    }
+    for (case, name), events in expect.items():
+        s = get_scenario(case, name)
+        assert s.name == name and s.events == events and s.description
+        if case == "ieee24":
+            assert get_scenario("ieee24-rid", name) == s
+    assert get_scenario("case14", "normal") == Scenario("normal", "No event: a normal day.")
+
+
+def test_measurement_injection_is_cyber_and_resolves_per_hour():
+    case = load_case("wscc9")
+    s = Scenario(
+        "mitm",
+        "",
+        (MeasurementInjection(9, 0.04, 12), MeasurementInjection(9, -0.01, 20, 22)),
+    )
+    assert s.cyber and not Scenario("x", "", (LoadLoss(7, 0.5),)).cyber
+    r = resolve(s, case)
+    assert r.measurement_offsets[11] == {} and r.measurement_offsets[12] == {9: 0.04}
+    assert r.measurement_offsets[20] == {9: pytest.approx(0.03)}
+    assert r.measurement_offsets[23] == {9: 0.04}
+    assert all(o == frozenset() for o in r.outages) and (r.load_factor == 1.0).all()
+    assert all(u == frozenset() for u in r.unreachable) and all(i == {} for i in r.injections)
+
+
+@pytest.mark.parametrize(
+    ("event", "message"),
+    [
+        (MeasurementInjection(10, 0.04), "need a bus of case wscc9 (got 10)"),
+        (MeasurementInjection(0, 0.04), "need a bus of case wscc9 (got 0)"),
+        (MeasurementInjection(9, float("nan")), "a finite offset_pu"),
+    ],
+)
+def test_bad_measurement_injection(event, message):
+    with pytest.raises(InputError, match=re.escape(message)):
+        resolve(Scenario("x", "", (event,)), load_case("wscc9"))
+
+
+def test_get_scenario_reads_a_file(tmp_path, monkeypatch):
+    f = tmp_path / "mine.toml"
+    f.write_text(
+        'name = "mine"\ndescription = "d"\n[[event]]\nkind = "load_loss"\nbus = 5\n'
+        "fraction = 0.5\nstart_hour = 3\n"
+    )
+    assert get_scenario("wscc9", str(f)) == Scenario("mine", "d", (LoadLoss(5, 0.5, 3),))
+    plain = tmp_path / "plain"  # no .toml suffix: read because it is an existing file
+    plain.write_text(f.read_text())
+    assert get_scenario("ieee24", str(plain)).name == "mine"
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "uc1").write_text(f.read_text())  # a predefined name wins over a file
+    assert get_scenario("ieee24", "uc1").name == "uc1"
+    with pytest.raises(InputError, match="cannot read scenario file nothere.toml"):
+        get_scenario("wscc9", "nothere.toml")
+
+
+def test_a_file_limited_to_other_cases_is_refused(tmp_path):
+    f = tmp_path / "x.toml"
+    f.write_text('name = "x"\ncases = ["ieee24"]\n')
+    with pytest.raises(InputError, match=r"x\.toml is for ieee24, not wscc9"):
+        get_scenario("wscc9", str(f))
+    assert get_scenario("ieee24", str(f)).events == ()

@@ -13,8 +13,9 @@ import pytest
 from hmi_server import serve
 
 from gridresponder.hmi import create_app
-from gridresponder.respond.engine import EngineConfig, EngineStoppedError, ResponseEngine
+from gridresponder.respond.engine import EngineStoppedError
 from gridresponder.respond.store import EventStore
+from gridresponder.sim.run import RunConfig, run_day
 
 CHROMIUM = "/usr/bin/chromium"
 ARGS = [
@@ -51,13 +52,12 @@ def test_operator_flow_with_the_real_engine(tmp_path: Path) -> None:
     store = EventStore.open(db)
     store.add_user(USER, PASSWORD)
     stop = threading.Event()
-    cfg = EngineConfig(decision_timeout_s=30.0, use_detector=False, policy="search")
-    engine = ResponseEngine(cfg, EventStore.open(db), stop=stop)
+    cfg = RunConfig(case="wscc9", scenario="dos-battery1", decision_timeout_s=30.0)
     errors: list[BaseException] = []
 
     def work() -> None:
         try:
-            engine.run()
+            run_day(cfg, EventStore.open(db), stop=stop)
         except EngineStoppedError:
             pass
         except BaseException as exc:  # reported by the test

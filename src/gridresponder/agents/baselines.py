@@ -128,7 +128,8 @@ class RulePolicy:
         c, lay = env.case, env._discrete_layout
         vm = obs[env.obs_layout.slices()["vm_pu"]].astype(float)
         pos = {int(b): k for k, b in enumerate(c.bus_numbers)}
-        lo, hi = c.spec.vm_min_pu, c.spec.vm_max_pu
+        band = c.spec.band
+        lo, hi = band.vm_min_pu, band.vm_max_pu
         now = env.device_state()
         caps = []
         for cap, on in zip(c.capacitors, now.cap_on, strict=True):
@@ -188,7 +189,7 @@ class SearchPolicy:
         nvec = lay.nvec.tolist()
         d = env.device_state()
         hold = lay.encode(d.cap_on, d.tap_pos, d.battery_frac)
-        down = {env._dev_index[n] for n in env.unreachable_now()}
+        down = {env.case.devices.position(n) for n in env.unreachable_now()}
         free = [k for k in range(len(nvec)) if k not in down]
         if math.prod(nvec[k] for k in free) <= self.max_exhaustive:
             best, best_r = hold, -math.inf

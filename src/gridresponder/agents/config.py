@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from gridresponder.cases.profiles import N_DAYS
+from gridresponder.cases.calendar import N_DAYS, TEST_DAYS, TRAIN_DAYS
 from gridresponder.errors import InputError
 
 ALGOS = ("ppo", "a2c", "maskable-ppo")
@@ -91,10 +91,12 @@ class TrainConfig:
     reward_scale: float = 100.0
     """training reward = env reward × this (env rewards are ~1e-3 per hour); logs and
     evaluation use the unscaled reward"""
-    holdout_every: int = 5
-    """day ``d`` is held out (never trained on) when ``d % holdout_every == holdout_offset``"""
+    holdout_every: int = 0
+    """0 (default): train on ``cases.calendar.TRAIN_DAYS``, evaluate on ``TEST_DAYS``. A legacy
+    value ``k >= 2`` (the shipped policies' sidecars hold 5) records that the model trained on
+    the days ``d % k != holdout_offset``; evaluation then uses the test days it never saw"""
     holdout_offset: int = 4
-    """see ``holdout_every``; the defaults equal the env's ``TRAIN_DAYS`` / ``TEST_DAYS``"""
+    """see ``holdout_every`` (legacy)"""
     checkpoint_every_steps: int = 20_000
     """steps between checkpoints (for ``--resume``)"""
     torch_threads: int = 1
@@ -119,8 +121,11 @@ class TrainConfig:
             (self.max_grad_norm > 0, "max_grad_norm must be > 0"),
             (len(self.net_arch) >= 1 and min(self.net_arch) >= 1, "net_arch: positive sizes"),
             (self.reward_scale > 0, "reward_scale must be > 0"),
-            (self.holdout_every >= 2, "holdout_every must be >= 2"),
-            (0 <= self.holdout_offset < self.holdout_every, "need 0 <= holdout_offset < every"),
+            (self.holdout_every == 0 or self.holdout_every >= 2, "holdout_every: 0 or >= 2"),
+            (
+                self.holdout_every == 0 or 0 <= self.holdout_offset < self.holdout_every,
+                "need 0 <= holdout_offset < holdout_every",
+            ),
             (self.checkpoint_every_steps >= 1, "checkpoint_every_steps must be >= 1"),
             (self.torch_threads >= 1, "torch_threads must be >= 1"),
         ]
@@ -131,13 +136,16 @@ class TrainConfig:
     # -- derived (never part of the user's config) ----------------------------------------
     @property
     def train_days(self) -> tuple[int, ...]:
-        """Days the envs sample while training."""
+        """Days the envs sample while training (the calendar's training split by default)."""
+        if self.holdout_every == 0:
+            return TRAIN_DAYS
         return tuple(d for d in range(N_DAYS) if d % self.holdout_every != self.holdout_offset)
 
     @property
     def held_out_days(self) -> tuple[int, ...]:
-        """Days never trained on (evaluation draws from these)."""
-        return tuple(d for d in range(N_DAYS) if d % self.holdout_every == self.holdout_offset)
+        """Test-split days never trained on (evaluation draws from these)."""
+        seen = set(self.train_days)
+        return tuple(d for d in TEST_DAYS if d not in seen)
 
     @property
     def rollout_steps(self) -> int:

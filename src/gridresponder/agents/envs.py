@@ -3,7 +3,9 @@
 Each env copy is ``VoltVarEnv → [RidReduction] → [TapDelta] → TrainingView → Monitor``:
 
 * :class:`~gridresponder.agents.reduction.RidReduction` when the config asks for RID;
-* :class:`TapDelta` (OLTC actions as relative steps) when ``tap_delta_steps > 0``;
+* :class:`TapDelta` (OLTC actions as relative steps) when ``tap_delta_steps > 0``; its
+  arithmetic is :class:`~gridresponder.policy.transforms.TapDeltaCoding`'s, shared with the
+  env-free policy loader;
 * :class:`TrainingView` scales the reward for the learner (``reward_scale``) and adds the bus
   voltages (``info["vm_pu"]``) for the per-bus training logs (Fig. 9);
 * SB3's ``Monitor`` (episode statistics for SB3's own ``rollout/`` logs).
@@ -14,7 +16,6 @@ from __future__ import annotations
 import functools
 import logging
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
@@ -26,57 +27,23 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 from gridresponder.agents.config import TrainConfig
 from gridresponder.agents.reduction import RidReduction, monitored_buses_of
 from gridresponder.env.voltvar import VoltVarEnv
+from gridresponder.policy.transforms import RidSpec, TapDeltaCoding
 
 logger = logging.getLogger(__name__)
 
+__all__ = [
+    "EnvWrapper",
+    "RidSpec",
+    "TapDelta",
+    "TrainingView",
+    "agent_view",
+    "env_factory",
+    "make_vec_env",
+    "rid_spec_for",
+]
+
 _Obs = npt.NDArray[np.float32]
 _Act = npt.NDArray[Any]
-
-
-@dataclass(frozen=True)
-class RidSpec:
-    """What a RID-reduced agent acts on and observes (stored with the model).
-
-    Attributes:
-        acting: acting device names (env device order).
-        monitored_buses: case bus numbers whose voltages are observed.
-        action_space_reduction_percent: of the action vector length.
-        state_space_reduction_percent: of the observation vector length.
-        taps: how the OLTCs entered: ``"rid"`` (ranked by RID with ``include_taps``),
-            ``"all"`` (every OLTC acts: RID with taps failed, see :func:`rid_spec_for`) or
-            ``"excluded"`` (RID without taps; models trained before taps were included).
-    """
-
-    acting: tuple[str, ...]
-    monitored_buses: tuple[int, ...]
-    action_space_reduction_percent: float
-    state_space_reduction_percent: float
-    taps: str = "excluded"
-
-    def wrap(self, env: VoltVarEnv) -> RidReduction:
-        """The reduced view of ``env``."""
-        return RidReduction(env, self.acting, self.monitored_buses)
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready."""
-        return {
-            "acting": list(self.acting),
-            "monitored_buses": list(self.monitored_buses),
-            "action_space_reduction_percent": self.action_space_reduction_percent,
-            "state_space_reduction_percent": self.state_space_reduction_percent,
-            "taps": self.taps,
-        }
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> RidSpec:
-        """Inverse of :meth:`to_dict`."""
-        return cls(
-            tuple(d["acting"]),
-            tuple(int(b) for b in d["monitored_buses"]),
-            float(d["action_space_reduction_percent"]),
-            float(d["state_space_reduction_percent"]),
-            str(d.get("taps", "excluded")),
-        )
 
 
 @functools.lru_cache(maxsize=8)
@@ -192,57 +159,34 @@ class TapDelta(gym.ActionWrapper[_Obs, _Act, _Act]):
     def __init__(self, env: gym.Env[_Obs, _Act], max_steps: int, toggle_caps: bool = False) -> None:
         super().__init__(env)
         base: VoltVarEnv = env.unwrapped  # type: ignore[assignment]
-        inner = env.action_space
-        assert isinstance(inner, gym.spaces.MultiDiscrete)
+        assert isinstance(env.action_space, gym.spaces.MultiDiscrete)
         self._base = base
         self.max_steps = max_steps
-        self._devs = (
-            env.acting_index if isinstance(env, RidReduction) else np.arange(base.layout.size)
-        ).tolist()
-        nc, no = base.layout.n_cap, base.layout.n_oltc
-        self._taps = [i for i, k in enumerate(self._devs) if nc <= k < nc + no]
-        self._caps = [i for i, k in enumerate(self._devs) if k < nc] if toggle_caps else []
-        self._inner_nvec = inner.nvec.copy()
-        nvec = inner.nvec.copy()
-        nvec[self._taps] = 2 * max_steps + 1
-        self.action_space = gym.spaces.MultiDiscrete(nvec)
+        devs = env.acting_index if isinstance(env, RidReduction) else np.arange(base.layout.size)
+        self._devs = devs.tolist()
+        self.coding = TapDeltaCoding.of(base.layout, self._devs, max_steps, toggle_caps)
+        self.action_space = gym.spaces.MultiDiscrete(self.coding.nvec)
 
     def action(self, action: _Act) -> _Act:
         """The inner env's (absolute) action."""
-        a = np.asarray(action, dtype=np.int64).copy()
-        if self._taps or self._caps:
-            hold = self._base.hold_action()
-            for i in self._caps:
-                a[i] = hold[self._devs[i]] ^ int(a[i] != 0)
-            for i in self._taps:
-                a[i] = min(max(hold[self._devs[i]] + a[i] - self.max_steps, 0),
-                           self._inner_nvec[i] - 1)  # fmt: skip
-        return a
+        c = self.coding
+        if not (c.tap_entries or c.cap_entries):
+            return np.asarray(action, dtype=np.int64).copy()
+        return c.absolute(action, self._base.hold_action()[self._devs])
 
     def action_masks(self) -> npt.NDArray[np.bool_]:
         """The inner mask with tap blocks as deltas (only "hold" when the tap is DoS'd)."""
         inner: npt.NDArray[np.bool_] = self.env.get_wrapper_attr("action_masks")()
-        parts, pos = [], 0
-        width = 2 * self.max_steps + 1
-        for i, n in enumerate(self._inner_nvec.tolist()):
-            block = inner[pos : pos + n]
-            pos += n
-            if i in self._caps:
-                block = np.array([True, bool(block.all())])
-            elif i in self._taps and not block.all():
-                block = np.zeros(width, dtype=bool)
-                block[self.max_steps] = True
-            elif i in self._taps:
-                block = np.ones(width, dtype=bool)
-            parts.append(block)
-        return np.concatenate(parts)
+        return self.coding.mask(inner)
 
 
 def agent_view(
     env: VoltVarEnv, rid: RidSpec | None, tap_delta_steps: int, toggle_caps: bool = False
 ) -> gym.Env[_Obs, _Act]:
     """The env as the agent sees it: ``[RidReduction] → [TapDelta]`` over ``env``."""
-    view: gym.Env[_Obs, _Act] = rid.wrap(env) if rid is not None else env
+    view: gym.Env[_Obs, _Act] = env
+    if rid is not None:
+        view = RidReduction(env, rid.acting, rid.monitored_buses)
     if tap_delta_steps > 0 or toggle_caps:
         return TapDelta(view, tap_delta_steps, toggle_caps)
     return view

@@ -37,6 +37,7 @@ import numpy.typing as npt
 
 from gridresponder.agents.envs import TapDelta
 from gridresponder.agents.reduction import RidReduction
+from gridresponder.cases.calendar import HOURS
 from gridresponder.env.voltvar import VoltVarEnv
 from gridresponder.errors import InputError
 
@@ -109,7 +110,7 @@ def rejection_from_row(
     by_bus = dict(zip(order, (float(v) for v in vm), strict=True))
     if set(by_bus) != {int(b) for b in bus_numbers}:
         return None
-    return Rejection(str(action["device"]), float(action["value"]), int(hour) % 24,
+    return Rejection(str(action["device"]), float(action["value"]), int(hour) % HOURS,
                      tuple(by_bus[int(b)] for b in bus_numbers), reason, rec_id)  # fmt: skip
 
 
@@ -160,18 +161,18 @@ def env_values(env: VoltVarEnv, action: _Act) -> list[float]:
             + [f * p for f, p in zip(d.battery_frac, pmax, strict=True)])  # fmt: skip
 
 
-def _tolerance(env: VoltVarEnv, k: int) -> float:
-    """Half a discrete level of device ``k`` (0.5 for capacitors and taps)."""
-    nc, no = env.layout.n_cap, env.layout.n_oltc
-    if k < nc + no:
+def _tolerance(env: VoltVarEnv, name: str) -> float:
+    """Half a discrete level of device ``name`` (0.5 for capacitors and taps)."""
+    devs = env.case.devices
+    if devs.kind_of(name) != "battery":
         return 0.5
-    return env.case.batteries[k - nc - no].p_max_mw / 32.0
+    return devs.batteries[devs.index_of(name)].p_max_mw / 32.0
 
 
 def in_neighbourhood(rej: Rejection, vm_pu: npt.ArrayLike, hour: int, s: FeedbackSettings) -> bool:
     """Whether the state (bus voltages, hour) lies in ``rej``'s neighbourhood."""
-    dh = abs(int(hour) - rej.hour) % 24
-    if min(dh, 24 - dh) > s.hour_window:
+    dh = abs(int(hour) - rej.hour) % HOURS
+    if min(dh, HOURS - dh) > s.hour_window:
         return False
     diff = np.asarray(vm_pu, dtype=float) - np.asarray(rej.vm_pu, dtype=float)
     return bool(np.linalg.norm(diff) <= s.radius_pu)
@@ -179,8 +180,8 @@ def in_neighbourhood(rej: Rejection, vm_pu: npt.ArrayLike, hour: int, s: Feedbac
 
 def commands(env: VoltVarEnv, rej: Rejection, action: _Act) -> bool:
     """Whether the env action sets ``rej.device`` to ``rej.value``."""
-    k = list(env.case.devices.names).index(rej.device)
-    return abs(env_values(env, action)[k] - rej.value) <= _tolerance(env, k)
+    k = env.case.devices.position(rej.device)
+    return abs(env_values(env, action)[k] - rej.value) <= _tolerance(env, rej.device)
 
 
 def matching(

@@ -12,6 +12,9 @@ does not import RID; this agents-layer wrapper joins the two, ARCHITECTURE.md):
   env observes comms, the acting devices' ``reachable`` / ``rtt`` / ``age``. VoltVarEnv
   observes no branch flow, so a monitored flow state keeps the voltages of its two end buses
   (the nearest quantities the env observes).
+* **One implementation.** The index arithmetic is
+  :class:`~gridresponder.policy.transforms.Reduction`'s, which the env-free policy loader
+  (:mod:`gridresponder.policy`) applies too.
 * **Reductions.** ``action_space_reduction_percent = 100 (1 − n_acting / n_devices)`` (action
   vector length) and ``state_space_reduction_percent = 100 (1 − kept / obs_size)``
   (observation vector length).
@@ -27,9 +30,9 @@ import numpy as np
 import numpy.typing as npt
 from gymnasium import spaces
 
-from gridresponder.env.spaces import ActionLayout
 from gridresponder.env.voltvar import VoltVarEnv
 from gridresponder.errors import InputError
+from gridresponder.policy.transforms import Reduction
 from gridresponder.rid.case_rid import CaseRidResult
 
 
@@ -59,19 +62,15 @@ class RidReduction(gym.Wrapper[_Obs, _Act, _Obs, _Act]):
     ) -> None:
         super().__init__(env)
         self.full: VoltVarEnv = env
-        names = list(env.case.devices.names)
-        unknown = sorted(set(acting) - set(names))
-        if unknown:
-            raise InputError(f"unknown device(s) {', '.join(unknown)} in case {env.case.name}")
-        bad = sorted(b for b in monitored_buses if not 1 <= b <= env.case.n_bus)
-        if bad:
-            raise InputError(f"no bus {bad[0]} in case {env.case.name}")
-        self.acting_index = np.array(
-            [k for k, n in enumerate(names) if n in set(acting)], dtype=np.int64
-        )
-        self.acting = tuple(names[k] for k in self.acting_index)
-        self.monitored_buses = tuple(sorted(set(monitored_buses)))
-        self.obs_index = self._make_obs_index()
+        try:
+            self.reduction = Reduction.of(env.layout, env.obs_layout, acting, monitored_buses)
+        except InputError as exc:
+            raise InputError(f"{exc} in case {env.case.name}") from None
+        red = self.reduction
+        self.acting_index = np.array(red.acting_index, dtype=np.int64)
+        self.acting = red.acting
+        self.monitored_buses = red.monitored_buses
+        self.obs_index = np.array(red.obs_index, dtype=np.int64)
         self.action_space = self._make_action_space()
         full_obs = env.observation_space
         self.observation_space = spaces.Box(
@@ -85,22 +84,6 @@ class RidReduction(gym.Wrapper[_Obs, _Act, _Obs, _Act]):
             raise InputError(f"RID of case {rid.case} cannot reduce an env of {env.case.name}")
         return cls(env, rid.acting, monitored_buses_of(rid))
 
-    # -- layouts ---------------------------------------------------------------------------
-    def _make_obs_index(self) -> npt.NDArray[np.int64]:
-        lay = self.full.obs_layout
-        sl = lay.slices()
-        nc, no = lay.n_cap, lay.n_oltc
-        idx: list[int] = [sl["vm_pu"].start + b - 1 for b in self.monitored_buses]
-        for k in self.acting_index.tolist():
-            block, off = ("cap_on", k) if k < nc else ("tap", k - nc) if k < nc + no else (
-                "soc", k - nc - no)  # fmt: skip
-            idx.append(sl[block].start + off)
-        idx.append(sl["hour"].start)
-        if lay.comms:
-            for block in ("reachable", "rtt", "age"):
-                idx += [sl[block].start + k for k in self.acting_index.tolist()]
-        return np.array(idx, dtype=np.int64)
-
     def _make_action_space(self) -> spaces.Space[Any]:
         full = self.full.action_space
         if isinstance(full, spaces.MultiDiscrete):
@@ -113,30 +96,21 @@ class RidReduction(gym.Wrapper[_Obs, _Act, _Obs, _Act]):
     @property
     def action_space_reduction_percent(self) -> float:
         """``100 (1 − reduced action length / full action length)``."""
-        n_full = self.full.layout.size
-        return 100.0 * (1.0 - len(self.acting_index) / n_full) if n_full else 0.0
+        return self.reduction.action_space_reduction_percent
 
     @property
     def state_space_reduction_percent(self) -> float:
         """``100 (1 − reduced observation length / full observation length)``."""
-        n_full = self.full.obs_layout.size
-        return 100.0 * (1.0 - len(self.obs_index) / n_full)
+        return self.reduction.state_space_reduction_percent
 
     # -- gymnasium -------------------------------------------------------------------------
     def full_action(self, action: npt.ArrayLike) -> npt.NDArray[Any]:
         """The full env's action: ``action`` for the acting devices, hold for the others."""
-        a = np.asarray(action).ravel()
-        if a.shape != (len(self.acting_index),):
-            raise InputError(
-                f"reduced action has {a.size} entries, {len(self.acting_index)} devices act"
-            )
-        full = self.full.hold_action().copy()
-        full[self.acting_index] = a.astype(full.dtype)
-        return full
+        return self.reduction.full_action(action, self.full.hold_action())
 
     def reduce_observation(self, obs: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
         """The reduced observation of a full one."""
-        return np.asarray(obs[self.obs_index], dtype=np.float32)
+        return self.reduction.reduce_observation(obs)
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -154,8 +128,5 @@ class RidReduction(gym.Wrapper[_Obs, _Act, _Obs, _Act]):
 
     def action_masks(self) -> npt.NDArray[np.bool_]:
         """The full env's flat mask restricted to the acting devices (MaskablePPO)."""
-        mask = self.full.action_masks()
-        nvec = ActionLayout.of(self.full.case).nvec.tolist()
-        starts = np.concatenate([[0], np.cumsum(nvec)[:-1]]).astype(int)
-        parts = [mask[starts[k] : starts[k] + nvec[k]] for k in self.acting_index.tolist()]
-        return np.concatenate(parts) if parts else np.zeros(0, dtype=bool)
+        nvec = self.full.layout.nvec.tolist()
+        return self.reduction.reduce_mask(self.full.action_masks(), nvec)

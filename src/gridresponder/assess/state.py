@@ -36,6 +36,7 @@ from typing import Any, Literal
 import numpy as np
 import numpy.typing as npt
 
+from gridresponder.band import VM_TOL_PU, VoltageBand
 from gridresponder.errors import InputError
 
 logger = logging.getLogger(__name__)
@@ -61,7 +62,7 @@ class AssessConfig:
 
     vm_min_pu: float = 0.95
     vm_max_pu: float = 1.05
-    vm_tol_pu: float = 1e-6
+    vm_tol_pu: float = VM_TOL_PU
     loading_max_percent: float = 100.0
     rtt_anomaly_ms: float = 100.0
     detector_threshold: float = 0.5
@@ -75,6 +76,11 @@ class AssessConfig:
         if not 0.0 < self.detector_threshold <= 1.0:
             msg = f"detector_threshold must be in (0, 1], got {self.detector_threshold}"
             raise InputError(msg)
+
+    @property
+    def band(self) -> VoltageBand:
+        """The normal voltage band: ``[vm_min_pu, vm_max_pu]`` with ``vm_tol_pu``."""
+        return VoltageBand(self.vm_min_pu, self.vm_max_pu, self.vm_tol_pu)
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -237,8 +243,7 @@ def assess_step(evidence: StepEvidence, config: AssessConfig | None = None) -> S
     violated: tuple[tuple[int, float], ...] = ()
     overloaded: tuple[tuple[str, float], ...] = ()
     if ev.converged:
-        lo, hi = cfg.vm_min_pu - cfg.vm_tol_pu, cfg.vm_max_pu + cfg.vm_tol_pu
-        bad_v = np.flatnonzero((vm < lo) | (vm > hi))
+        bad_v = np.flatnonzero(cfg.band.violated(vm))
         violated = tuple((int(ev.bus_numbers[i]), float(vm[i])) for i in bad_v)
         bad_b = np.flatnonzero(loading > cfg.loading_max_percent)
         overloaded = tuple((ev.branch_names[i], float(loading[i])) for i in bad_b)

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 import pandapower as pp
@@ -71,6 +72,10 @@ class Battery:
     efficiency: float
 
 
+DeviceKind = Literal["capacitor", "oltc", "battery"]
+"""The three kinds of controllable device, in the order :class:`Devices` lists them."""
+
+
 @dataclass(frozen=True, slots=True)
 class Devices:
     """Every controllable device added by an augmentation, in spec order."""
@@ -87,6 +92,80 @@ class Devices:
             + tuple(o.name for o in self.oltcs)
             + tuple(b.name for b in self.batteries)
         )
+
+    def _check(self, name: str) -> None:
+        if name not in self.names:
+            msg = f"unknown device '{name}' (devices: {', '.join(self.names)})"
+            raise InputError(msg)
+
+    def kind_of(self, name: str) -> DeviceKind:
+        """The kind of the device called ``name``.
+
+        Args:
+            name: a device name, e.g. ``"Battery 1"``.
+
+        Returns:
+            ``"capacitor"``, ``"oltc"`` or ``"battery"``.
+
+        Raises:
+            InputError: no device has that name.
+        """
+        self._check(name)
+        if any(c.name == name for c in self.capacitors):
+            return "capacitor"
+        if any(o.name == name for o in self.oltcs):
+            return "oltc"
+        return "battery"
+
+    def index_of(self, name: str) -> int:
+        """Index of the device called ``name`` within its kind (0 = the first of that kind).
+
+        Raises:
+            InputError: no device has that name.
+        """
+        kind = self.kind_of(name)
+        return self.names_of(kind).index(name)
+
+    def position(self, name: str) -> int:
+        """Flat index of the device called ``name`` in :attr:`names`.
+
+        Raises:
+            InputError: no device has that name.
+        """
+        self._check(name)
+        return self.names.index(name)
+
+    def names_of(self, kind: DeviceKind) -> tuple[str, ...]:
+        """Names of the devices of one kind, in spec order.
+
+        Raises:
+            InputError: ``kind`` is not one of the three device kinds.
+        """
+        if kind == "capacitor":
+            return tuple(c.name for c in self.capacitors)
+        if kind == "oltc":
+            return tuple(o.name for o in self.oltcs)
+        if kind == "battery":
+            return tuple(b.name for b in self.batteries)
+        msg = f"unknown device kind '{kind}' (kinds: capacitor, oltc, battery)"
+        raise InputError(msg)
+
+    def kind_at(self, position: int) -> tuple[DeviceKind, int]:
+        """Kind and index within that kind of the device at flat ``position`` in :attr:`names`.
+
+        Raises:
+            InputError: ``position`` is outside ``0 .. len(names) - 1``.
+        """
+        nc, no = len(self.capacitors), len(self.oltcs)
+        n = nc + no + len(self.batteries)
+        if not 0 <= position < n:
+            msg = f"device position {position} out of range 0..{n - 1}"
+            raise InputError(msg)
+        if position < nc:
+            return "capacitor", position
+        if position < nc + no:
+            return "oltc", position - nc
+        return "battery", position - nc - no
 
 
 def base_network(name: str) -> pp.pandapowerNet:

@@ -2,27 +2,49 @@
 
 An event is active for hours ``start_hour <= h < end_hour``. A :class:`Scenario` is a named
 list of events; :func:`resolve` turns it into per-hour arrays against a case (pandapower
-indices, load factors, unreachable devices) so the environment's hot loop does no lookups.
+indices, load factors, unreachable devices, measurement offsets) so the environment's hot loop
+does no lookups. An event's position is its index in ``Scenario.events`` (a scenario file's
+event order); error messages number events from 1.
 
-Predefined scenarios (``scenario_names()``): every case has ``normal``, ``line-outage`` and
-``load-loss``; ``wscc9`` has ``dos-battery1``; ``ieee24`` (and ``ieee24-rid``) have ``uc1``
-(transformer 24–3 tripped) and ``uc2`` (generator 22 and transformer 24–3 tripped), the
-paper's use cases, triggered by a malicious DIRECT_OPERATE. Events start at 06:00 (the morning
-ramp), so every day shows the grid before and after.
+Predefined scenarios are TOML files shipped in ``cases/data/scenarios/`` (format:
+:mod:`gridresponder.cases.scenario_files`): ``normal.toml`` (no ``cases`` key: every case),
+``wscc9/`` (``dos-battery1``, ``line-outage``, ``load-loss``) and ``ieee24/`` (``uc1``: transformer
+24–3 tripped, ``uc2``: generator 22 and transformer 24–3 tripped, the paper's use cases
+triggered by a malicious DIRECT_OPERATE; ``line-outage``, ``load-loss``), whose files carry
+``cases = ["ieee24", "ieee24-rid"]`` so both cases share them. Events start at 06:00 (the
+morning ramp), so every day shows the grid before and after. :func:`get_scenario` also takes
+the path of any scenario file.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Literal
 
 import numpy as np
 import numpy.typing as npt
 
+from gridresponder.cases.calendar import HOURS
 from gridresponder.cases.registry import Case
 from gridresponder.errors import InputError
 
-HOURS = 24
+__all__ = [
+    "HOURS",
+    "BreakerTrip",
+    "DeviceUnreachable",
+    "Event",
+    "LoadLoss",
+    "MeasurementInjection",
+    "Outage",
+    "ResolvedScenario",
+    "Scenario",
+    "SetpointInjection",
+    "get_scenario",
+    "resolve",
+    "scenario_names",
+]
 
 
 @dataclass(frozen=True, slots=True)
@@ -84,7 +106,24 @@ class DeviceUnreachable:
     end_hour: int = HOURS
 
 
-Event = Outage | BreakerTrip | SetpointInjection | LoadLoss | DeviceUnreachable
+@dataclass(frozen=True, slots=True)
+class MeasurementInjection:
+    """A man in the middle adds ``offset_pu`` to the voltage an outstation reports for ``bus``.
+
+    It has no physical effect: the grid is untouched, only the telemetry the control centre
+    receives for that bus is falsified (see ``ResolvedScenario.measurement_offsets``).
+    """
+
+    bus: int
+    offset_pu: float
+    start_hour: int = 0
+    end_hour: int = HOURS
+
+
+Event = (
+    Outage | BreakerTrip | SetpointInjection | LoadLoss | DeviceUnreachable | MeasurementInjection
+)
+_CYBER = (DeviceUnreachable, BreakerTrip, SetpointInjection, MeasurementInjection)
 
 
 @dataclass(frozen=True, slots=True)
@@ -98,9 +137,7 @@ class Scenario:
     @property
     def cyber(self) -> bool:
         """Does the scenario include a cyber event (DoS or malicious command)?"""
-        return any(
-            isinstance(e, DeviceUnreachable | BreakerTrip | SetpointInjection) for e in self.events
-        )
+        return any(isinstance(e, _CYBER) for e in self.events)
 
     @property
     def first_event_hour(self) -> int | None:
@@ -118,6 +155,8 @@ class ResolvedScenario:
         load_factor: (24, n_load) multiplier on each load (1 normal, 0.5 half lost).
         unreachable: (24,) per hour, devices under DoS.
         injections: (24,) per hour, device → forced value.
+        measurement_offsets: (24,) per hour, bus number → offset (pu) a man in the middle adds
+            to that bus's reported voltage (offsets of events on the same bus add up).
     """
 
     scenario: Scenario
@@ -125,6 +164,7 @@ class ResolvedScenario:
     load_factor: npt.NDArray[np.float64]
     unreachable: tuple[frozenset[str], ...]
     injections: tuple[dict[str, float], ...]
+    measurement_offsets: tuple[dict[int, float], ...]
 
 
 def _branch_index(case: Case, element: str, buses: tuple[int, ...], what: str) -> int:
@@ -164,6 +204,7 @@ def resolve(scenario: Scenario, case: Case) -> ResolvedScenario:
     outages: list[set[tuple[str, int]]] = [set() for _ in range(HOURS)]
     unreachable: list[set[str]] = [set() for _ in range(HOURS)]
     inject: list[dict[str, float]] = [{} for _ in range(HOURS)]
+    offsets: list[dict[int, float]] = [{} for _ in range(HOURS)]
     load_factor = np.ones((HOURS, len(case.net.load)))
     names = set(case.devices.names)
     for k, e in enumerate(scenario.events):
@@ -180,6 +221,12 @@ def resolve(scenario: Scenario, case: Case) -> ResolvedScenario:
                 raise InputError(msg)
             for h in hours:
                 load_factor[h, rows] *= 1.0 - e.fraction
+        elif isinstance(e, MeasurementInjection):
+            if e.bus - 1 not in case.net.bus.index or not math.isfinite(e.offset_pu):
+                msg = f"{what}: need a bus of case {case.name} (got {e.bus}) and a finite offset_pu"
+                raise InputError(msg)
+            for h in hours:
+                offsets[h][e.bus] = offsets[h].get(e.bus, 0.0) + e.offset_pu
         else:
             if e.device not in names:
                 msg = f"{what}: case {case.name} has no device '{e.device}'"
@@ -195,87 +242,75 @@ def resolve(scenario: Scenario, case: Case) -> ResolvedScenario:
         load_factor,
         tuple(frozenset(u) for u in unreachable),
         tuple(inject),
+        tuple(offsets),
     )
 
 
-_START = 6
-_IEEE24 = ("ieee24", "ieee24-rid")
-_LIBRARY: dict[str, dict[str, Scenario]] = {
-    "dos-battery1": {
-        "wscc9": Scenario(
-            "dos-battery1",
-            "DoS on Battery 1's outstation from 06:00: it holds its setpoint, telemetry stale.",
-            (DeviceUnreachable("Battery 1", _START),),
-        )
-    },
-    "uc1": {
-        c: Scenario(
-            "uc1",
-            "UC1: a malicious DIRECT_OPERATE trips transformer 24-3 at 06:00.",
-            (BreakerTrip("trafo", (24, 3), _START),),
-        )
-        for c in _IEEE24
-    },
-    "uc2": {
-        c: Scenario(
-            "uc2",
-            "UC2: malicious DIRECT_OPERATEs trip generator 22 and transformer 24-3 at 06:00.",
-            (BreakerTrip("gen", (22,), _START), BreakerTrip("trafo", (24, 3), _START)),
-        )
-        for c in _IEEE24
-    },
-    "line-outage": {
-        "wscc9": Scenario(
-            "line-outage", "Line 6-7 faults and trips at 06:00.", (Outage("line", (6, 7), _START),)
-        ),
-        **{
-            c: Scenario(
-                "line-outage",
-                "Line 3-9 faults and trips at 06:00.",
-                (Outage("line", (3, 9), _START),),
-            )
-            for c in _IEEE24
-        },
-    },
-    "load-loss": {
-        "wscc9": Scenario(
-            "load-loss",
-            "60 % of the load at bus 7 is lost at 06:00 (feeder trip).",
-            (LoadLoss(7, 0.6, _START),),
-        ),
-        **{
-            c: Scenario(
-                "load-loss",
-                "60 % of the load at bus 18 is lost at 06:00 (feeder trip).",
-                (LoadLoss(18, 0.6, _START),),
-            )
-            for c in _IEEE24
-        },
-    },
-}
+#: Predefined scenarios: name → case name → scenario (``"*"``: every case). Filled from the
+#: shipped files on first use (:func:`_library`); entries put here before that are kept.
+_LIBRARY: dict[str, dict[str, Scenario]] = {}
+_EVERY_CASE = "*"
+_LOADED = False
+
+
+def _library() -> dict[str, dict[str, Scenario]]:
+    """:data:`_LIBRARY`, read from ``cases/data/scenarios/`` the first time."""
+    global _LOADED
+    if not _LOADED:
+        from gridresponder.cases import scenario_files  # scenario_files imports this module
+
+        for entry in scenario_files.library_files():
+            by_case = _LIBRARY.setdefault(entry.scenario.name, {})
+            for c in entry.cases or (_EVERY_CASE,):
+                by_case.setdefault(c, entry.scenario)
+        _LOADED = True
+    return _LIBRARY
 
 
 def scenario_names(case_name: str | None = None) -> tuple[str, ...]:
-    """Predefined scenario names (for one case, or all)."""
-    names = ["normal"] + [
-        n for n, by_case in _LIBRARY.items() if case_name is None or case_name in by_case
+    """Predefined scenario names (for one case, or all).
+
+    Order: ``normal`` first, then the scenarios with a cyber event, then the physical ones,
+    each group alphabetical.
+    """
+    lib = _library()
+    names = [
+        n
+        for n, by_case in lib.items()
+        if case_name is None or case_name in by_case or _EVERY_CASE in by_case
     ]
-    return tuple(names)
+
+    def key(n: str) -> tuple[bool, bool, str]:
+        s = next(iter(lib[n].values()))
+        return (n != "normal", not s.cyber, n)
+
+    return tuple(sorted(names, key=key))
 
 
 def get_scenario(case_name: str, name: str) -> Scenario:
-    """The predefined scenario ``name`` for ``case_name``.
+    """The predefined scenario ``name`` for ``case_name``, or the scenario file ``name``.
+
+    ``name`` is read as a file path when it ends with ``.toml``, or when it is no predefined
+    name but an existing file. A file with a ``cases`` key must list ``case_name``.
 
     Raises:
-        InputError: unknown scenario, or one not defined for that case.
+        InputError: unknown scenario, one not defined for that case, or a bad scenario file.
     """
-    if name == "normal":
-        return Scenario("normal", "No event: a normal day.")
-    if name not in _LIBRARY:
+    lib = _library()
+    if name.endswith(".toml") or (name not in lib and Path(name).is_file()):
+        from gridresponder.cases import scenario_files
+
+        entry = scenario_files.read_scenario_file(name)
+        if entry.cases and case_name not in entry.cases:
+            msg = f"scenario file {name} is for {', '.join(entry.cases)}, not {case_name}"
+            raise InputError(msg)
+        return entry.scenario
+    if name not in lib:
         msg = f"unknown scenario '{name}' (known: {', '.join(scenario_names())})"
         raise InputError(msg)
-    by_case = _LIBRARY[name]
-    if case_name not in by_case:
+    by_case = lib[name]
+    found = by_case.get(case_name) or by_case.get(_EVERY_CASE)
+    if found is None:
         msg = f"scenario '{name}' is defined for {', '.join(sorted(by_case))}, not {case_name}"
         raise InputError(msg)
-    return by_case[case_name]
+    return found

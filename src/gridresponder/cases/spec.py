@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from gridresponder.band import VoltageBand
 from gridresponder.errors import InputError
 
 
@@ -254,6 +255,11 @@ class CaseSpec:
     profile: ProfileSpec = field(default_factory=ProfileSpec)
     substations: tuple[tuple[str, tuple[int, ...]], ...] = ()
     rid: RidSpec = field(default_factory=RidSpec)
+
+    @property
+    def band(self) -> VoltageBand:
+        """The normal voltage band ``[vm_min_pu, vm_max_pu]`` with the project's tolerance."""
+        return VoltageBand(self.vm_min_pu, self.vm_max_pu)
 
 
 def _build(cls: Any, raw: dict[str, Any], where: str) -> Any:

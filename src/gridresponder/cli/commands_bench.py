@@ -148,15 +148,18 @@ def bench_fusion(
 def bench_respond(
     case: Annotated[str, typer.Option(help="case name")] = "ieee24",
     scenario: Annotated[str, typer.Option(help="scenario name")] = "uc2",
-    day: Annotated[int, typer.Option(help="day of the year 0-363")] = 8,
+    day: Annotated[
+        int | None, typer.Option(help="day of the year 0-363 (default: first test day)")
+    ] = None,
     seed: Annotated[int, typer.Option()] = 0,
     live: Annotated[bool, typer.Option("--live", help="DNP3 over loopback TCP")] = False,
     json_out: Annotated[bool, typer.Option("--json")] = False,
 ) -> None:
     """Response engine: per-hour decision time (data in → recommendation out), no training."""
-    from gridresponder.respond.bench import bench_respond as run
+    from gridresponder.cases.calendar import TEST_DAYS
+    from gridresponder.sim.bench import bench_respond as run
 
-    res = run(case, scenario, day=day, seed=seed, live=live)
+    res = run(case, scenario, day=TEST_DAYS[0] if day is None else day, seed=seed, live=live)
     if json_out:
         print_json(res.to_dict())
         return

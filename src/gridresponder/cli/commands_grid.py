@@ -153,9 +153,9 @@ def powerflow(
         console.print("[red]power flow did not converge[/red]")
         return
     table = Table("bus", "vm_pu", "va_degree")
-    lo, hi = c.spec.vm_min_pu, c.spec.vm_max_pu
-    for n, vm, va in zip(res.bus_numbers, res.vm_pu, res.va_degree, strict=True):
-        style = "red" if not lo - 1e-6 <= vm <= hi + 1e-6 else ""
+    bad = c.spec.band.violated(res.vm_pu, nan_violates=True)
+    for n, vm, va, off in zip(res.bus_numbers, res.vm_pu, res.va_degree, bad, strict=True):
+        style = "red" if off else ""
         table.add_row(str(n), f"[{style}]{vm:.4f}[/{style}]" if style else f"{vm:.4f}", f"{va:.3f}")
     console.print(table)
     console.print(f"losses {res.losses_mw:.3f} MW, load {res.load_mw:.1f} MW")
@@ -229,6 +229,7 @@ def profile(
 ) -> None:
     """The day's hourly load and the voltages with every device at neutral (no control)."""
     from gridresponder.cases import load_case
+    from gridresponder.cases.calendar import HOURS
     from gridresponder.cases.profiles import day_profile, typical_winter_weekday
     from gridresponder.cases.scenarios import get_scenario, resolve
     from gridresponder.grid import PowerFlow, Setpoints
@@ -241,8 +242,9 @@ def profile(
     cond = DayConditions(c, prof, resolve(get_scenario(c.name, "normal"), c))
     pf = PowerFlow(c)
     base = Setpoints.neutral(c)
+    band = c.spec.band
     hours: list[dict[str, float]] = []
-    for h in range(24):
+    for h in range(HOURS):
         hc = cond[h]
         r = pf.solve(hc.apply(base))
         hours.append(
@@ -250,7 +252,7 @@ def profile(
                 "hour": h,
                 "system_load": float(prof.system[h]),
                 "multiplier": float(prof.multiplier[h]),
-                "violations": r.violations(c.spec.vm_min_pu, c.spec.vm_max_pu),
+                "violations": band.violations(r.vm_pu),
                 "vm_min_pu": float(np.min(r.vm_pu)),
                 "vm_max_pu": float(np.max(r.vm_pu)),
             }
@@ -260,8 +262,8 @@ def profile(
         "day": d,
         "seed": seed,
         "violating_hours": sum(1 for h in hours if h["violations"]),
-        "undervoltage_hours": sum(1 for h in hours if h["vm_min_pu"] < c.spec.vm_min_pu - 1e-6),
-        "overvoltage_hours": sum(1 for h in hours if h["vm_max_pu"] > c.spec.vm_max_pu + 1e-6),
+        "undervoltage_hours": sum(1 for h in hours if band.below(h["vm_min_pu"])),
+        "overvoltage_hours": sum(1 for h in hours if band.above(h["vm_max_pu"])),
         "hours": hours,
     }
     if json_out:
@@ -279,7 +281,7 @@ def profile(
         )
     console.print(table)
     console.print(
-        f"{summary['violating_hours']} of 24 hours violate "
+        f"{summary['violating_hours']} of {HOURS} hours violate "
         f"{c.spec.vm_min_pu}–{c.spec.vm_max_pu} pu with no control"
     )
 
@@ -290,6 +292,7 @@ def demo(
 ) -> None:
     """The embedded default job: a day with no control, then an N-1 screen of the case."""
     from gridresponder.cases import load_case
+    from gridresponder.cases.calendar import HOURS
     from gridresponder.cases.profiles import day_profile, typical_winter_weekday
     from gridresponder.cases.scenarios import get_scenario, resolve
     from gridresponder.grid import PowerFlow, Setpoints
@@ -301,12 +304,13 @@ def demo(
     prof = day_profile(c.spec.profile, day, len(c.net.load), np.random.default_rng(0))
     cond = DayConditions(c, prof, resolve(get_scenario(c.name, "normal"), c))
     pf, base = PowerFlow(c), Setpoints.neutral(c)
-    vm = np.empty((24, c.n_bus))
-    for h in range(24):
+    vm = np.empty((HOURS, c.n_bus))
+    for h in range(HOURS):
         hc = cond[h]
         vm[h] = pf.solve(hc.apply(base)).vm_pu
-    lo, hi = c.spec.vm_min_pu - 1e-6, c.spec.vm_max_pu + 1e-6
-    bad = (vm < lo) | (vm > hi)
+    band = c.spec.band
+    low, high = band.below(vm), band.above(vm)
+    bad = band.violated(vm)
     ranked = screen(c, order=1)
     summary = {
         "case": c.name,
@@ -321,17 +325,17 @@ def demo(
         print_json(summary)
         return
     console.rule(f"[bold]GridResponder demo: {c.name}, day {day} (winter weekday), no control")
-    table = Table("bus", *[f"{h:02d}" for h in range(24)], show_lines=False, pad_edge=False)
+    table = Table("bus", *[f"{h:02d}" for h in range(HOURS)], show_lines=False, pad_edge=False)
     for b in range(c.n_bus):
         cells = []
-        for h in range(24):
+        for h in range(HOURS):
             v = vm[h, b]
-            color = "red" if v < lo else "magenta" if v > hi else "green"
+            color = "red" if low[h, b] else "magenta" if high[h, b] else "green"
             cells.append(f"[{color}]{v:.2f}[/{color}]")
         table.add_row(str(c.bus_numbers[b]), *cells)
     console.print(table)
     console.print(
-        f"{summary['violating_hours']} of 24 hours outside {c.spec.vm_min_pu}–"
+        f"{summary['violating_hours']} of {HOURS} hours outside {c.spec.vm_min_pu}–"
         f"{c.spec.vm_max_pu} pu ({summary['bus_hour_violations']} bus-hours)"
     )
     console.rule("N-1 screen at base load: most severe outages")

@@ -17,17 +17,25 @@ from gridresponder.cli._common import console, err_console, print_json
 
 def run(
     case: Annotated[str, typer.Option(help="case name")] = "wscc9",
-    scenario: Annotated[str, typer.Option(help="scenario name")] = "dos-battery1",
+    scenario: Annotated[
+        str, typer.Option(help="predefined scenario name or a scenario TOML file")
+    ] = "dos-battery1",
     day: Annotated[
-        int, typer.Option(help="day of the year 0-363 (default: a held-out winter weekday)")
-    ] = 9,
-    seed: Annotated[int, typer.Option(help="simulator seed")] = 0,
+        int | None,
+        typer.Option(help="day of the year 0-363 (default: the first day of the test split)"),
+    ] = None,
+    days_split: Annotated[
+        str | None,
+        typer.Option(help="run --days days of this split (train, validation, test) instead"),
+    ] = None,
+    days: Annotated[int, typer.Option(help="how many days of --days-split")] = 20,
+    seed: Annotated[int, typer.Option(help="the plant's seed")] = 0,
     auto_apply: Annotated[
         bool, typer.Option("--auto-apply", help="approve every recommendation")
     ] = False,
     db: Annotated[Path, typer.Option(help="SQLite event store")] = Path("gridresponder.sqlite"),
     report: Annotated[Path | None, typer.Option(help="report folder (HTML + PNG)")] = None,
-    policy: Annotated[str, typer.Option(help="pretrained or search")] = "pretrained",
+    rid: Annotated[bool, typer.Option("--rid", help="let only RID's acting devices act")] = False,
     hmi: Annotated[
         bool, typer.Option("--hmi", help="serve the operator HMI during the run")
     ] = False,
@@ -35,52 +43,52 @@ def run(
     decision_timeout: Annotated[
         float, typer.Option(help="seconds to wait each hour for operator decisions")
     ] = 0.0,
-    resume: Annotated[bool, typer.Option(help="resume the latest unfinished run in --db")] = True,
     live: Annotated[
         bool,
         typer.Option(
             "--live",
-            help="the grid simulator serves DNP3 outstations over TCP on 127.0.0.1; "
+            help="the plant serves its DNP3 outstations over TCP on 127.0.0.1; "
             "the engine is their master",
         ),
     ] = False,
     live_port: Annotated[
         int, typer.Option(help="first outstation port in --live mode (0: free ports)")
-    ] = 20000,
+    ] = 0,
     json_out: Annotated[bool, typer.Option("--json")] = False,
 ) -> None:
-    """Run the response engine hour by hour over a day; every event goes to the store."""
-    from gridresponder.respond.engine import EngineConfig, ResponseEngine
+    """Run the response engine against the plant hour by hour; score the day from the truth."""
+    from gridresponder.cases import load_case
+    from gridresponder.cases.calendar import TEST_DAYS, days_of, split_of
+    from gridresponder.cases.scenarios import get_scenario, resolve
+    from gridresponder.errors import InputError
     from gridresponder.respond.store import EventStore
+    from gridresponder.sim.run import RunConfig, run_day
+    from gridresponder.sim.summary_stats import mean_summary
 
+    c = load_case(case)
+    resolve(get_scenario(c.name, scenario), c)  # a bad scenario fails here, before any work
+    if days_split is not None:
+        if day is not None:
+            raise InputError("give --day or --days-split, not both")
+        pool = days_of(days_split)
+        if not 1 <= days <= len(pool):
+            raise InputError(f"--days must be in 1..{len(pool)} for the {days_split} split")
+        run_days = list(pool[:days])
+    else:
+        d = TEST_DAYS[0] if day is None else day
+        if not 0 <= d <= 363:
+            raise InputError(f"--day must be in 0..363, got {d}")
+        if split_of(d) == "train":
+            err_console.print(
+                f"[yellow]warning: day {d} is a training day; its figures say little[/yellow]"
+            )
+        run_days = [d]
     db.parent.mkdir(parents=True, exist_ok=True)
     store = EventStore.open(db)
-    cfg = EngineConfig(
-        case=case,
-        scenario=scenario,
-        day=day,
-        seed=seed,
-        auto_apply=auto_apply,
-        decision_timeout_s=decision_timeout,
-        policy=policy,
-        live=live,
-        live_base_port=live_port,
-    )
     server = None
     if hmi:
         server = _serve_hmi(db, port)
         err_console.print(f"HMI at http://127.0.0.1:{port}/")
-    engine = ResponseEngine(cfg, store)
-    run_id = None
-    if resume:
-        last = store.latest_run()
-        if (
-            last is not None
-            and last.status == "running"
-            and (last.case, last.scenario) == (case, scenario)
-        ):
-            run_id = last.id
-            err_console.print(f"resuming run {run_id} at hour {last.current_hour}")
     table = Table(
         "hour",
         "state",
@@ -88,10 +96,11 @@ def run(
         "alerts",
         "recommendations",
         "applied",
-        title=f"GridResponder: {case} / {scenario}, day {day}",
+        title=f"GridResponder: {case} / {scenario}, day {run_days[0]}",
     )
 
-    def on_hour(e: dict[str, Any]) -> None:
+    def on_hour(rec: Any) -> None:
+        e = rec.entry()
         style = "green" if e["status"] == "normal" else "red"
         row = (
             str(e["hour"]),
@@ -102,25 +111,48 @@ def run(
             e["commands"],
         )
         table.add_row(*row)
-        if not json_out:
+        if not json_out and len(run_days) == 1:
             err_console.print(" | ".join(r for r in row))
 
-    report_dir = report or Path("runs") / f"report-{case}-{scenario}"
-    try:
-        summary = engine.run(run_id=run_id, report_dir=report_dir, on_hour=on_hour)
-    finally:
-        engine.close()
+    report_dir = report or Path("runs") / f"report-{c.name}-{Path(scenario).stem}"
+    summaries = []
+    for d in run_days:
+        cfg = RunConfig(
+            case=c.name,
+            scenario=scenario,
+            day=d,
+            seed=seed,
+            live=live,
+            auto_apply=auto_apply,
+            decision_timeout_s=decision_timeout,
+            use_rid=rid,
+            base_port=live_port,
+        )
+        one = len(run_days) == 1
+        result = run_day(cfg, store, report_dir=report_dir if one else None, on_hour=on_hour)
+        summaries.append(result.summary.to_dict())
+        if not one and not json_out:
+            s = result.summary
+            err_console.print(
+                f"day {d}: violations {s.violations_without_engine} → {s.violations_with_engine}, "
+                f"commands to unreachable {s.commands_to_unreachable}, "
+                f"false alerts {s.false_alerts}"
+            )
     if server is not None:
         server.should_exit = True
+    summary = summaries[0] if len(summaries) == 1 else mean_summary(summaries)
     if json_out:
-        print_json({k: v for k, v in summary.to_dict().items()})
+        print_json(summary)
         return
-    console.print(table)
+    if len(summaries) == 1:
+        console.print(table)
     console.print(
-        f"violations (bus-hours): {summary.violations_without_engine} without the engine → "
-        f"{summary.violations_with_engine} with it; commands {summary.commands_delivered}/"
-        f"{summary.commands_sent} delivered; detection delay {summary.detection_delay_hours} h; "
-        f"report {report_dir / 'report.html'}"
+        f"violations (bus-hours): {summary['violations_without_engine']} without the engine → "
+        f"{summary['violations_with_engine']} with it; commands {summary['commands_delivered']}/"
+        f"{summary['commands_sent']} delivered, {summary['commands_to_unreachable']} to "
+        f"unreachable outstations; false alerts {summary['false_alerts']}; detection delays "
+        f"{summary['detection_delays_hours']} h"
+        + (f"; report {report_dir / 'report.html'}" if len(summaries) == 1 else "")
     )
 
 
@@ -184,7 +216,9 @@ def serve_hmi_thread(db: Path, port: int) -> tuple[str, Callable[[], None]]:
 
 def testbed(
     case: Annotated[str, typer.Option(help="case name")] = "wscc9",
-    scenario: Annotated[str, typer.Option(help="scenario name")] = "dos-battery1",
+    scenario: Annotated[
+        str, typer.Option(help="predefined scenario name or a scenario TOML file")
+    ] = "dos-battery1",
     speed: Annotated[
         float, typer.Option(help="wall seconds per simulated hour (operator decision time)")
     ] = 10.0,
@@ -197,10 +231,10 @@ def testbed(
     ] = 20000,
     db: Annotated[Path, typer.Option(help="SQLite event store")] = Path("gridresponder.sqlite"),
     day: Annotated[
-        int, typer.Option(help="day of the year 0-363 (default: a held-out winter weekday)")
-    ] = 9,
-    seed: Annotated[int, typer.Option(help="simulator seed")] = 0,
-    policy: Annotated[str, typer.Option(help="pretrained or search")] = "pretrained",
+        int | None,
+        typer.Option(help="day of the year 0-363 (default: the first day of the test split)"),
+    ] = None,
+    seed: Annotated[int, typer.Option(help="the plant's seed")] = 0,
     json_out: Annotated[bool, typer.Option("--json")] = False,
 ) -> None:
     """The live testbed: grid simulator + DNP3 outstations on loopback, attacker, IDS, engine, HMI.
@@ -209,7 +243,8 @@ def testbed(
     printed once (or create one first with ``gridresponder users add``). Ctrl-C (SIGINT) or
     SIGTERM, or the end of --duration, shuts everything down.
     """
-    from gridresponder.respond.testbed import TestbedConfig, run_testbed
+    from gridresponder.cases.calendar import TEST_DAYS
+    from gridresponder.sim.testbed import TestbedConfig, run_testbed
 
     cfg = TestbedConfig(
         case=case,
@@ -219,9 +254,8 @@ def testbed(
         duration_s=duration,
         port=port,
         base_port=dnp3_port,
-        day=day,
+        day=TEST_DAYS[0] if day is None else day,
         seed=seed,
-        policy=policy,
     )
     stop = threading.Event()
 

@@ -2,7 +2,9 @@
 
 One server port can host several outstations (frames are dispatched on the destination
 address). The server's IDS sees every connection (SYN rule) and every octet (stream rules).
-A bounded connection flood (:func:`flood_connections`) exercises DoS on loopback only.
+A bounded connection flood (:func:`flood_connections`) exercises DoS on loopback only. A
+server's ``blocked`` hook models a flooded access link: while it returns True, arriving
+frames are dropped before they reach the outstation (the master times out).
 """
 
 from __future__ import annotations
@@ -11,7 +13,7 @@ import asyncio
 import contextlib
 import logging
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 
 from gridresponder.cyber.dnp3.app import Apdu
@@ -42,14 +44,19 @@ class OutstationServer:
         host: bind address (loopback only).
         port: TCP port (0: any free port; read ``port`` after :meth:`start`).
         ids: the IDS watching the port.
+        blocked: while it returns True, frames arriving are dropped (a flooded link).
+        dropped_frames: frames dropped so far.
     """
 
     outstations: Sequence[Outstation]
     host: str = LOOPBACK
     port: int = DEFAULT_PORT
     ids: Ids = field(default_factory=Ids)
+    blocked: Callable[[], bool] | None = None
     connections: int = 0
+    dropped_frames: int = 0
     _server: asyncio.base_events.Server | None = None
+    _live: set[asyncio.StreamWriter] = field(default_factory=set)
 
     async def start(self) -> None:
         """Bind and start accepting connections."""
@@ -66,11 +73,18 @@ class OutstationServer:
                 await asyncio.wait_for(self._server.wait_closed(), 1.0)
             self._server = None
 
+    async def kill(self) -> None:
+        """Stop listening and drop every open connection (a dead RTU)."""
+        await self.stop()
+        for w in list(self._live):
+            w.close()
+
     async def _client(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
         peer = writer.get_extra_info("peername")
         src = f"{peer[0]}:{peer[1]}" if peer else "?"
         dst = f"{self.host}:{self.port}"
         self.connections += 1
+        self._live.add(writer)
         self.ids.observe_syn(time.monotonic(), src, dst)
         parser = LinkStreamParser()
         try:
@@ -78,6 +92,9 @@ class OutstationServer:
                 data = await reader.read(4096)
                 if not data:
                     break
+                if self.blocked is not None and self.blocked():
+                    self.dropped_frames += 1
+                    continue
                 now = time.monotonic()
                 self.ids.inspect_stream(now, src, dst, data)
                 out: list[bytes] = []
@@ -98,6 +115,7 @@ class OutstationServer:
         except (ConnectionError, asyncio.IncompleteReadError):
             pass
         finally:
+            self._live.discard(writer)
             self.ids.close_flow(src, dst)
             writer.close()
             with contextlib.suppress(Exception):

@@ -3,7 +3,7 @@
 A device ``(name, kind, outstation)`` gets the points of its kind (see :data:`KIND_POINTS`);
 devices sharing an outstation letter share one DNP3 outstation (address 10, 11, ... in sorted
 order of the outstation names). Points are named with units: ``vm_pu``, ``p_mw``, ``q_mvar``,
-``soc``, ``status``, ``tap_pos``, ``setpoint_mw``.
+``soc``, ``status``, ``tap_pos``, ``setpoint_mw``, ``closed`` (a branch's breaker).
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from typing import Literal, get_args
 
 from gridresponder.errors import InputError
 
-DeviceKind = Literal["capacitor", "oltc", "battery", "bus", "generator", "breaker"]
+DeviceKind = Literal["capacitor", "oltc", "battery", "bus", "branch", "generator", "breaker"]
 PointType = Literal["ai", "bi", "ao", "crob"]
 
 MASTER_ADDRESS = 1
@@ -25,6 +25,8 @@ KIND_POINTS: dict[
     str, tuple[tuple[str, ...], tuple[str, ...], tuple[str, ...], tuple[str, ...]]
 ] = {
     "bus": (("vm_pu", "va_deg"), (), (), ()),
+    # a line / transformer at its from (HV) end: flows, breaker status and its trip/close CROB
+    "branch": (("p_mw", "q_mvar"), ("closed",), (), ("closed",)),
     "capacitor": (("q_mvar",), ("status",), (), ("status",)),
     "oltc": (("tap_pos", "p_mw", "q_mvar"), (), ("tap_pos",), ()),
     "battery": (("p_mw", "q_mvar", "soc"), (), ("setpoint_mw",), ()),
@@ -36,6 +38,7 @@ KIND_POINTS: dict[
 COMMAND_POINT: dict[str, tuple[PointType, str]] = {
     "capacitor": ("crob", "status"),
     "breaker": ("crob", "status"),
+    "branch": ("crob", "closed"),
     "oltc": ("ao", "tap_pos"),
     "battery": ("ao", "setpoint_mw"),
     "generator": ("ao", "setpoint_mw"),

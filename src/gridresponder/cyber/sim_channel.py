@@ -4,6 +4,12 @@ Per step: ``send`` issues one DIRECT_OPERATE per commanded outstation (all its d
 commands in one fragment), ``poll`` writes ``truth`` into the outstations' databases and does
 a class-0 READ of every outstation. The master's response timeout decides ``timed_out``; the
 RTT is measured from the request leaving the master to the matching response arriving.
+
+Served mode (:meth:`Dnp3Channel.serving`): the outstations come from outside (a plant's, whose
+``on_command`` changes its physics and which keeps their databases current); the owner moves
+the clock (:meth:`Dnp3Channel.advance_to`), delivers the attacker's frames
+(:meth:`Dnp3Channel.deliver_injections`) and the master reads with :meth:`Dnp3Channel.read`,
+which writes nothing into the outstations.
 """
 
 from __future__ import annotations
@@ -19,12 +25,9 @@ import numpy as np
 from gridresponder.cyber.attacks import CommandInjection, DosAttack
 from gridresponder.cyber.channel import CommandOutcome, Telemetry
 from gridresponder.cyber.dnp3.app import decode_apdu
-from gridresponder.cyber.dnp3.errors import Dnp3DecodeError
-from gridresponder.cyber.dnp3.link import decode_frame_cached
 from gridresponder.cyber.ids import Alert, Ids
 from gridresponder.cyber.master import (
     MasterSession,
-    Request,
     RequestKind,
     TransactionRecord,
 )
@@ -35,21 +38,31 @@ from gridresponder.cyber.netsim import (
 )
 from gridresponder.cyber.outstation import Outstation
 from gridresponder.cyber.points import DeviceSpec, PointMap, build_point_map
-from gridresponder.cyber.sim_parts import Dnp3ChannelConfig, _point_names, _Station
+from gridresponder.cyber.sim_parts import (
+    Dnp3ChannelConfig,
+    InjectionOutcome,
+    MasterWire,
+    _point_names,
+    _Station,
+    _Transport,
+)
 from gridresponder.errors import InputError
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Dnp3Channel", "Dnp3ChannelConfig"]
+__all__ = ["Dnp3Channel", "Dnp3ChannelConfig", "InjectionOutcome", "MasterWire"]
 
 
-class Dnp3Channel:
+class Dnp3Channel(_Transport):
     """Real DNP3 frames over a simulated SCADA network.
 
     Args:
         devices: ``(name, kind, outstation)`` tuples or :class:`DeviceSpec`.
         rng: randomness of the network (jitter, loss, floods).
         config: channel settings.
+        point_map: with ``outstations``: the served outstations' map (see :meth:`serving`).
+        outstations: served mode: the outstations behind the network (one per outstation of
+            ``point_map``, same order); they are never replaced, not even by :meth:`reset`.
     """
 
     def __init__(
@@ -57,9 +70,17 @@ class Dnp3Channel:
         devices: Iterable[DeviceSpec | Sequence[str]],
         rng: np.random.Generator | None = None,
         config: Dnp3ChannelConfig | None = None,
+        *,
+        point_map: PointMap | None = None,
+        outstations: Sequence[Outstation] | None = None,
     ) -> None:
         self.config = config or Dnp3ChannelConfig()
-        self.point_map: PointMap = build_point_map(devices)
+        self.point_map: PointMap = point_map if point_map is not None else build_point_map(devices)
+        self._served = tuple(outstations) if outstations is not None else None
+        if self._served is not None and [o.map.name for o in self._served] != [
+            o.name for o in self.point_map.outstations
+        ]:
+            raise InputError("Dnp3Channel: served outstations do not match the point map")
         self.topology = build_topology(self.point_map, wan=self.config.wan, lan=self.config.lan)
         self._rng = rng if rng is not None else np.random.default_rng(0)
         self.network = SimNetwork(self.topology, self._rng)
@@ -93,18 +114,49 @@ class Dnp3Channel:
         )
         return cls(devices, rng, config)
 
+    @classmethod
+    def serving(
+        cls,
+        outstations: Sequence[Outstation],
+        rng: np.random.Generator,
+        config: Dnp3ChannelConfig | None = None,
+    ) -> Dnp3Channel:
+        """Served mode: the simulated network in front of ``outstations`` (kept as they are).
+
+        The clock starts at 0 with the start-up sequence (``config.startup``) done; move it
+        with :meth:`advance_to`, read with :meth:`read`.
+
+        Raises:
+            InputError: two outstations with the same name or address.
+        """
+        maps = tuple(o.map for o in outstations)
+        if len({m.name for m in maps}) != len(maps) or len({m.address for m in maps}) != len(maps):
+            raise InputError("Dnp3Channel.serving: outstation names and addresses must be unique")
+        order = sorted(range(len(maps)), key=lambda k: maps[k].name)
+        pmap = PointMap(
+            tuple(d for k in order for d in maps[k].devices), tuple(maps[k] for k in order)
+        )
+        ch = cls((), rng, config, point_map=pmap, outstations=[outstations[k] for k in order])
+        if ch.config.startup:
+            for st in ch._station_list:
+                ch._transact(st, st.session.integrity_poll(), ch.now_s)
+                ch._transact(st, st.session.clear_restart(), ch.now_s)
+        return ch
+
     def _build(self) -> None:
         self._stations = {}
-        for om in self.point_map.outstations:
+        served = self._served
+        for i, om in enumerate(self.point_map.outstations):
             rtu = self.topology.rtu_of[om.name]
             st = _Station(
                 om,
-                Outstation(om),
+                served[i] if served is not None else Outstation(om),
                 MasterSession(om, self.config.master),
                 rtu,
                 self.topology.ip_of[rtu] + ":20000",
                 tuple(d.name for d in om.devices),
             )
+            st.t_read_s = self.now_s
             st.up = self.network.route(self.topology.master, rtu)
             st.down = self.network.route(rtu, self.topology.master)
             self._stations[om.name] = st
@@ -227,21 +279,51 @@ class Dnp3Channel:
 
     def poll(self, truth: Mapping[str, Mapping[str, float]], dt_s: float) -> dict[str, Telemetry]:
         """Advance ``dt_s``, load ``truth`` into the outstations, class-0 poll each one."""
-        t_prev = self.now_s
-        self.now_s = t_now = t_prev + dt_s
-        if self._attacks:
-            self._apply_attacks(t_now)
-            self._observe_floods(t_prev, t_now)
-        while self._injections and self._injections[0].at_s <= t_now:
-            self._inject(self._injections.pop(0))
+        self.advance_to(self.now_s + dt_s)
+        self.deliver_injections(self.now_s)
         stations = self._device_station
         for device, points in truth.items():
             st0 = stations.get(device)
             if st0 is not None:
                 st0.outstation.update_device(device, points)
+        return self._read_all(dt_s)
+
+    def advance_to(self, t_s: float) -> None:
+        """Move the network clock to ``t_s`` (floods start/stop, their SYNs go to the IDS).
+
+        Raises:
+            InputError: ``t_s`` before the current time.
+        """
+        t_prev = self.now_s
+        if t_s < t_prev:
+            raise InputError(f"Dnp3Channel clock cannot go back ({t_s} s < {t_prev} s)")
+        self.now_s = t_s
+        if self._attacks:
+            self._apply_attacks(t_s)
+            self._observe_floods(t_prev, t_s)
+
+    def deliver_injections(self, until_s: float) -> tuple[InjectionOutcome, ...]:
+        """Send the attacker's frames scheduled at or before ``until_s``, each at its own time."""
+        out: list[InjectionOutcome] = []
+        while self._injections and self._injections[0].at_s <= until_s:
+            out.append(self._inject(self._injections.pop(0)))
+        return tuple(out)
+
+    def read(self) -> dict[str, Telemetry]:
+        """Class-0 READ of every outstation at the current time; nothing is written to them.
+
+        Telemetry per device: the values as received (stale when the READ timed out, NaN if
+        never received), their age, the RTT and the timed-out flag.
+        """
+        return self._read_all(None)
+
+    def _read_all(self, dt_s: float | None) -> dict[str, Telemetry]:
+        t_now = self.now_s
         out: dict[str, Telemetry] = {}
         rtts = self.rtt_ms
         for st in self._station_list:
+            step = (t_now - st.t_read_s) if dt_s is None else dt_s
+            st.t_read_s = t_now
             frag, rtt_ms, timed_out = self._transact(st, st.session.class0_poll(), t_now)
             if frag is not None:
                 groups = st.session.device_values(frag)
@@ -251,7 +333,7 @@ class Dnp3Channel:
                 st.last = dict(groups)
                 st.age_s = age = 0.0
             else:
-                st.age_s = age = st.age_s + dt_s
+                st.age_s = age = st.age_s + step
             last = st.last
             for name in st.names:
                 rtts[name] = rtt_ms
@@ -276,96 +358,18 @@ class Dnp3Channel:
         """The simulated outstation ``name`` (e.g. to hook ``on_command``)."""
         return self._stations[name].outstation
 
-    def _inject(self, inj: CommandInjection) -> None:
+    def _inject(self, inj: CommandInjection) -> InjectionOutcome:
         st = self._device_station[inj.device]
         attacker = MasterSession(st.map, replace(self.config.master, address=inj.source_address))
         req = attacker.direct_operate(attacker.command_points({inj.device: inj.value}))
         t = inj.at_s
+        arrived: float | None = None
         for f in req.frames:
             arr = self.network.transmit("attacker", st.rtu, len(f), t)
             if arr is None:
+                arrived = None
                 continue
             self.ids.inspect_frame(arr, self.topology.ip_of["attacker"] + ":40513", st.ip, f)
             st.outstation.handle_bytes(f, arr, peer="attacker")
-
-    def _transact(self, st: _Station, req: Request, t0: float) -> tuple[bytes | None, float, bool]:
-        """One request/response over the network with the master's timeout and retries.
-
-        Returns:
-            The response fragment (None on timeout), the RTT in ms (the timeout when it timed
-            out) and the timed-out flag; the transaction is logged in :attr:`records`.
-        """
-        cfg = self.config.master
-        timeout = cfg.response_timeout_s
-        t_send = t0
-        for attempt in range(1, cfg.max_retries + 2):
-            frag, t_resp = self._attempt(st, req, t_send)
-            rtt = t_resp - t_send
-            if frag is not None and rtt <= timeout:
-                self._log.append(
-                    (st.map.name, req.kind, t_send, rtt * 1e3, False, attempt, frag[2], frag[3])
-                )
-                return frag, rtt * 1e3, False
-            t_send += timeout + cfg.retry_period_s
-        attempts = cfg.max_retries + 1
-        self._log.append((st.map.name, req.kind, t0, timeout * 1e3, True, attempts, 0, 0))
-        return None, timeout * 1e3, True
-
-    def _attempt(self, st: _Station, req: Request, t_send: float) -> tuple[bytes | None, float]:
-        """Send ``req`` once; the matching response fragment and its arrival time (or inf).
-
-        The outstation hands back each response frame with its user data, so the master
-        reassembles what the outstation encoded without decoding its own simulator's frames
-        again (frames without known user data are decoded, CRCs checked). A single-frame
-        request over lossless, unflooded paths takes a straight-line path.
-        """
-        net, ids, session = self.network, self.ids, st.session
-        up, down = st.up, st.down
-        frames = req.frames
-        if len(frames) == 1 and up.simple and down.simple:
-            f = frames[0]
-            arr = net.send_on(up, len(f), t_send)
-            assert arr is not None  # a simple path never loses a frame
-            ids.inspect_frame(arr, self._master_ip, st.ip, f)
-            replies = st.outstation.respond(f, arr)
-            if len(replies) == 1:
-                rf, ud = replies[0]
-                if ud is not None and rf[3] == 0x44:
-                    t_resp = net.send_on(down, len(rf), arr + self._processing_s)
-                    got = session.feed_user_data(ud)
-                    if got is not None and len(got) >= 4 and (got[0] & 0x0F) == req.seq:
-                        return got, t_resp  # type: ignore[return-value]
-                    return None, math.inf
-            return self._replies(st, req, replies, arr + self._processing_s)
-        arrived = t_send
-        replies = []
-        for f in frames:
-            arr = net.send_on(up, len(f), t_send)
-            if arr is None:
-                return None, math.inf
             arrived = arr
-            ids.inspect_frame(arr, self._master_ip, st.ip, f)
-            replies += st.outstation.respond(f, arr)
-        return self._replies(st, req, replies, arrived + self._processing_s)
-
-    def _replies(
-        self, st: _Station, req: Request, replies: list[tuple[bytes, bytes | None]], t_out: float
-    ) -> tuple[bytes | None, float]:
-        """Carry response frames back to the master; the last matching fragment and time."""
-        frag, t_resp = None, math.inf
-        session = st.session
-        for rf, ud in replies:
-            arr = self.network.send_on(st.down, len(rf), t_out)
-            if arr is None:
-                break
-            try:
-                if ud is not None and rf[3] == 0x44:
-                    got = session.feed_user_data(ud)
-                else:
-                    got = session.feed_frame_raw(decode_frame_cached(rf))
-            except Dnp3DecodeError as exc:  # pragma: no cover - our own frames
-                log.warning("master: bad response from %s: %s", st.map.name, exc)
-                continue
-            if got is not None and len(got) >= 4 and (got[0] & 0x0F) == req.seq:
-                frag, t_resp = got, arr
-        return frag, t_resp
+        return InjectionOutcome(inj, st.map.name, arrived)

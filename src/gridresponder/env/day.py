@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gridresponder.cases import Case
+from gridresponder.cases.calendar import TEST_DAYS, TRAIN_DAYS, days_of
 from gridresponder.cases.profiles import N_DAYS, DayProfile
 from gridresponder.cases.scenarios import ResolvedScenario
 from gridresponder.errors import InputError
@@ -21,11 +22,8 @@ from gridresponder.grid.operating import DayInjections
 
 HOURS = 24
 
-#: Default training days: four of every five days of the year (day % 5 != 4). Since 5 and 7
-#: are coprime the held-out fifth covers every weekday and season.
-TRAIN_DAYS: tuple[int, ...] = tuple(d for d in range(N_DAYS) if d % 5 != 4)
-#: Held-out days (day % 5 == 4), never sampled by default: use them to evaluate.
-TEST_DAYS: tuple[int, ...] = tuple(d for d in range(N_DAYS) if d % 5 == 4)
+# TRAIN_DAYS (the default days to sample) and TEST_DAYS (held out, for evaluation) are the
+# split of gridresponder.cases.calendar: contiguous blocks of whole weeks in each season.
 
 
 @dataclass(frozen=True, slots=True)
@@ -68,14 +66,20 @@ def day_arrays(case: Case, profile: DayProfile, scenario: ResolvedScenario) -> D
     )
 
 
-def check_days(days: Sequence[int] | None) -> tuple[int, ...]:
-    """Validated tuple of days to sample from (``None`` gives :data:`TRAIN_DAYS`).
+def check_days(days: Sequence[int] | str | None) -> tuple[int, ...]:
+    """Validated tuple of days to sample from.
+
+    Args:
+        days: days of the year, a split name (``"train"``, ``"validation"``, ``"test"``:
+            :func:`gridresponder.cases.calendar.days_of`), or ``None`` for ``TRAIN_DAYS``.
 
     Raises:
-        InputError: an empty set or a day outside 0..363.
+        InputError: an unknown split, an empty set or a day outside 0..363.
     """
     if days is None:
         return TRAIN_DAYS
+    if isinstance(days, str):
+        return days_of(days)
     out = tuple(int(d) for d in days)
     if not out:
         msg = "days must name at least one day of the year"

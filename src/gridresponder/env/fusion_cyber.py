@@ -29,7 +29,6 @@ from gridresponder.grid import PowerFlowResult, Setpoints
 if TYPE_CHECKING:
     from gridresponder.env.fusion_data import DatasetConfig
 
-HOURS = 24
 INJECTION_OFFSET_S = 0.5
 
 

@@ -37,8 +37,10 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
+from gridresponder.band import VM_TOL_PU, band_violated
 from gridresponder.cases import Case
-from gridresponder.cases.profiles import N_DAYS, day_profile
+from gridresponder.cases.calendar import HOURS, N_DAYS
+from gridresponder.cases.profiles import day_profile
 from gridresponder.cases.scenarios import (
     Scenario,
     get_scenario,
@@ -61,7 +63,6 @@ from gridresponder.grid.operating import DayConditions
 
 logger = logging.getLogger(__name__)
 
-HOURS = 24
 POLL_OFFSET_S = 1.0
 
 
@@ -76,7 +77,7 @@ class LabelThresholds:
     use_overload: bool = True
     use_divergence: bool = True
     use_channel_loss: bool = True
-    tol_pu: float = 1e-6
+    tol_pu: float = VM_TOL_PU
 
 
 @dataclass(frozen=True, slots=True)
@@ -205,21 +206,20 @@ def simulate_day(
         [d for d, _, _ in plan.devices], np.random.default_rng([seed, scenario_index, day, 2])
     )
     attacked = schedule_attacks(channel, resolved, plan, cfg)
-    index = {d: k for k, d in enumerate(case.devices.names)}
-    n_cap, n_oltc = len(case.capacitors), len(case.oltcs)
+    devs = case.devices
     monitored_devices = [d for d, _, o in plan.devices if o in set(plan.monitored)]
     out: list[HourSample] = []
     for h in range(HOURS):
         hc = cond[h]
         tap_h, cap_h, bat_h = taps.copy(), caps.copy(), bat.copy()
         for dev, value in hc.injections.items():
-            k = index[dev]
-            if k < n_cap:
-                cap_h[k] = value >= 0.5
-            elif k < n_cap + n_oltc:
-                tap_h[k - n_cap] = int(round(value))
+            kind, i = devs.kind_of(dev), devs.index_of(dev)
+            if kind == "capacitor":
+                cap_h[i] = value >= 0.5
+            elif kind == "oltc":
+                tap_h[i] = int(round(value))
             else:
-                bat_h[k - n_cap - n_oltc] = value
+                bat_h[i] = value
         sp = Setpoints(
             tap_h,
             cap_h,
@@ -264,8 +264,8 @@ def labels_of(samples: Sequence[HourSample], rule: LabelThresholds) -> npt.NDArr
         else:
             vm = r.vm_pu
             if rule.use_voltage:
-                lo, hi = rule.vm_min_pu - rule.tol_pu, rule.vm_max_pu + rule.tol_pu
-                bad = bad or bool(np.any((vm < lo) | (vm > hi)))
+                off = band_violated(vm, rule.vm_min_pu, rule.vm_max_pu, rule.tol_pu)
+                bad = bad or bool(np.any(off))
             if rule.use_overload:
                 bad = bad or bool(np.any(r.loading_percent > rule.loading_max_percent))
         out[k] = int(bad)

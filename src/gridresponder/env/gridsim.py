@@ -1,4 +1,9 @@
-"""The grid simulator behind the DNP3 outstations of a case.
+"""The grid simulator behind the DNP3 outstations of a case (the ``dnp3 outstation`` server).
+
+The plant of a run is :class:`gridresponder.plant.Plant` (scenario timeline, attacker, noise,
+breakers, log); this is the single-hour server the CLI and the legacy live grid use, on the
+same device map (:mod:`gridresponder.cases.scada`) and battery model
+(:mod:`gridresponder.plant.battery`).
 
 :class:`GridSimulator` holds a case's setpoints for one hour of a day and scenario, solves them
 with :class:`~gridresponder.grid.PowerFlow`, and serves the solved values through one DNP3
@@ -27,15 +32,16 @@ import numpy as np
 
 from gridresponder.cases import Case, load_case
 from gridresponder.cases.profiles import day_profile, typical_winter_weekday
+from gridresponder.cases.scada import bus_device, dnp3_devices
 from gridresponder.cases.scenarios import get_scenario, resolve
 from gridresponder.cyber.dnp3.objects import CommandStatus
 from gridresponder.cyber.outstation import Outstation
 from gridresponder.cyber.points import PointMap, build_point_map
 from gridresponder.cyber.sim_channel import Dnp3Channel
-from gridresponder.env.devices import bus_device, dnp3_devices
 from gridresponder.errors import InputError
 from gridresponder.grid import PowerFlow, PowerFlowResult, Setpoints
 from gridresponder.grid.operating import DayConditions
+from gridresponder.plant.battery import BatteryLimits, next_soc
 
 log = logging.getLogger(__name__)
 
@@ -144,13 +150,12 @@ class GridSimulator:
     def advance(self, dt_h: float) -> None:
         """Integrate battery state of charge over ``dt_h`` hours at the current set-points.
 
-        Discharging (p > 0) draws ``p / efficiency``, charging stores ``|p| · efficiency``;
-        SoC is clipped to each battery's [soc_min, soc_max]. Outstations are refreshed.
+        The plant's battery model (:func:`~gridresponder.plant.battery.next_soc`). Outstations
+        are refreshed.
         """
         for k, b in enumerate(self.case.batteries):
             p = float(self.setpoints.battery_p_mw[k])
-            de = -p / b.efficiency if p > 0 else -p * b.efficiency
-            self.soc[k] = min(b.soc_max, max(b.soc_min, self.soc[k] + de * dt_h / b.e_max_mwh))
+            self.soc[k] = next_soc(BatteryLimits.of(b), float(self.soc[k]), p, dt_h)
         self.solve()
 
     def truth(self) -> dict[str, dict[str, float]]:

@@ -35,6 +35,7 @@ import operator
 from dataclasses import dataclass
 from typing import Literal, NamedTuple
 
+from gridresponder.band import band_excess_pu
 from gridresponder.errors import InputError
 
 
@@ -129,10 +130,11 @@ def f_volt(vm_pu: list[float], vm_min_pu: float, vm_max_pu: float) -> float:
         vm_pu: (n_bus,) bus voltage magnitudes, p.u.
         vm_min_pu: lower limit, p.u.
         vm_max_pu: upper limit, p.u.
+
+    The excess is :func:`gridresponder.band.band_excess_pu` (measured from the limits
+    themselves, no tolerance; NaN adds nothing), the same as ``VoltageBand.excess_pu``.
     """
-    over = sum(v - vm_max_pu for v in vm_pu if v > vm_max_pu)
-    under = sum(vm_min_pu - v for v in vm_pu if v < vm_min_pu)
-    return float(over + under)
+    return band_excess_pu(vm_pu, vm_min_pu, vm_max_pu)
 
 
 def f_ctrl(

@@ -12,7 +12,7 @@ import numpy.typing as npt
 
 from gridresponder.env import reward as rw
 from gridresponder.env.comms import CommsLink
-from gridresponder.env.spaces import VM_OBS_MAX_PU, VM_OBS_MIN_PU, Decoded, age_feature, rtt_feature
+from gridresponder.env.spaces import Decoded, observation_vector
 
 if TYPE_CHECKING:
     from gridresponder.env.voltvar import VoltVarEnv
@@ -148,7 +148,10 @@ def build_observation(
     hour_frac: float,
     link: CommsLink | None,
 ) -> npt.NDArray[np.float32]:
-    """The float32 observation vector (layout in :mod:`gridresponder.env.spaces`).
+    """The float32 observation vector (layout in :mod:`gridresponder.cases.layout`).
+
+    The arithmetic is :func:`~gridresponder.cases.layout.observation_vector`'s (the one the
+    control centre's :meth:`~gridresponder.cases.layout.ObservationLayout.build` uses).
 
     Args:
         vm_pu: (n_bus,) voltages, p.u., or None when diverged (reads 0.8 everywhere).
@@ -159,24 +162,9 @@ def build_observation(
         soc: (n_bat,) SoC seen.
         hour_frac: hour the next action controls / 24.
         link: the comms link when its blocks are observed, else None.
+
+    Returns:
+        The (size,) float32 observation.
     """
-    if vm_pu is None:
-        vals = [VM_OBS_MIN_PU] * n_bus
-    else:
-        vals = vm_pu.tolist()
-        if min(vals) < VM_OBS_MIN_PU or max(vals) > VM_OBS_MAX_PU:
-            vals = [min(max(v, VM_OBS_MIN_PU), VM_OBS_MAX_PU) for v in vals]
-    vals += cap  # 0/1 ints: np.array casts them
-    taps = [2.0 * (t - lo) / span - 1.0 for t, (lo, span) in zip(tap, tap_norm, strict=True)]
-    if taps and (min(taps) < -1.0 or max(taps) > 1.0):  # clip only what needs it
-        taps = [min(max(x, -1.0), 1.0) for x in taps]
-    vals += taps
-    if soc and (min(soc) < 0.0 or max(soc) > 1.0):
-        soc = [min(max(x, 0.0), 1.0) for x in soc]
-    vals += soc
-    vals.append(hour_frac)
-    if link is not None:
-        vals += link.reachable
-        vals += [rtt_feature(r) for r in link.rtt_ms]
-        vals += [age_feature(a) for a in link.age_s]
-    return np.array(vals, dtype=np.float32)
+    comms = None if link is None else (link.reachable, link.rtt_ms, link.age_s)
+    return observation_vector(vm_pu, n_bus, cap, tap, tap_norm, soc, hour_frac, comms)

@@ -10,13 +10,14 @@ import numpy as np
 import numpy.typing as npt
 
 from gridresponder.cases import Case, load_case
+from gridresponder.cases.calendar import HOURS
 from gridresponder.cases.profiles import day_profile
 from gridresponder.cases.scenarios import DeviceUnreachable, ResolvedScenario, get_scenario, resolve
 from gridresponder.cyber.channel import CommChannel, IdealChannel
 from gridresponder.env import reward as rw
 from gridresponder.env.battery import BatteryBank, BatteryLimits
 from gridresponder.env.comms import CommsLink, make_channel
-from gridresponder.env.day import HOURS, DayArrays, check_days, day_arrays, setpoints_of
+from gridresponder.env.day import DayArrays, check_days, day_arrays, setpoints_of
 from gridresponder.env.spaces import (
     ActionLayout,
     Decoded,
@@ -147,7 +148,8 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
         self._bank = BatteryBank(self._lims)
         self._pmax = [b.p_max_mw for b in c.batteries]
         self._soc0 = [b.soc_init for b in c.batteries]
-        self._vmin, self._vmax = c.spec.vm_min_pu, c.spec.vm_max_pu
+        self._band = c.spec.band
+        self._vmin, self._vmax = self._band.vm_min_pu, self._band.vm_max_pu
         self._dev_index = {n: k for k, n in enumerate(c.devices.names)}
         self._nc, self._no = len(c.capacitors), len(c.oltcs)
         self._tap_norm = [
@@ -249,16 +251,17 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
             ]
         inj = self._day.injections[h]
         if inj:
+            devs = self.case.devices
             for name, value in inj.items():
-                k = self._dev_index[name]
-                if k < nc:
-                    cap[k] = 1 if value >= 0.5 else 0
-                elif k < nc + no:
-                    lo, span = self._tap_norm[k - nc]
-                    tap[k - nc] = min(max(round(value), lo), lo + span)
+                kind, i = devs.kind_of(name), devs.index_of(name)
+                if kind == "capacitor":
+                    cap[i] = 1 if value >= 0.5 else 0
+                elif kind == "oltc":
+                    lo, span = self._tap_norm[i]
+                    tap[i] = min(max(round(value), lo), lo + span)
                 else:
-                    pm = self._pmax[k - nc - no]
-                    bset[k - nc - no] = min(max(float(value), -pm), pm)
+                    pm = self._pmax[i]
+                    bset[i] = min(max(float(value), -pm), pm)
         p = self._bank.project(self._soc, bset)
         vm, losses, load = self._solve(tap, cap, p, h)
         soc = self._bank.advance(self._soc, p)
@@ -274,7 +277,7 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
             )
         else:
             terms = rw.RewardTerms(
-                rw.f_volt(vm.tolist(), self._vmin, self._vmax),
+                self._band.excess_pu(vm.tolist()),
                 c_cap,
                 c_reg,
                 c_dis,

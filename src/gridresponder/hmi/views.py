@@ -12,6 +12,7 @@ from typing import Any, Literal
 
 from pydantic import ValidationError
 
+from gridresponder.band import VoltageBand
 from gridresponder.hmi.config import HmiSettings
 from gridresponder.hmi.models import (
     AlertOut,
@@ -51,13 +52,19 @@ def _num(x: Any) -> float | None:
     return float(x) if isinstance(x, int | float) and math.isfinite(float(x)) else None
 
 
+def band_of(s: HmiSettings) -> VoltageBand:
+    """The settings' normal voltage band (limits and tolerance)."""
+    return VoltageBand(s.vm_min_pu, s.vm_max_pu, s.vm_tol_pu)
+
+
 def vm_state(vm: float | None, s: HmiSettings) -> VmState:
-    """Colour class of a bus voltage."""
+    """Colour class of a bus voltage (``"unknown"`` when there is none)."""
     if vm is None:
         return "unknown"
-    if vm < s.vm_min_pu - s.vm_tol_pu:
+    band = band_of(s)
+    if vm < band.lo_pu:
         return "low"
-    return "high" if vm > s.vm_max_pu + s.vm_tol_pu else "ok"
+    return "high" if vm > band.hi_pu else "ok"
 
 
 def _vm(payload: dict[str, Any]) -> tuple[list[int], list[float | None]]:

@@ -1,27 +1,31 @@
-"""The response engine: the paper's Algorithm 1, hour by hour over a day.
+"""The response engine: the paper's Algorithm 1, one hour at a time, from what the wire carried.
 
-Each hour:
+The engine is the control centre. It knows the case (its grid model and SCADA layout, from the
+case spec) and what arrives over DNP3 through its :class:`~gridresponder.respond.reading.
+MasterWire`; it never sees the scenario, the true device state or a power flow of the true
+grid. Each hour (:meth:`ResponseEngine.step_hour`):
 
-1. **Read real-time data** through the DNP3 master (bus voltages and angles, branch currents,
-   device telemetry, RTT per outstation) and drain the IDS alerts.
-2. **Data fusion**: the fused feature row (physical + RTT) scored by the online detector.
-3. **State evaluation** (:func:`gridresponder.assess.assess_step`): normal or abnormal;
-   cyber, physical or cyber-physical; consequences.
-4. **If abnormal**: raise an alert, run **RID** for the hour (cached per topology and DoS
-   set) and ask the **policy** for the hour's action: a shipped pretrained agent (a
-   RID-trained one acts only on the essential and critical controllers, the reduced space),
-   else the search optimum. RID's roles and sensitivities are shown with each command.
-5. **Recommend**: one command per device that changes, each checked by a power flow of its
-   predicted effect (:mod:`gridresponder.respond.recommend`); a command predicted to worsen
-   the violations is held back.
-6. **HMI**: recommendations wait for an operator's approval (or are approved at once with
-   ``auto_apply``); every event is persisted in the SQLite store.
-7. **Apply** the approved commands through DNP3 (undelivered ones are retried next hour),
-   then the next hour.
+1. **Read real-time data**: a class-0 poll of every outstation (noisy, possibly stale or
+   falsified values; RTT and timeouts per outstation) and the IDS alerts of the network tap.
+2. **State estimation** (:mod:`gridresponder.respond.estimation`, pandapower WLS) on the
+   telemetry, with bad-data detection (chi-squared, largest normalized residual; a flagged
+   measurement is an alert and is excluded) and the topology from breaker statuses.
+3. **Data fusion**: the fused row (estimated state + RTT) scored by the detector, if one was
+   handed in (it is trained outside the engine, on training days).
+4. **State evaluation** (:func:`gridresponder.assess.assess_step`) on the estimate and the
+   master's cyber view: the devices it could not reach are *inferred* from its own timeouts.
+5. **If abnormal**: RID at the estimated operating point without the unreachable devices
+   (cached per topology and reachability), then the policy for the case: the greedy planner
+   on the engine's own model (:mod:`gridresponder.respond.plan`), over the reachable devices.
+6. **Recommend**: one command per device that changes, each checked by the model; a command
+   predicted to worsen the violations is held back.
+7. **HMI**: recommendations wait for approval (or ``auto_apply``); every event is stored.
+8. **Apply** the approved commands over DNP3 (DIRECT_OPERATE with the master's retries); a
+   command that times out marks its device unreachable until a poll answers again.
 
-The grid and its SCADA network are simulated by :class:`~gridresponder.env.VoltVarEnv` with
-the DNP3 channel (the same simulator the agents train in); a second copy with no control runs
-the same day for the "without engine" figures.
+Retry policy: an unreachable device is never commanded; every hour's poll probes it again, and
+the first poll it answers makes it commandable again. A command lost to a DoS that began
+between the hour's poll and the command is therefore the only kind that reaches nobody.
 """
 
 from __future__ import annotations
@@ -29,220 +33,316 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections.abc import Callable
-from dataclasses import dataclass
-from pathlib import Path
-from typing import Any
+from dataclasses import dataclass, field
+from typing import Any, Protocol
 
 import numpy as np
 import numpy.typing as npt
 
-from gridresponder.assess import assess_step
-from gridresponder.cases.scenarios import get_scenario
-from gridresponder.env.voltvar import VoltVarEnv
-from gridresponder.errors import InputError
-from gridresponder.respond.events import PredictedEffect, Why
+from gridresponder.assess import StateAssessment, StepEvidence, assess_step
+from gridresponder.cases import Case, load_case
+from gridresponder.cases.calendar import HOURS
+from gridresponder.respond.estimation import StateEstimate, StateEstimator
+from gridresponder.respond.model import GridModel
 from gridresponder.respond.payloads import assessment_payload, finite
-from gridresponder.respond.recommend import Proposal, apply_values, propose
-from gridresponder.respond.resume import RunState, no_control_day, redone, replay
-from gridresponder.respond.sensing import (
-    detects_event,
-    measurement_payload,
-    read_cyber,
-    schedule_cyber_trace,
-    step_evidence,
+from gridresponder.respond.plan import GreedyPlanner, Proposal, propose
+from gridresponder.respond.reading import (
+    CyberReading,
+    GridReading,
+    MasterWire,
+    MeteringAccuracy,
+    TelemetryReader,
+    settings_of,
 )
+from gridresponder.respond.rid_advice import RidAdvice, RidAdvisor
 from gridresponder.respond.store import EventStore
-from gridresponder.respond.summary import DaySummary, write_report
 
 logger = logging.getLogger(__name__)
 
-HOURS = 24
+
+class Detector(Protocol):
+    """A fitted online detector (trained outside the engine)."""
+
+    def probability(
+        self,
+        vm_pu: npt.NDArray[np.float64],
+        va_degree: npt.NDArray[np.float64],
+        i_ka: npt.NDArray[np.float64],
+        rtt_ms: float,
+        timed_out: bool,
+    ) -> float:
+        """Probability that the hour is abnormal, from the fused row."""
+        ...
 
 
 @dataclass(frozen=True, slots=True)
 class EngineConfig:
-    """Everything a run needs.
+    """Everything the control centre is configured with (no scenario: it must find out).
 
     Attributes:
         case: case name.
-        scenario: scenario name.
-        day: day of the year (default: 9, a winter Wednesday, one of the held-out days the
-            agents never train on: day % 5 == 4).
-        seed: seeds the simulator's load variation and network.
-        comms: the simulated channel: ``"dnp3"`` (default) or ``"dos"``.
+        label: what the run is called in the store and the HMI (e.g. the scenario the
+            orchestration layer runs, for the operator's records); the engine never reads it.
+        day: day of the year, for the records.
         auto_apply: approve every recommendation at once (no operator).
         decision_timeout_s: how long to wait each hour for operator decisions.
-        use_detector: fit and use the online detector (a few seconds at start).
-        policy: ``"pretrained"`` (the shipped agent, falling back to search), ``"search"``.
-        live: live mode: the grid simulator serves its DNP3 outstations over TCP on
-            127.0.0.1 and the engine is their master (:mod:`gridresponder.respond.testbed`);
-            the env stays the engine's model (digital twin).
-        live_base_port: first outstation port in live mode (0: free ports).
+        use_rid: restrict the planner to RID's acting devices when RID finds any.
+        accuracy: the metering σ the estimator assumes.
     """
 
     case: str = "wscc9"
-    scenario: str = "dos-battery1"
-    day: int = 9
-    seed: int = 0
-    comms: str = "dnp3"
+    label: str = ""
+    day: int = 0
     auto_apply: bool = False
     decision_timeout_s: float = 0.0
-    use_detector: bool = True
-    policy: str = "pretrained"
-    live: bool = False
-    live_base_port: int = 0
+    use_rid: bool = False
+    accuracy: MeteringAccuracy = field(default_factory=MeteringAccuracy)
 
 
 class EngineStoppedError(Exception):
-    """The engine was asked to stop before the day was over (the run stays resumable)."""
+    """The engine was asked to stop before the day was over."""
+
+
+@dataclass
+class HourRecord:
+    """What one hour of the engine did (the CLI's live view and the run's totals)."""
+
+    hour: int
+    status: str
+    disturbance: str
+    alerts: int
+    recommendations: int
+    commands: tuple[str, ...]
+    delivered: tuple[str, ...]
+    unreachable: tuple[str, ...]
+    policy: str
+    decision_ms: float
+    estimate_converged: bool
+    flagged: tuple[str, ...]
+    max_normalized_residual: float
+    median_normalized_residual: float
+
+    def entry(self) -> dict[str, Any]:
+        """The timeline row of the report and the CLI."""
+        return {
+            "hour": self.hour,
+            "status": self.status,
+            "disturbance": self.disturbance,
+            "alerts": self.alerts,
+            "commands": ", ".join(self.delivered) or "-",
+            "recommendations": self.recommendations,
+        }
 
 
 class ResponseEngine:
-    """Run a day of the response pipeline against the simulated grid.
+    """The control centre over one day.
 
     Args:
-        config: the run's settings.
+        config: the engine's settings.
         store: the event store (shared with the HMI).
-        policy: optional policy override (``Policy`` of :mod:`gridresponder.agents.baselines`).
-        stop: when set, the run stops at the next hour boundary (:class:`EngineStoppedError`).
+        wire: the DNP3 master's side of the SCADA network.
+        run_id: the store's run to write into (None: a new run).
+        detector: a fitted online detector, or None.
+        stop: when set, the engine stops at the next hour (:class:`EngineStoppedError`).
     """
 
     def __init__(
         self,
         config: EngineConfig,
         store: EventStore,
-        policy: Any | None = None,
+        wire: MasterWire,
         *,
+        run_id: int | None = None,
+        detector: Detector | None = None,
         stop: threading.Event | None = None,
     ) -> None:
         self.config = config
+        self.case: Case = load_case(config.case)
         self.store = store
+        self.wire = wire
+        self.detector = detector
         self.stop = stop or threading.Event()
-        if config.comms not in ("dnp3", "dos"):
-            msg = f"comms must be 'dnp3' or 'dos', got '{config.comms}'"
-            raise InputError(msg)
-        self.scenario = get_scenario(config.case, config.scenario)
-        comms: Any = config.comms
-        self.live: Any = None
-        if config.live:
-            from gridresponder.respond.testbed import LiveGrid
+        self.reader = TelemetryReader(self.case, config.accuracy)
+        self.estimator = StateEstimator(self.case)
+        self.model = GridModel(self.case)
+        self.planner = GreedyPlanner(self.case, self.model)
+        self.rid = RidAdvisor(self.case)
+        self.run_id = run_id if run_id is not None else store.start_run(config.case, config.label)
+        self.unreachable: frozenset[str] = frozenset()
+        self.hours: list[HourRecord] = []
 
-            self.live = LiveGrid(
-                config.case,
-                config.scenario,
-                day=config.day,
-                seed=config.seed,
-                base_port=config.live_base_port,
-            )
-            comms = self.live.channel()
-        self.policy = policy if policy is not None else _make_policy(config)
-        self.env = VoltVarEnv(
-            config.case,
-            config.scenario,
-            days=[config.day],
-            comms=comms,
-            observe_comms=_observes_comms(self.policy, config),
-        )
-        self.twin = VoltVarEnv(config.case, config.scenario, days=[config.day], comms="dos")
-        self.detector = None
-        if config.use_detector:
-            from gridresponder.respond.detector import fit_engine_detector
+    # -- one hour ------------------------------------------------------------------------
+    def step_hour(self, h: int) -> HourRecord:
+        """Run hour ``h`` of Algorithm 1 (see the module docstring); returns its record.
 
-            self.detector = fit_engine_detector(config.case, config.scenario, seed=config.seed)
-        self._rid_cache: dict[tuple[Any, ...], Any] = {}
-        self._resume_hour = 0
-
-    # -- one day ---------------------------------------------------------------------------
-    def run(
-        self,
-        *,
-        run_id: int | None = None,
-        report_dir: Path | None = None,
-        on_hour: Callable[[dict[str, Any]], None] | None = None,
-    ) -> DaySummary:
-        """Run (or resume) the day; returns its summary and writes the report.
-
-        Args:
-            run_id: resume this run (its hours already done are replayed, not redone).
-            report_dir: where the HTML + PNG report goes (None: no report).
-            on_hour: called with each hour's timeline entry (the CLI's live view).
+        Raises:
+            EngineStoppedError: ``stop`` was set.
         """
-        c = self.config
-        obs, _ = self.env.reset(seed=c.seed, options={"day": c.day})
-        schedule_cyber_trace(self.env, self.scenario)
-        self.policy.reset(self.env)
-        state = RunState()
-        start_hour = 0
-        if run_id is None:
-            run_id = self.store.start_run(c.case, c.scenario)
-        else:
-            obs, start_hour = replay(self, run_id, state)
-        self._resume_hour = start_hour
-        for h in range(start_hour, HOURS):
-            if self.stop.is_set():
-                raise EngineStoppedError(f"stopped before hour {h}")
-            entry = self._hour(run_id, h, obs, state)
-            obs = entry.pop("_obs")
-            self.store.update_run(run_id, hour=h + 1)
-            state.timeline.append(entry)
-            if on_hour is not None:
-                on_hour(entry)
-        self.store.update_run(run_id, status="finished", hour=HOURS)
-        return self._finish(run_id, state, report_dir)
-
-    def _hour(
-        self, run_id: int, h: int, obs: npt.NDArray[np.float32], st: RunState
-    ) -> dict[str, Any]:
-        env, store = self.env, self.store
+        if self.stop.is_set():
+            raise EngineStoppedError(f"stopped before hour {h}")
+        store, run_id, case = self.store, self.run_id, self.case
         t0 = time.perf_counter()
-        measured = env.measure()
-        cyber = read_cyber(env)
-        store.append_event(run_id, h, "measurements", measurement_payload(env, measured, cyber))
-        for a in cyber["alerts"]:
-            store.append_event(run_id, h, "alert", a)
-        st.alerts += len(cyber["alerts"])
+        telemetry = self.wire.poll()
+        cyber = self.reader.cyber(telemetry, self.wire.drain_alerts())
+        grid = self.reader.grid(telemetry)
+        self.unreachable = cyber.unreachable
+        est = self.estimator.estimate(grid.measurements, grid.settings, grid.open_branches)
+        n_alerts = self._alerts(h, cyber, est)
+        self.model.set_operating_point(est, grid.settings)
+        loading, i_ka = self.model.branch_loading(grid.settings)
+        store.append_event(
+            run_id, h, "measurements", finite(self._measurement_payload(grid, cyber, est))
+        )
         prob = None
-        if self.detector is not None and measured.converged:
+        if self.detector is not None and est.converged:
             prob = self.detector.probability(
-                measured.vm_pu,
-                measured.va_degree,
-                measured.i_ka,
-                cyber["rtt_ms"],
-                cyber["timed_out"],
+                est.vm_pu, est.va_degree, i_ka, cyber.rtt_ms, cyber.timed_out
             )
-        ev = step_evidence(env, h, measured, cyber, prob)
-        assessment = assess_step(ev)
+        assessment = assess_step(self._evidence(h, est, grid, cyber, loading, prob))
         store.append_event(run_id, h, "assessment", assessment_payload(assessment))
-        abnormal = assessment.is_abnormal
-        if st.first_detected is None and detects_event(self.scenario, h, assessment.disturbance):
-            st.first_detected = h
         proposals: list[Proposal] = []
-        if not measured.converged:  # data, not an exception: alert, nothing to check against
-            msg = f"power flow diverged at hour {h}: no recommendation can be checked"
-            store.append_event(
-                run_id, h, "alert", {"source": "physics", "sid": 0, "msg": msg, "priority": 1}
+        policy = "none"
+        if not est.converged:
+            msg = f"state estimation failed at hour {h}: no recommendation can be checked"
+            self._alert(h, "estimator", msg)
+            n_alerts += 1
+        elif assessment.is_abnormal:
+            if not any(r.status == "abnormal" for r in self.hours):
+                reasons = "; ".join(assessment.reasons)
+                self._alert(h, "state", f"abnormal state: {assessment.disturbance} ({reasons})")
+                n_alerts += 1
+            advice = self._rid(h, grid)
+            free = [n for n in case.devices.names if n not in self.unreachable]
+            if self.config.use_rid and advice.acting:
+                free = [n for n in free if n in advice.acting]
+            policy = self.planner.name
+            changes = self.planner.plan(grid.settings, grid.soc, free)
+            proposals = propose(
+                case,
+                self.model,
+                grid.settings,
+                changes,
+                roles=advice.roles,
+                sensitivity=advice.sensitivity,
             )
-            st.alerts += 1
-        elif abnormal:
-            if st.first_abnormal is None:
-                st.first_abnormal = h
-                msg = f"abnormal state: {assessment.disturbance} ({'; '.join(assessment.reasons)})"
-                store.append_event(
-                    run_id, h, "alert", {"source": "state", "sid": 0, "msg": msg, "priority": 1}
-                )
-                st.alerts += 1
-            acting, roles, sens = self._rid(run_id, h)
-            action = self.policy.act(obs, env)
-            # A RID-trained agent acts on its reduced space by construction; a full-space
-            # policy's action is coordinated, so it is not cut down after the fact.
-            reduced = acting if getattr(self.policy, "rid", None) is not None else None
-            proposals = propose(env, action, acting=reduced, roles=roles, sensitivity=sens)
-        st.decision_ms.append((time.perf_counter() - t0) * 1e3)
-        rec_ids = []
+        decision_ms = (time.perf_counter() - t0) * 1e3
+        self._record(h, proposals)
+        self._wait_for_decisions()
+        sent, delivered = self._apply(h)
+        rec = HourRecord(
+            hour=h,
+            status=assessment.status,
+            disturbance=assessment.disturbance,
+            alerts=n_alerts,
+            recommendations=len(proposals),
+            commands=sent,
+            delivered=delivered,
+            unreachable=tuple(sorted(self.unreachable)),
+            policy=policy,
+            decision_ms=decision_ms,
+            estimate_converged=est.converged,
+            flagged=est.flagged,
+            max_normalized_residual=est.max_normalized_residual,
+            median_normalized_residual=est.median_normalized_residual,
+        )
+        self.hours.append(rec)
+        store.update_run(run_id, hour=h + 1)
+        if h == HOURS - 1:
+            store.update_run(run_id, status="finished", hour=HOURS)
+        return rec
+
+    # -- pieces ----------------------------------------------------------------------------
+    def _alert(self, h: int, source: str, msg: str, sid: int = 0, priority: int = 1) -> None:
+        payload = {"source": source, "sid": sid, "msg": msg, "priority": priority}
+        self.store.append_event(self.run_id, h, "alert", payload)
+
+    def _alerts(self, h: int, cyber: CyberReading, est: StateEstimate) -> int:
+        for a in cyber.alerts:
+            payload = {"source": "ids", "sid": a.sid, "msg": a.msg, "priority": a.priority}
+            self.store.append_event(self.run_id, h, "alert", {**payload, "line": a.line})
+        for label in est.flagged:
+            self._alert(h, "estimator", f"bad data: {label} excluded by the state estimator", 2)
+        newly = sorted(cyber.unreachable - self.unreachable_before(h))
+        for d in newly:
+            self._alert(h, "master", f"{d} unreachable: its outstation did not answer", 3)
+        return len(cyber.alerts) + len(est.flagged) + len(newly)
+
+    def unreachable_before(self, h: int) -> frozenset[str]:
+        """Devices the master found unreachable in the hour before ``h``."""
+        prev = [r for r in self.hours if r.hour == h - 1]
+        return frozenset(prev[0].unreachable) if prev else frozenset()
+
+    def _evidence(
+        self,
+        h: int,
+        est: StateEstimate,
+        grid: GridReading,
+        cyber: CyberReading,
+        loading: npt.NDArray[np.float64],
+        prob: float | None,
+    ) -> StepEvidence:
+        names = self.model.branch_names
+        opened = tuple(sorted(names[k] for k in grid.open_branches if k in names))
+        return StepEvidence(
+            hour=h,
+            bus_numbers=tuple(int(b) for b in self.case.bus_numbers),
+            vm_pu=np.asarray(est.vm_pu, dtype=float),
+            branch_names=tuple(names.values()),
+            loading_percent=np.nan_to_num(loading),
+            converged=est.converged,
+            ids_alerts=tuple((a.sid, a.msg) for a in cyber.alerts),
+            device_timed_out=cyber.device_timed_out,
+            device_rtt_ms=cyber.device_rtt_ms,
+            unreachable_controllers=tuple(sorted(cyber.unreachable)),
+            outaged_elements=opened,
+            detector_probability=prob,
+        )
+
+    def _rid(self, h: int, grid: GridReading) -> RidAdvice:
+        advice = self.rid.advise(self.model, grid.settings, grid.open_branches, self.unreachable)
+        if advice.fresh and advice.report is not None:
+            self.store.append_event(self.run_id, h, "rid", finite(advice.report))
+        return advice
+
+    def _measurement_payload(
+        self, grid: GridReading, cyber: CyberReading, est: StateEstimate
+    ) -> dict[str, Any]:
+        c = self.case
+        values = settings_of(c, grid.settings)
+        devices: dict[str, dict[str, float]] = {n: {"setting": values[n]} for n in values}
+        for b, soc in zip(c.batteries, grid.soc, strict=True):
+            devices[b.name]["soc"] = float(soc)
+        outstations = {
+            n: {
+                "rtt_ms": float(cyber.device_rtt_ms[n])
+                if np.isfinite(cyber.device_rtt_ms[n])
+                else 0.0,
+                "timed_out": bool(cyber.device_timed_out[n]),
+                "reachable": not cyber.device_timed_out[n],
+            }
+            for n in c.devices.names
+        }
+        vm = est.vm_pu
+        return {
+            "vm_pu": [float(v) if np.isfinite(v) else 0.0 for v in vm],
+            "bus_numbers": [int(b) for b in c.bus_numbers],
+            "losses_mw": float(self.model.predict(grid.settings).losses_mw)
+            if est.converged
+            else 0.0,
+            "devices": devices,
+            "cyber": {"outstations": outstations, "links": []},
+            "estimator": {
+                "converged": est.converged,
+                "flagged": list(est.flagged),
+                "max_normalized_residual": finite(est.max_normalized_residual),
+                "median_normalized_residual": finite(est.median_normalized_residual),
+            },
+        }
+
+    def _record(self, h: int, proposals: list[Proposal]) -> None:
         for p in proposals:
-            rid = store.add_recommendation(
-                run_id,
+            rid = self.store.add_recommendation(
+                self.run_id,
                 h,
                 p.device,
                 p.value,
@@ -252,174 +352,48 @@ class ResponseEngine:
                 held_back=p.held_back,
                 held_reason=p.held_reason,
             )
-            rec_ids.append(rid)
-            st.recs += 1
-            st.held += int(p.held_back)
             if self.config.auto_apply and not p.held_back:
-                store.decide(rid, True, "auto-apply", "")
-        self._wait_for_decisions(run_id)
-        obs, info, applied = self._apply(run_id, h, st)
-        vm = np.asarray(info.get("vm_pu_after", np.full(env.case.n_bus, np.nan)))
-        st.vm_with.append(vm)
-        st.loss_with.append(float(info.get("loss_ratio", np.nan)))
-        return {
-            "hour": h,
-            "status": assessment.status,
-            "disturbance": assessment.disturbance,
-            "alerts": len(cyber["alerts"]),
-            "commands": ", ".join(applied) or "-",
-            "recommendations": len(proposals),
-            "_obs": obs,
-        }
+                self.store.decide(rid, True, "auto-apply", "")
 
-    # -- pieces ----------------------------------------------------------------------------
-    def _rid(
-        self, run_id: int, h: int
-    ) -> tuple[frozenset[str] | None, dict[str, str], dict[str, float]]:
-        from gridresponder.rid.case_report import case_rid_report
-        from gridresponder.rid.case_rid import rid_for_case
-
-        key = (frozenset(self.env.outaged_now()), self.env.unreachable_now())
-        if key not in self._rid_cache:
-            try:
-                res = rid_for_case(self.env.case, self.config.scenario, h)
-                self._rid_cache[key] = finite(case_rid_report(res))
-            except Exception as exc:  # RID is advisory: the engine keeps every device then
-                logger.warning("RID failed at hour %d: %s", h, exc)
-                self._rid_cache[key] = None
-            if self._rid_cache[key] is not None:
-                self.store.append_event(run_id, h, "rid", self._rid_cache[key])
-        rep = self._rid_cache[key]
-        if rep is None:
-            return None, {}, {}
-        roles: dict[str, str] = {}
-        for role in ("redundant", "ineffective", "essential", "critical"):
-            for n in rep.get(role, []):
-                roles[n] = role
-        acting = frozenset(
-            rep.get("acting") or (set(rep.get("essential", [])) | set(rep.get("critical", [])))
-        )
-        sens = {k: float(v) for k, v in (rep.get("sensitivity") or {}).items()}
-        return (acting or None), roles, sens
-
-    def _wait_for_decisions(self, run_id: int) -> None:
+    def _wait_for_decisions(self) -> None:
         deadline = time.monotonic() + self.config.decision_timeout_s
-        while self.store.pending(run_id) and time.monotonic() < deadline and not self.stop.is_set():
+        while (
+            self.store.pending(self.run_id)
+            and time.monotonic() < deadline
+            and not self.stop.is_set()
+        ):
             time.sleep(0.2)
 
-    def _apply(
-        self, run_id: int, h: int, st: RunState
-    ) -> tuple[npt.NDArray[np.float32], dict[str, Any], list[str]]:
-        env, store = self.env, self.store
-        approved = store.approved_unapplied(run_id)
-        values = {
-            r.device: r.value
-            for r in [*redone(self.store, run_id, h, self._resume_hour), *approved]
-        }
-        action = apply_values(env, values)
-        obs, _, terminated, _, info = env.step(action)
-        if terminated and env.hour < HOURS:
-            env.continue_after_divergence()  # a diverged hour ends an episode, not the day
-        delivered = set(info.get("delivered", ()))
-        applied = []
+    def _apply(self, h: int) -> tuple[tuple[str, ...], tuple[str, ...]]:
+        approved = [
+            r
+            for r in self.store.approved_unapplied(self.run_id)
+            if r.device not in self.unreachable
+        ]
+        if not approved:
+            return (), ()
         for r in approved:
-            ok = r.device in delivered
-            rtt = float(env.link.rtt_ms[env.case.devices.names.index(r.device)])
-            store.append_event(
-                run_id, h, "command", {"rec_id": r.id, "device": r.device, "value": r.value}
+            self.store.append_event(
+                self.run_id, h, "command", {"rec_id": r.id, "device": r.device, "value": r.value}
             )
-            store.mark_applied(r.id, ok, rtt)
-            st.sent += 1
-            st.delivered += int(ok)
+        outcomes = self.wire.send({r.device: r.value for r in approved})
+        delivered = []
+        lost = set()
+        for r in approved:
+            o = outcomes.get(r.device)
+            ok = bool(o is not None and o.delivered)
+            rtt = float(o.rtt_ms) if o is not None else None
+            self.store.mark_applied(r.id, ok, rtt)
             if ok:
-                applied.append(r.device)
-        store.append_event(
-            run_id,
-            h,
-            "report",
-            {"msg": "hour done", "action": [float(x) for x in np.ravel(action)]},
-        )
-        info = dict(info)
-        info["vm_pu_after"] = env.last_vm()
-        return obs, info, applied
+                delivered.append(r.device)
+            elif o is None or o.timed_out:
+                lost.add(r.device)
+        self.unreachable = self.unreachable | frozenset(lost)
+        return tuple(r.device for r in approved), tuple(delivered)
 
     def close(self) -> None:
-        """Stop the live grid and its channel (live mode); nothing to do otherwise."""
-        if self.live is not None:
-            self.live.stop()
-            self.live = None
-
-    def _finish(self, run_id: int, st: RunState, report_dir: Path | None) -> DaySummary:
-        case = self.env.case
-        lo, hi = case.spec.vm_min_pu, case.spec.vm_max_pu
-        vm_with = np.asarray(st.vm_with)
-        vm_without, loss_without = no_control_day(self.twin, self.config.seed, self.config.day)
-
-        def viol(vm: npt.NDArray[np.float64]) -> int:
-            bad = ~np.isfinite(vm) | (vm < lo - 1e-6) | (vm > hi + 1e-6)
-            return int(bad.sum())
-
-        first_event = self.scenario.first_event_hour
-        delay = None
-        if first_event is not None and st.first_detected is not None:
-            delay = st.first_detected - first_event
-        rejected = len(self.store.recommendations(run_id, status="rejected"))
-        summary = DaySummary(
-            run_id=run_id,
-            case=case.name,
-            scenario=self.config.scenario,
-            day=self.config.day,
-            violations_with_engine=viol(vm_with),
-            violations_without_engine=viol(vm_without),
-            loss_ratio_with_engine=float(np.nanmean(st.loss_with)),
-            loss_ratio_without_engine=float(np.nanmean(loss_without)),
-            commands_sent=st.sent,
-            commands_delivered=st.delivered,
-            detection_delay_hours=delay,
-            alerts=st.alerts,
-            recommendations=st.recs,
-            held_back=st.held,
-            rejected=rejected,
-            decision_ms_median=float(np.median(st.decision_ms)) if st.decision_ms else 0.0,
-        )
-        self.store.append_event(
-            run_id, HOURS - 1, "report", {"msg": "day summary", **summary.to_dict()}
-        )
-        if report_dir is not None:
-            write_report(
-                report_dir, summary, case.bus_numbers, vm_with, vm_without, (lo, hi), st.timeline
-            )
-        return summary
+        """Nothing to release (the wire belongs to whoever made it)."""
 
 
-def _observes_comms(policy: Any, config: EngineConfig) -> bool | None:
-    """Whether the policy was trained with the cyber blocks in its observation (None: any)."""
-    kwargs = getattr(policy, "env_kwargs", None)
-    if not callable(kwargs):
-        return None
-    probe = VoltVarEnv(config.case, config.scenario, days=[config.day], **kwargs())
-    return bool(probe.obs_layout.comms)
-
-
-def _make_policy(config: EngineConfig) -> Any:
-    if config.policy not in ("pretrained", "search"):
-        msg = f"policy must be 'pretrained' or 'search', got '{config.policy}'"
-        raise InputError(msg)
-    if config.policy == "pretrained":
-        try:
-            from gridresponder.agents.policy import load_pretrained
-
-            return load_pretrained(config.case, config.scenario)
-        except (ImportError, InputError, FileNotFoundError) as exc:
-            logger.info(
-                "no pretrained policy for %s/%s (%s): using the search optimum",
-                config.case,
-                config.scenario,
-                exc,
-            )
-    from gridresponder.agents.baselines import SearchPolicy
-
-    return SearchPolicy()
-
-
-__all__ = ["EngineConfig", "PredictedEffect", "ResponseEngine", "Why"]
+__all__ = ["Detector", "EngineConfig", "EngineStoppedError", "HourRecord", "ResponseEngine"]
+_ = StateAssessment

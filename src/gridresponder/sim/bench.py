@@ -3,22 +3,22 @@
 The decision time of an hour is what the engine measures itself: from reading the hour's data
 (measurements, IDS alerts) through fusion, state evaluation, RID, the policy and the checked
 recommendations. No training is timed (the detector is fitted before the day starts). An hour
-whose RID misses its cache (a new topology or DoS state: a pandapower solve) is reported
-separately as the RID call; the day's median and p95 are over the other hours.
+whose RID misses its cache (a new topology or reachability: a pandapower solve) is reported
+separately; the day's median and p95 are over the other hours. The state estimator runs
+every hour and is included.
 """
 
 from __future__ import annotations
 
 import tempfile
-import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from gridresponder.respond.engine import EngineConfig, ResponseEngine
 from gridresponder.respond.store import EventStore
+from gridresponder.sim.run import RunConfig, run_day
 
 #: The latency target of the engine's median decision time, ms.
 TARGET_MEDIAN_MS = 50.0
@@ -35,7 +35,7 @@ class RespondBench:
         decision_ms_median: median decision time over the hours without a RID cache miss, ms.
         decision_ms_p95: 95th percentile of the same, ms.
         decision_ms_max: maximum of the same, ms.
-        first_rid_ms: duration of the first RID call (cache miss), ms (None: no abnormal hour).
+        first_rid_ms: decision time of the first hour with a RID call (cache miss), ms.
         rid_calls: RID cache misses over the day.
         rid_hours: hours whose decision included a RID cache miss.
         decision_ms_by_hour: every hour's decision time, ms (RID misses included).
@@ -64,29 +64,8 @@ class RespondBench:
         return d
 
 
-class _TimedEngine(ResponseEngine):
-    """The engine, recording its per-hour decision times and RID cache misses."""
-
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
-        super().__init__(*args, **kwargs)
-        self.decision_ms: list[float] = []
-        self.rid_ms: list[tuple[int, float]] = []
-
-    def _rid(self, run_id: int, h: int) -> Any:
-        n = len(self._rid_cache)
-        t0 = time.perf_counter()
-        out = super()._rid(run_id, h)
-        if len(self._rid_cache) > n:
-            self.rid_ms.append((h, (time.perf_counter() - t0) * 1e3))
-        return out
-
-    def _finish(self, run_id: int, st: Any, report_dir: Path | None) -> Any:
-        self.decision_ms = list(st.decision_ms)
-        return super()._finish(run_id, st, report_dir)
-
-
 def bench_respond(
-    case: str = "ieee24", scenario: str = "uc2", *, day: int = 9, seed: int = 0, live: bool = False
+    case: str = "ieee24", scenario: str = "uc2", *, day: int = 0, seed: int = 0, live: bool = False
 ) -> RespondBench:
     """Run one day of the engine (auto-apply) and time every hour's decision.
 
@@ -99,19 +78,17 @@ def bench_respond(
     """
     with tempfile.TemporaryDirectory(prefix="gr-bench-") as tmp:
         store = EventStore.open(Path(tmp) / "bench.sqlite")
-        cfg = EngineConfig(case=case, scenario=scenario, day=day, seed=seed, auto_apply=True)
-        if live:
-            cfg = EngineConfig(**{**asdict(cfg), "live": True})
-        engine = _TimedEngine(cfg, store)
         try:
-            engine.run()
+            cfg = RunConfig(case=case, scenario=scenario, day=day, seed=seed, live=live,
+                            auto_apply=True)  # fmt: skip
+            result = run_day(cfg, store)
+            rid_hours = tuple(sorted({e.hour for e in store.events(result.summary.run_id, "rid")}))
         finally:
-            engine.close()
             store.close()
-    by_hour = tuple(float(x) for x in engine.decision_ms)
-    rid_hours = tuple(h for h, _ in engine.rid_ms)
+    by_hour = tuple(float(r.decision_ms) for r in result.hours)
     rest = np.array([x for h, x in enumerate(by_hour) if h not in rid_hours] or [np.nan])
     median = float(np.median(rest))
+    first = by_hour[rid_hours[0]] if rid_hours else None
     return RespondBench(
         case=case,
         scenario=scenario,
@@ -119,8 +96,8 @@ def bench_respond(
         decision_ms_median=median,
         decision_ms_p95=float(np.percentile(rest, 95)),
         decision_ms_max=float(np.max(rest)),
-        first_rid_ms=engine.rid_ms[0][1] if engine.rid_ms else None,
-        rid_calls=len(engine.rid_ms),
+        first_rid_ms=first,
+        rid_calls=len(rid_hours),
         rid_hours=rid_hours,
         decision_ms_by_hour=by_hour,
         target_median_ms=TARGET_MEDIAN_MS,

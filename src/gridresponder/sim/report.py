@@ -1,9 +1,9 @@
-"""The day's summary and report (HTML + PNG heatmap of bus voltages with and without the engine)."""
+"""The day's report: HTML + PNG heatmap of the true bus voltages with and without the engine."""
 
 from __future__ import annotations
 
 import html
-from dataclasses import asdict, dataclass
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -11,52 +11,9 @@ import numpy as np
 import numpy.typing as npt
 
 
-@dataclass(frozen=True, slots=True)
-class DaySummary:
-    """What ``gridresponder run --json`` prints.
-
-    Attributes:
-        run_id: the run's id in the event store.
-        case, scenario, day: what was run.
-        violations_with_engine: bus-hours outside the voltage band with the engine in control.
-        violations_without_engine: the same day with no control (devices at neutral).
-        loss_ratio_with_engine, loss_ratio_without_engine: mean hourly losses / total power.
-        commands_sent: commands sent through DNP3 (approved recommendations).
-        commands_delivered: of those, acknowledged by the device.
-        detection_delay_hours: hours from the scenario's first event to the first assessment
-            that sees it (a cyber disturbance for a cyber event, a physical one for a physical
-            event); None when the scenario has no event or it was never detected.
-        alerts: alerts raised (IDS and state evaluation).
-        recommendations: recommendations made; held_back: of those, held back.
-        rejected: recommendations an operator rejected.
-        decision_ms_median: median per-hour decision time (data in → recommendation out), ms.
-    """
-
-    run_id: int
-    case: str
-    scenario: str
-    day: int
-    violations_with_engine: int
-    violations_without_engine: int
-    loss_ratio_with_engine: float
-    loss_ratio_without_engine: float
-    commands_sent: int
-    commands_delivered: int
-    detection_delay_hours: int | None
-    alerts: int
-    recommendations: int
-    held_back: int
-    rejected: int
-    decision_ms_median: float
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready dict."""
-        return asdict(self)
-
-
 def write_report(
     out_dir: Path,
-    summary: DaySummary,
+    summary: Mapping[str, object],
     bus_numbers: npt.NDArray[np.int64],
     vm_with: npt.NDArray[np.float64],
     vm_without: npt.NDArray[np.float64],
@@ -67,7 +24,7 @@ def write_report(
 
     Args:
         out_dir: folder (created).
-        summary: the day's summary.
+        summary: the day's summary (``case``, ``scenario``, ``day`` and every figure).
         bus_numbers: (n_bus,) bus numbers.
         vm_with: (24, n_bus) voltages with the engine, p.u. (NaN for a diverged hour).
         vm_without: (24, n_bus) voltages with no control.
@@ -117,14 +74,15 @@ def write_report(
     )
     facts = "".join(
         f"<tr><th>{html.escape(k)}</th><td>{html.escape(str(v))}</td></tr>"
-        for k, v in summary.to_dict().items()
+        for k, v in summary.items()
     )
+    case, scen = html.escape(str(summary["case"])), html.escape(str(summary["scenario"]))
     page = f"""<!doctype html><html><head><meta charset="utf-8">
-<title>GridResponder report: {html.escape(summary.case)} / {html.escape(summary.scenario)}</title>
+<title>GridResponder report: {case} / {scen}</title>
 <style>body{{font-family:sans-serif;margin:2em}}table{{border-collapse:collapse}}
 td,th{{border:1px solid #ccc;padding:2px 8px;text-align:left}}</style></head><body>
-<h1>GridResponder: {html.escape(summary.case)}, scenario {html.escape(summary.scenario)},
-day {summary.day}</h1>
+<h1>GridResponder: {case}, scenario {scen},
+day {summary["day"]}</h1>
 <table>{facts}</table>
 <h2>Bus voltages over the day</h2><img src="voltages.png" alt="bus voltage heatmaps">
 <h2>Timeline</h2><table><tr><th>hour</th><th>state</th><th>disturbance</th><th>alerts</th>

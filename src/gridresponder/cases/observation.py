@@ -1,0 +1,233 @@
+"""The observation a Volt-Var policy sees, from what the control centre holds.
+
+Blocks, in order (float32, always inside the Box):
+
+====================  ===========  ===========================================  ==========
+block                 size         value                                        range
+====================  ===========  ===========================================  ==========
+``vm_pu``             n_bus        bus voltage magnitude, clipped               [0.8, 1.2]
+``cap_on``            n_cap        capacitor status seen by the control centre  {0, 1}
+``tap``               n_oltc       tap position, (tap - min)/(max - min)*2 - 1  [-1, 1]
+``soc``               n_bat        battery SoC seen by the control centre       [0, 1]
+``hour``              1            hour the next action controls, h / 24        [0, 1]
+``reachable``         n_dev        last transaction with the device succeeded   {0, 1}
+``rtt``               n_dev        log1p(RTT ms) / log1p(rtt_max_ms), clipped   [0, 1]
+``age``               n_dev        log1p(telemetry age h) / log1p(24), clipped  [0, 1]
+====================  ===========  ===========================================  ==========
+
+The last three blocks are present only when comms are observed (``n_dev`` = capacitors, then
+OLTCs, then batteries). A diverged power flow reads ``vm_pu = 0.8`` at every bus.
+:meth:`ObservationLayout.build` is for the control centre (checked arguments);
+:func:`observation_vector` is the same arithmetic unchecked, for the env's hot path.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+from gymnasium import spaces
+
+from gridresponder.cases.registry import Case
+from gridresponder.errors import InputError
+
+VM_OBS_MIN_PU = 0.8
+VM_OBS_MAX_PU = 1.2
+#: RTT that maps to 1.0 in the observation, ms (a DNP3 master's response timeout is ~5 s).
+RTT_OBS_MAX_MS = 10_000.0
+_LOG_RTT_MAX = math.log1p(RTT_OBS_MAX_MS)
+_LOG_AGE_MAX = math.log1p(24.0)
+#: Hours in the day the observation's ``hour`` block divides by.
+_HOURS = 24
+
+
+@dataclass(frozen=True, slots=True)
+class ObservationLayout:
+    """Where each block sits in the observation vector (see the module docstring).
+
+    Attributes:
+        n_bus: number of buses.
+        n_cap: number of capacitors.
+        n_oltc: number of OLTCs.
+        n_bat: number of batteries.
+        comms: True when the reachability / RTT / age blocks are present.
+    """
+
+    n_bus: int
+    n_cap: int
+    n_oltc: int
+    n_bat: int
+    comms: bool
+
+    @classmethod
+    def of(cls, case: Case, comms: bool) -> ObservationLayout:
+        """The layout of a case's observation, with or without the comms blocks."""
+        return cls(case.n_bus, len(case.capacitors), len(case.oltcs), len(case.batteries), comms)
+
+    @property
+    def n_dev(self) -> int:
+        """Number of devices."""
+        return self.n_cap + self.n_oltc + self.n_bat
+
+    @property
+    def size(self) -> int:
+        """Observation length."""
+        return self.n_bus + self.n_dev + 1 + (3 * self.n_dev if self.comms else 0)
+
+    def slices(self) -> dict[str, slice]:
+        """Block name → slice of the observation vector."""
+        sizes = [
+            ("vm_pu", self.n_bus),
+            ("cap_on", self.n_cap),
+            ("tap", self.n_oltc),
+            ("soc", self.n_bat),
+            ("hour", 1),
+        ]
+        if self.comms:
+            sizes += [("reachable", self.n_dev), ("rtt", self.n_dev), ("age", self.n_dev)]
+        out, k = {}, 0
+        for name, n in sizes:
+            out[name] = slice(k, k + n)
+            k += n
+        return out
+
+    def space(self) -> spaces.Box:
+        """The Gymnasium observation space."""
+        low = np.zeros(self.size, dtype=np.float32)
+        high = np.ones(self.size, dtype=np.float32)
+        sl = self.slices()
+        low[sl["vm_pu"]], high[sl["vm_pu"]] = VM_OBS_MIN_PU, VM_OBS_MAX_PU
+        low[sl["tap"]] = -1.0
+        return spaces.Box(low, high, dtype=np.float32)
+
+    def build(
+        self,
+        vm_pu: npt.ArrayLike | None,
+        cap_on: Sequence[int],
+        tap_pos: Sequence[int],
+        tap_min: Sequence[int],
+        tap_max: Sequence[int],
+        soc: Sequence[float],
+        hour: float,
+        reachable: Sequence[float] | None = None,
+        rtt_ms: Sequence[float] | None = None,
+        age_s: Sequence[float] | None = None,
+    ) -> npt.NDArray[np.float32]:
+        """The observation vector from what the control centre holds.
+
+        Args:
+            vm_pu: (n_bus,) bus voltages, p.u., or None when the power flow diverged.
+            cap_on: (n_cap,) capacitor status seen, 0/1.
+            tap_pos: (n_oltc,) tap positions seen.
+            tap_min: (n_oltc,) lowest tap position of each OLTC.
+            tap_max: (n_oltc,) highest tap position.
+            soc: (n_bat,) battery SoC seen, fractions.
+            hour: hour of the day the next action controls, 0..24.
+            reachable: (n_dev,) 1 where the last transaction with the device succeeded.
+            rtt_ms: (n_dev,) last round-trip time per device, ms.
+            age_s: (n_dev,) telemetry age per device, s (``inf``: never refreshed).
+
+        Returns:
+            (size,) float32 observation; the last three arguments are required exactly
+            when :attr:`comms` is true.
+
+        Raises:
+            InputError: a block of the wrong length, a non-finite voltage, an hour outside
+                0..24, or comms blocks given (missing) when the layout has none (has them).
+        """
+        blocks = (("cap_on", cap_on, self.n_cap), ("tap_pos", tap_pos, self.n_oltc),
+                  ("tap_min", tap_min, self.n_oltc), ("tap_max", tap_max, self.n_oltc),
+                  ("soc", soc, self.n_bat))  # fmt: skip
+        for what, seq, n in blocks:
+            _check_len(what, seq, n)
+        vm = None if vm_pu is None else np.asarray(vm_pu, dtype=np.float64).ravel()
+        if vm is not None:
+            _check_len("vm_pu", vm, self.n_bus)
+            if not np.isfinite(vm).all():
+                raise InputError("vm_pu has non-finite entries (pass None for a diverged solve)")
+        if not 0.0 <= hour <= _HOURS:
+            raise InputError(f"hour must be in 0..{_HOURS}, got {hour}")
+        given = [x is not None for x in (reachable, rtt_ms, age_s)]
+        comms: tuple[list[float], list[float], list[float]] | None = None
+        if self.comms:
+            if not all(given) or reachable is None or rtt_ms is None or age_s is None:
+                raise InputError("the layout observes comms: pass reachable, rtt_ms and age_s")
+            for what, seq in (("reachable", reachable), ("rtt_ms", rtt_ms), ("age_s", age_s)):
+                _check_len(what, seq, self.n_dev)
+            comms = ([float(r) for r in reachable], list(rtt_ms), list(age_s))
+        elif any(given):
+            raise InputError("the layout observes no comms: leave reachable, rtt_ms, age_s None")
+        norm = [(int(lo), int(hi) - int(lo)) for lo, hi in zip(tap_min, tap_max, strict=True)]
+        return observation_vector(vm, self.n_bus, [int(c) for c in cap_on],
+                                  [int(t) for t in tap_pos], norm, [float(s) for s in soc],
+                                  hour / _HOURS, comms)  # fmt: skip
+
+
+def _check_len(what: str, seq: Sequence[float] | npt.NDArray[np.float64], n: int) -> None:
+    if len(seq) != n:
+        raise InputError(f"{what} has {len(seq)} entries, the layout has {n}")
+
+
+def observation_vector(
+    vm_pu: npt.NDArray[np.float64] | None,
+    n_bus: int,
+    cap: list[int],
+    tap: list[int],
+    tap_norm: Sequence[tuple[int, int]],
+    soc: list[float],
+    hour_frac: float,
+    comms: tuple[Sequence[float], Sequence[float], Sequence[float]] | None,
+) -> npt.NDArray[np.float32]:
+    """The observation's arithmetic, unchecked (the env's hot path).
+
+    :meth:`ObservationLayout.build` checks its arguments and calls this.
+
+    Args:
+        vm_pu: (n_bus,) voltages, p.u., or None when diverged (reads 0.8 everywhere).
+        n_bus: number of buses.
+        cap: (n_cap,) capacitor status seen.
+        tap: (n_oltc,) tap positions seen.
+        tap_norm: (n_oltc,) ``(tap_min, tap_max - tap_min)`` per OLTC.
+        soc: (n_bat,) SoC seen.
+        hour_frac: hour the next action controls / 24.
+        comms: ``(reachable, rtt_ms, age_s)``, each (n_dev,), when observed, else None.
+
+    Returns:
+        The (size,) float32 observation.
+    """
+    if vm_pu is None:
+        vals = [VM_OBS_MIN_PU] * n_bus
+    else:
+        vals = vm_pu.tolist()
+        if min(vals) < VM_OBS_MIN_PU or max(vals) > VM_OBS_MAX_PU:
+            vals = [min(max(v, VM_OBS_MIN_PU), VM_OBS_MAX_PU) for v in vals]
+    vals += cap  # 0/1 ints: np.array casts them
+    taps = [2.0 * (t - lo) / span - 1.0 for t, (lo, span) in zip(tap, tap_norm, strict=True)]
+    if taps and (min(taps) < -1.0 or max(taps) > 1.0):  # clip only what needs it
+        taps = [min(max(x, -1.0), 1.0) for x in taps]
+    vals += taps
+    if soc and (min(soc) < 0.0 or max(soc) > 1.0):
+        soc = [min(max(x, 0.0), 1.0) for x in soc]
+    vals += soc
+    vals.append(hour_frac)
+    if comms is not None:
+        reachable, rtt_ms, age_s = comms
+        vals += reachable
+        vals += [rtt_feature(r) for r in rtt_ms]
+        vals += [age_feature(a) for a in age_s]
+    return np.array(vals, dtype=np.float32)
+
+
+def rtt_feature(rtt_ms: float) -> float:
+    """RTT (ms) on the observation's log scale, [0, 1]."""
+    return min(max(math.log1p(max(rtt_ms, 0.0)) / _LOG_RTT_MAX, 0.0), 1.0)
+
+
+def age_feature(age_s: float) -> float:
+    """Telemetry age (s) on the observation's log scale, [0, 1] (never refreshed is 1)."""
+    if not math.isfinite(age_s):
+        return 1.0
+    return min(max(math.log1p(max(age_s, 0.0) / 3600.0) / _LOG_AGE_MAX, 0.0), 1.0)

@@ -1,0 +1,260 @@
+"""The control centre's decisions, made and checked on its own grid model.
+
+:class:`GreedyPlanner` is the engine's fallback policy (no per-case trained policy is shipped
+yet): a coordinate search over the reachable devices' settings that minimises the predicted
+band excess first, then losses, with small switching and battery-use costs, every candidate
+predicted by :class:`~gridresponder.respond.model.GridModel` at the hour's *estimated*
+operating point. Battery set-points are limited to what the reported SoC allows for one hour.
+
+:func:`propose` turns a plan into recommendations: one command per device that changes, each
+with its predicted effect (alone), held back when it worsens the band excess alone *and* the
+plan does better without it (a command that only helps together with the others is kept).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Collection, Mapping
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from gridresponder.cases import Case
+from gridresponder.respond.estimation import DeviceSettings
+from gridresponder.respond.events import PredictedEffect, Why
+from gridresponder.respond.model import GridModel, Prediction
+from gridresponder.respond.reading import settings_of, with_settings
+
+#: Battery power levels the planner tries: ``(k / 8 - 1) · p_max_mw`` for k = 0..16.
+_BATTERY_LEVELS = 17
+
+
+@dataclass(frozen=True, slots=True)
+class PlanCosts:
+    """Weights of the planner's objective (per hour).
+
+    Attributes:
+        excess_per_pu: per p.u. of summed band excess over the buses.
+        loss_ratio: per unit of losses / load.
+        tap_step: per tap step moved.
+        cap_switch: per capacitor switched.
+        battery_use: per unit of |P| / p_max of each battery.
+        diverged: cost of a candidate whose power flow diverges.
+    """
+
+    excess_per_pu: float = 100.0
+    loss_ratio: float = 1.0
+    tap_step: float = 2e-4
+    cap_switch: float = 1e-3
+    battery_use: float = 2e-3
+    diverged: float = 1e6
+
+
+def band_excess_pu(case: Case, vm_pu: npt.NDArray[np.float64]) -> float:
+    """Summed per-unit excess outside the case's voltage band (a non-finite voltage: 1 pu)."""
+    vm = np.asarray(vm_pu, dtype=float)
+    bad = ~np.isfinite(vm)
+    return case.spec.band.excess_pu(vm[~bad]) + float(np.count_nonzero(bad))
+
+
+def band_violations(case: Case, vm_pu: npt.NDArray[np.float64]) -> int:
+    """Buses outside the case's voltage band."""
+    return case.spec.band.violations(vm_pu, nan_violates=True)
+
+
+def battery_limits_mw(case: Case, soc: tuple[float, ...]) -> list[tuple[float, float]]:
+    """(min, max) battery P for one hour at the reported SoC (generator convention)."""
+    out = []
+    for b, s in zip(case.batteries, soc, strict=True):
+        dis = max(0.0, (s - b.soc_min) * b.e_max_mwh * b.efficiency)
+        chg = max(0.0, (b.soc_max - s) * b.e_max_mwh / b.efficiency)
+        out.append((-min(b.p_max_mw, chg), min(b.p_max_mw, dis)))
+    return out
+
+
+class GreedyPlanner:
+    """Coordinate search on the control centre's model (see the module docstring).
+
+    Args:
+        case: the case.
+        model: the control centre's grid model (operating point already set for the hour).
+        costs: objective weights.
+        sweeps: most sweeps over the devices (stops at a fixed point).
+    """
+
+    name = "greedy"
+
+    def __init__(
+        self, case: Case, model: GridModel, costs: PlanCosts | None = None, sweeps: int = 3
+    ) -> None:
+        self.case = case
+        self.model = model
+        self.costs = costs or PlanCosts()
+        self.sweeps = sweeps
+        self.n_evals = 0
+
+    def cost(self, current: DeviceSettings, cand: DeviceSettings) -> float:
+        """The objective of ``cand`` (lower is better)."""
+        self.n_evals += 1
+        p = self.model.predict(cand)
+        w = self.costs
+        if not p.converged:
+            return w.diverged
+        j = w.excess_per_pu * band_excess_pu(self.case, p.vm_pu)
+        j += w.loss_ratio * p.losses_mw / max(p.load_mw, 1e-9)
+        j += w.tap_step * sum(
+            abs(a - b) for a, b in zip(cand.tap_pos, current.tap_pos, strict=True)
+        )
+        j += w.cap_switch * sum(a != b for a, b in zip(cand.cap_on, current.cap_on, strict=True))
+        j += w.battery_use * sum(
+            abs(pw) / b.p_max_mw
+            for pw, b in zip(cand.battery_p_mw, self.case.batteries, strict=True)
+        )
+        return j
+
+    def _choices(self, name: str, limits: Mapping[str, tuple[float, float]]) -> list[float]:
+        c = self.case
+        kind = c.devices.kind_of(name)
+        if kind == "capacitor":
+            return [0.0, 1.0]
+        if kind == "oltc":
+            o = c.oltcs[c.devices.index_of(name)]
+            return [float(t) for t in range(o.tap_min, o.tap_max + 1)]
+        b = c.batteries[c.devices.index_of(name)]
+        lo, hi = limits[name]
+        levels = {0.0, lo, hi}
+        for k in range(_BATTERY_LEVELS):
+            v = (k / ((_BATTERY_LEVELS - 1) / 2) - 1.0) * b.p_max_mw
+            if lo - 1e-9 <= v <= hi + 1e-9:
+                levels.add(v)
+        return sorted(levels)
+
+    def plan(
+        self, current: DeviceSettings, soc: tuple[float, ...], free: Collection[str]
+    ) -> dict[str, float]:
+        """New settings (device → value) for the ``free`` devices that improve the objective.
+
+        Args:
+            current: the settings the devices report now.
+            soc: (n_bat,) reported state of charge.
+            free: devices the planner may move (reachable, and in RID's acting set if used).
+
+        Returns:
+            Only the devices whose setting changes.
+        """
+        c = self.case
+        lim = {b.name: lh for b, lh in zip(c.batteries, battery_limits_mw(c, soc), strict=True)}
+        base = settings_of(c, current)
+        best: dict[str, float] = {}
+        for name in free:  # a battery outside its SoC window is first brought inside it
+            if name in lim:
+                lo, hi = lim[name]
+                v = min(max(base[name], lo), hi)
+                if v != base[name]:
+                    best[name] = v
+        best_j = self.cost(current, with_settings(c, current, best))
+        order = [n for n in c.devices.names if n in set(free)]
+        for _ in range(self.sweeps):
+            improved = False
+            for name in order:
+                for v in self._choices(name, lim):
+                    if v == best.get(name, base[name]):
+                        continue
+                    trial = {**best, name: v}
+                    j = self.cost(current, with_settings(c, current, trial))
+                    if j < best_j - 1e-12:
+                        best, best_j, improved = trial, j, True
+            if not improved:
+                break
+        return {n: v for n, v in best.items() if not math.isclose(v, base[n], abs_tol=1e-9)}
+
+
+@dataclass(frozen=True, slots=True)
+class Proposal:
+    """One recommended command before it is stored.
+
+    Attributes:
+        device: device name.
+        value: capacitor 0/1, tap position, or battery set-point in MW.
+        description: one line for the operator ("Switch Capacitor 1 on").
+        effect: predicted voltages, losses and violations before and after (this command alone).
+        why: the device's RID role and sensitivity.
+        held_back: the model predicts it worsens violations.
+        held_reason: why it was held back ("" when not).
+    """
+
+    device: str
+    value: float
+    description: str
+    effect: PredictedEffect
+    why: Why
+    held_back: bool
+    held_reason: str
+
+
+def describe(case: Case, device: str, value: float) -> str:
+    """One line an operator reads: ``"Switch Capacitor 1 on"``, ``"Set OLTC 1-4 to tap +3"``."""
+    kind = case.devices.kind_of(device)
+    if kind == "capacitor":
+        return f"Switch {device} {'on' if value >= 0.5 else 'off'}"
+    if kind == "oltc":
+        return f"Set {device} to tap {int(value):+d}"
+    verb = "discharge" if value > 0 else "charge"
+    return f"Set {device} to {verb} {abs(value):.1f} MW" if value else f"Set {device} idle"
+
+
+def _effect(case: Case, before: Prediction, after: Prediction) -> PredictedEffect:
+    n = case.n_bus
+    nan = np.full(n, np.nan)
+    vb = before.vm_pu if before.converged else nan
+    va = after.vm_pu if after.converged else nan
+    return PredictedEffect(
+        vm_before=tuple(float(v) for v in vb),
+        vm_after=tuple(float(v) for v in va),
+        losses_before_mw=float(before.losses_mw),
+        losses_after_mw=float(after.losses_mw),
+        violations_before=band_violations(case, vb),
+        violations_after=band_violations(case, va),
+        bus_numbers=tuple(int(b) for b in case.bus_numbers),
+    )
+
+
+def propose(
+    case: Case,
+    model: GridModel,
+    current: DeviceSettings,
+    changes: Mapping[str, float],
+    *,
+    roles: Mapping[str, str],
+    sensitivity: Mapping[str, float],
+) -> list[Proposal]:
+    """The commands of ``changes``, each checked by the model (see the module docstring)."""
+    if not changes:
+        return []
+    before = model.predict(current)
+    full = model.predict(with_settings(case, current, changes))
+    excess_full = band_excess_pu(case, full.vm_pu)
+    excess_before = band_excess_pu(case, before.vm_pu)
+    out: list[Proposal] = []
+    for device, value in changes.items():
+        after = model.predict(with_settings(case, current, {device: value}))
+        effect = _effect(case, before, after)
+        alone_worse = band_excess_pu(case, after.vm_pu) > excess_before + 1e-9
+        without = {d: v for d, v in changes.items() if d != device}
+        vm_without = model.predict(with_settings(case, current, without)).vm_pu
+        harmful = excess_full > band_excess_pu(case, vm_without) + 1e-9
+        worse = alone_worse and (harmful or len(changes) == 1)
+        reason = (
+            "predicted to worsen voltage violations "
+            f"({effect.violations_before} → {effect.violations_after} buses outside the band)"
+            if worse
+            else ""
+        )
+        why = Why(roles.get(device, "not analysed"), float(sensitivity.get(device, 0.0)))
+        out.append(
+            Proposal(
+                device, float(value), describe(case, device, value), effect, why, worse, reason
+            )
+        )
+    return out

@@ -1,0 +1,79 @@
+"""A day of the engine against the plant, scored from the plant's log."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gridresponder.cases import load_case
+from gridresponder.cases.calendar import TEST_DAYS
+from gridresponder.cases.scenarios import get_scenario
+from gridresponder.respond.store import EventStore
+from gridresponder.sim.run import RunConfig, no_control_day, run_day
+from gridresponder.sim.score import event_names, is_band_alert
+
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples" / "scenarios"
+
+
+@pytest.fixture(scope="module")
+def dos_day(tmp_path_factory: pytest.TempPathFactory):
+    store = EventStore.open(tmp_path_factory.mktemp("run") / "s.sqlite")
+    cfg = RunConfig(case="wscc9", scenario="dos-battery1", day=TEST_DAYS[0], auto_apply=True)
+    return run_day(cfg, store), store
+
+
+def test_dos_day_is_scored_from_the_truth(dos_day) -> None:
+    result, store = dos_day
+    s = result.summary
+    case = load_case("wscc9")
+    # the figures are the plant's: recount them from the voltage tables independently
+    lo, hi = case.spec.vm_min_pu, case.spec.vm_max_pu
+    bad = (result.vm_with < lo - 1e-6) | (result.vm_with > hi + 1e-6) | ~np.isfinite(result.vm_with)
+    assert s.violations_with_engine == int(bad.sum())
+    assert s.violations_with_engine <= s.violations_without_engine
+    # the engine learned of the DoS from its own timeouts: at most one command lost per onset
+    assert s.commands_to_unreachable <= 1
+    assert s.detection_delays_hours[0] is not None and s.detection_delays_hours[0] <= 1
+    assert s.policy_used and set(s.policy_used) <= {"greedy"}
+    assert s.commands_delivered <= s.commands_sent
+    # the engine never commanded Battery 1 after it found it unreachable
+    found = next(r.hour for r in result.hours if "Battery 1" in r.unreachable)
+    later = [r for r in result.hours if r.hour > found and "Battery 1" in r.commands]
+    assert not later
+
+
+def test_no_control_day_leaves_every_device_at_neutral() -> None:
+    case = load_case("wscc9")
+    plant = no_control_day(case, get_scenario("wscc9", "normal"), TEST_DAYS[0], 0)
+    assert len(plant.log.hours) == 24
+    assert all(c.source == "master" for c in plant.log.commands) and not plant.log.commands
+    for t in plant.log.hours:
+        assert all(v == 0 for k, v in t.settings.items() if not k.startswith("Battery"))
+
+
+def test_event_names_and_band_alerts() -> None:
+    case = load_case("ieee24")
+    uc2 = get_scenario("ieee24", "uc2")
+    names = [event_names(case, e) for e in uc2.events]
+    assert any("24-3" in n for n in names[1])
+    assert is_band_alert("abnormal state: physical (2 buses outside the 0.95–1.05 pu band)")
+    assert not is_band_alert("Battery 1 unreachable: its outstation did not answer")
+
+
+@pytest.mark.parametrize(
+    ("case", "scenario"),
+    [
+        ("wscc9", "wscc9-dos-oltc28.toml"),
+        ("wscc9", "wscc9-measurement-injection.toml"),
+        ("ieee24", "ieee24-injection.toml"),
+    ],
+)
+def test_scenario_files_run_end_to_end(tmp_path: Path, case: str, scenario: str) -> None:
+    store = EventStore.open(tmp_path / "s.sqlite")
+    cfg = RunConfig(case=case, scenario=str(EXAMPLES / scenario), day=TEST_DAYS[1], auto_apply=True)
+    s = run_day(cfg, store).summary
+    assert len(s.detection_delays_hours) == len(get_scenario(case, str(EXAMPLES / scenario)).events)
+    json.dumps(s.to_dict())
