@@ -121,7 +121,7 @@ def is_band_alert(msg: str) -> bool:
     if not msg.startswith("abnormal state:"):
         return False
     reasons = msg.partition("(")[2].rstrip(")").split("; ")
-    return all("outside" in r and "band" in r for r in reasons if r)
+    return all("outside" in r and " pu" in r for r in reasons if r)
 
 
 def detection_delays(
