@@ -1,4 +1,7 @@
-"""The case device map: one DNP3 outstation per device, grouped under the substations."""
+"""The case device map (``cases.scada``): one DNP3 outstation per device, under substations.
+
+Also the env's DNP3 channel (``comms="dnp3"``), which is built from that map's device rows.
+"""
 
 from __future__ import annotations
 
@@ -6,14 +9,15 @@ import numpy as np
 import pytest
 
 from gridresponder.cases import load_case
-from gridresponder.cyber.points import build_point_map
-from gridresponder.cyber.sim_channel import Dnp3Channel
-from gridresponder.env.devices import (
+from gridresponder.cases.scada import (
     DEFAULT_SUBSTATION,
     dnp3_devices,
     substation_buses,
     substation_for_bus,
 )
+from gridresponder.cyber.points import build_point_map
+from gridresponder.cyber.sim_channel import Dnp3Channel
+from gridresponder.env.comms import make_channel
 from gridresponder.errors import InputError
 
 
@@ -81,3 +85,20 @@ def test_defaults_and_errors(tiny_case) -> None:  # type: ignore[no-untyped-def]
     assert dnp3_devices(tiny_case, default_substation="X")[0][2].startswith("X/")
     with pytest.raises(InputError):
         substation_for_bus(load_case("wscc9"), 99)
+
+
+def test_env_dnp3_channel_serves_the_controllable_devices_one_outstation_each() -> None:
+    case = load_case("wscc9")
+    ch = make_channel("dnp3", case)
+    assert isinstance(ch, Dnp3Channel)
+    served = {(d.name, d.kind, d.outstation) for d in ch.point_map.devices}
+    expected = {
+        ("Capacitor 1", "capacitor", "B/Capacitor 1"),
+        ("Capacitor 2", "capacitor", "A/Capacitor 2"),
+    }
+    expected |= {("OLTC 1-4", "oltc", "A/OLTC 1-4"), ("OLTC 2-8", "oltc", "B/OLTC 2-8")}
+    expected |= {("OLTC 3-6", "oltc", "C/OLTC 3-6"), ("Battery 1", "battery", "C/Battery 1")}
+    assert served == expected  # no bus RTUs: the env reads voltages from its estimator
+    assert [om.name for om in ch.point_map.outstations] == sorted(o for *_, o in expected)
+    with pytest.raises(InputError, match="unknown comms"):
+        make_channel("tcp", case)

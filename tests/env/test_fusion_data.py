@@ -12,6 +12,7 @@ import typer
 from typer.testing import CliRunner
 
 from gridresponder.cases import load_case
+from gridresponder.cases.calendar import N_DAYS, TRAIN_DAYS, split_of
 from gridresponder.cases.scenarios import get_scenario
 from gridresponder.cli.commands_fusion import register
 from gridresponder.env.fusion_data import (
@@ -99,6 +100,27 @@ def test_dos_on_a_battery_times_out_and_is_unstable_on_wscc9() -> None:
     assert (df[df["scenario"] == "normal"]["rtt_timed_out"] == 0).all()
 
 
+def test_days_unset_draws_from_the_whole_year(ieee24_table: pd.DataFrame) -> None:
+    doy = ieee24_table.groupby("group")["day_of_year"].nunique()
+    assert (doy == 1).all()  # one drawn day per scenario-day
+    assert ieee24_table["day_of_year"].between(0, N_DAYS - 1).all()
+    case = load_case("wscc9")
+    df = generate_dataset(case, ["normal"], 40 * 24, seed=0)
+    splits = {split_of(int(d)) for d in df["day_of_year"].unique()}
+    assert splits == {"train", "validation", "test"}  # 40 draws from 364 days reach all three
+
+
+def test_days_pool_keeps_every_row_on_a_training_day() -> None:
+    case = load_case("wscc9")
+    cfg = DatasetConfig(days=TRAIN_DAYS)
+    df = generate_dataset(case, ["normal", "dos-battery1"], 10 * 48, seed=2, config=cfg)
+    assert len(df) == 480 and df["day_of_year"].nunique() > 5
+    assert {split_of(int(d)) for d in df["day_of_year"]} == {"train"}
+    one = generate_dataset(case, ["normal"], 48, seed=2, config=DatasetConfig(days=(100,)))
+    assert (one["day_of_year"] == 100).all()
+    assert one["group"].nunique() == 2 and not np.allclose(one["vm_pu_5"][:24], one["vm_pu_5"][24:])
+
+
 def test_label_thresholds_mirror_fusion_label_rule() -> None:
     import dataclasses
 
@@ -117,6 +139,9 @@ def test_bad_input() -> None:
         generate_dataset(case, [], 24, seed=0)
     with pytest.raises(InputError):
         DatasetConfig(days=(400,))
+    for bad in ((), (-1,), (1.5,), (True,)):
+        with pytest.raises(InputError):
+            DatasetConfig(days=bad)  # type: ignore[arg-type]
     with pytest.raises(InputError):
         generate_dataset(case, ["uc1"], 24, seed=0, config=DatasetConfig(monitored=("OS X",)))
 

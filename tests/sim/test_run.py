@@ -59,7 +59,7 @@ def test_event_names_and_band_alerts() -> None:
     uc2 = get_scenario("ieee24", "uc2")
     names = [event_names(case, e) for e in uc2.events]
     assert any("24-3" in n for n in names[1])
-    msg = "abnormal state: physical (2 bus voltage(s) outside [0.95, 1.05] pu (worst bus 6: 1.06 pu))"
+    msg = "abnormal state: physical (2 bus voltage(s) outside [0.95, 1.05] pu (worst bus 6: 1.06))"
     assert is_band_alert(msg)
     assert not is_band_alert("abnormal state: cyber (Battery 1 timed out)")
     assert not is_band_alert("Battery 1 unreachable: its outstation did not answer")

@@ -52,7 +52,7 @@ def _to_env(env: VoltVarEnv, discrete: npt.NDArray[Any]) -> npt.NDArray[Any]:
     """A ``MultiDiscrete`` action in the env's own action space (Box when continuous)."""
     if not env.layout.continuous:
         return discrete
-    d = env._discrete_layout.decode(discrete)
+    d = env.discrete_layout.decode(discrete)
     return env.layout.encode(d.cap_on, d.tap_pos, d.battery_frac)
 
 
@@ -65,7 +65,7 @@ class NoOpPolicy:
         pass
 
     def act(self, obs: npt.NDArray[np.float32], env: VoltVarEnv) -> npt.NDArray[Any]:  # noqa: D102
-        lay = env._discrete_layout
+        lay = env.discrete_layout
         taps = [min(max(0, lo), hi) for lo, hi in zip(lay.tap_min, lay.tap_max, strict=True)]
         return _to_env(env, lay.encode([0] * lay.n_cap, taps, [0.0] * lay.n_bat))
 
@@ -125,7 +125,7 @@ class RulePolicy:
         pass
 
     def act(self, obs: npt.NDArray[np.float32], env: VoltVarEnv) -> npt.NDArray[Any]:  # noqa: D102
-        c, lay = env.case, env._discrete_layout
+        c, lay = env.case, env.discrete_layout
         vm = obs[env.obs_layout.slices()["vm_pu"]].astype(float)
         pos = {int(b): k for k, b in enumerate(c.bus_numbers)}
         band = c.spec.band
@@ -185,7 +185,7 @@ class SearchPolicy:
         return r if math.isfinite(r) else -math.inf
 
     def act(self, obs: npt.NDArray[np.float32], env: VoltVarEnv) -> npt.NDArray[Any]:  # noqa: D102
-        lay = env._discrete_layout
+        lay = env.discrete_layout
         nvec = lay.nvec.tolist()
         d = env.device_state()
         hold = lay.encode(d.cap_on, d.tap_pos, d.battery_frac)
@@ -224,7 +224,7 @@ class SearchPolicy:
     def _discrete(
         env: VoltVarEnv, action: npt.NDArray[Any], hold: npt.NDArray[Any], down: set[int]
     ) -> npt.NDArray[Any]:
-        lay = env._discrete_layout
+        lay = env.discrete_layout
         if env.layout.continuous:
             d = env.layout.decode(action)
             action = lay.encode(d.cap_on, d.tap_pos, d.battery_frac)

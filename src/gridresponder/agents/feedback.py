@@ -195,7 +195,7 @@ def matching(
     vm = getattr(env, "_vm", None)
     if vm is None:
         return 0, 0
-    near = [r for r in rejections if in_neighbourhood(r, vm, env._hour, s)]
+    near = [r for r in rejections if in_neighbourhood(r, vm, env.hour, s)]
     return len(near), sum(commands(env, r, action) for r in near)
 
 

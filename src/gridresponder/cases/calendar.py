@@ -164,3 +164,21 @@ def days_of(split: str) -> tuple[int, ...]:
         msg = f"unknown split {split!r} (known: {', '.join(SPLIT_NAMES)})"
         raise InputError(msg)
     return SPLITS[split]
+
+
+def spread_days(split: str, n: int) -> tuple[int, ...]:
+    """``n`` days of ``split`` spread evenly over it (so over its seasons), in order.
+
+    Every figure measured on "N days of a split" uses this selection.
+
+    Raises:
+        InputError: an unknown split, or ``n`` outside 1..len(split).
+    """
+    pool = days_of(split)
+    if not 1 <= n <= len(pool):
+        msg = f"--days must be in 1..{len(pool)} for the {split} split, got {n}"
+        raise InputError(msg)
+    if n == 1:
+        return (pool[0],)
+    step = (len(pool) - 1) / (n - 1)
+    return tuple(pool[round(k * step)] for k in range(n))

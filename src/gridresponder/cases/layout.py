@@ -132,6 +132,11 @@ class ActionLayout:
         """(size,) choices per device: 2 per capacitor, the tap positions, 33 battery levels."""
         return np.array(self._nvec, dtype=np.int64)
 
+    @property
+    def choices(self) -> tuple[int, ...]:
+        """(size,) choices per device as plain ints (:attr:`nvec` as a tuple)."""
+        return self._nvec
+
     def space(self) -> spaces.Space[npt.NDArray[np.generic]]:
         """The Gymnasium action space."""
         if self.continuous:
@@ -281,7 +286,7 @@ def hold_mask(
     Returns:
         (sum(nvec),) bool mask.
     """
-    nvec = list(layout._nvec)
+    nvec = list(layout.choices)
     mask = np.ones(sum(nvec), dtype=bool)
     offsets = [0]
     for n in nvec[:-1]:

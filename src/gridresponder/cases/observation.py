@@ -31,6 +31,7 @@ import numpy as np
 import numpy.typing as npt
 from gymnasium import spaces
 
+from gridresponder.cases.calendar import HOURS
 from gridresponder.cases.registry import Case
 from gridresponder.errors import InputError
 
@@ -39,9 +40,7 @@ VM_OBS_MAX_PU = 1.2
 #: RTT that maps to 1.0 in the observation, ms (a DNP3 master's response timeout is ~5 s).
 RTT_OBS_MAX_MS = 10_000.0
 _LOG_RTT_MAX = math.log1p(RTT_OBS_MAX_MS)
-_LOG_AGE_MAX = math.log1p(24.0)
-#: Hours in the day the observation's ``hour`` block divides by.
-_HOURS = 24
+_LOG_AGE_MAX = math.log1p(float(HOURS))
 
 
 @dataclass(frozen=True, slots=True)
@@ -148,8 +147,8 @@ class ObservationLayout:
             _check_len("vm_pu", vm, self.n_bus)
             if not np.isfinite(vm).all():
                 raise InputError("vm_pu has non-finite entries (pass None for a diverged solve)")
-        if not 0.0 <= hour <= _HOURS:
-            raise InputError(f"hour must be in 0..{_HOURS}, got {hour}")
+        if not 0.0 <= hour <= HOURS:
+            raise InputError(f"hour must be in 0..{HOURS}, got {hour}")
         given = [x is not None for x in (reachable, rtt_ms, age_s)]
         comms: tuple[list[float], list[float], list[float]] | None = None
         if self.comms:
@@ -163,7 +162,7 @@ class ObservationLayout:
         norm = [(int(lo), int(hi) - int(lo)) for lo, hi in zip(tap_min, tap_max, strict=True)]
         return observation_vector(vm, self.n_bus, [int(c) for c in cap_on],
                                   [int(t) for t in tap_pos], norm, [float(s) for s in soc],
-                                  hour / _HOURS, comms)  # fmt: skip
+                                  hour / HOURS, comms)  # fmt: skip
 
 
 def _check_len(what: str, seq: Sequence[float] | npt.NDArray[np.float64], n: int) -> None:

@@ -1,19 +1,29 @@
 """``gridresponder dnp3 ...``: serve DNP3 outstations on loopback and poll them.
 
-``dnp3 outstation --case NAME`` serves the case's outstations (one per device plus one per
-substation's buses) backed by a :class:`~gridresponder.env.gridsim.GridSimulator`: commands
-change the setpoints and the grid is re-solved. ``--demo`` / ``--devices-json`` serve plain
-outstations (commands only echo into their databases). ``dnp3 poll`` is a real master: an
-integrity poll, then optional DIRECT_OPERATE commands named by point (``setpoint_mw=20``,
-``status=1``; the point map comes from ``--case`` or ``--map-json``) or by index
-(``ao:0=20``, ``crob:0=1``).
+``dnp3 outstation --case NAME`` serves the outstations of a :class:`~gridresponder.plant.Plant`
+(the case's SCADA spec, :class:`~gridresponder.cases.scada.ScadaSpec`: one outstation per
+controllable device plus one bus/substation RTU per substation, which also serves its
+branches' flows and breakers) at one hour of a day and scenario: a command an outstation
+decodes goes to the plant, which applies it (capacitor, tap, battery set-point, breaker), re-solves
+the grid and refreshes every database, so the next poll reads the new operating point. Values
+are the solved ones unless ``--noise`` (the plant's measurement noise and deadbands); the
+scenario's cyber events (DoS, injections) are not played against the TCP server.
+``--demo`` / ``--devices-json`` serve plain outstations (commands only echo into their
+databases).
+
+``dnp3 poll`` is a real master: an integrity poll, then optional DIRECT_OPERATE commands named
+by point (``setpoint_mw=20``, ``status=1``, ``Line 4-5.closed=0``; the point map comes from
+``--case``, built from the same SCADA spec, or from ``--map-json``) or by index (``ao:0=20``,
+``crob:0=1``).
 """
 
 from __future__ import annotations
 
 import asyncio
 import json
+import math
 import signal
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
@@ -22,7 +32,9 @@ import typer
 from gridresponder.errors import InputError
 
 if TYPE_CHECKING:
+    from gridresponder.cyber.outstation import Outstation
     from gridresponder.cyber.points import OutstationMap, PointMap
+    from gridresponder.plant import Plant
 
 
 def register(app: typer.Typer) -> None:
@@ -34,13 +46,24 @@ def register(app: typer.Typer) -> None:
     @sub.command("outstation")
     def outstation(
         case: Annotated[
-            str | None, typer.Option(help="Serve this case's outstations (grid simulator).")
+            str | None, typer.Option(help="Serve this case's outstations (the plant).")
         ] = None,
         scenario: Annotated[str, typer.Option(help="Scenario of the served day.")] = "normal",
-        day: Annotated[int | None, typer.Option(help="Day of the year, 0-363.")] = None,
+        day: Annotated[
+            int | None, typer.Option(help="Day of the year, 0-363 (default: a winter weekday).")
+        ] = None,
         hour: Annotated[int, typer.Option(help="Hour of the day, 0-23.")] = 12,
+        seed: Annotated[
+            int, typer.Option(help="Seed of the day's per-load variation and of the noise.")
+        ] = 0,
+        noise: Annotated[
+            bool,
+            typer.Option(
+                "--noise", help="Report with the plant's measurement noise and deadbands."
+            ),
+        ] = False,
         devices_json: Annotated[
-            Path | None, typer.Option(help="JSON list of [name, kind, outstation].")
+            Path | None, typer.Option(help="JSON list of \\[name, kind, outstation].")
         ] = None,
         demo: Annotated[
             bool, typer.Option("--demo", help="Use the wscc9 demo device list.")
@@ -55,16 +78,21 @@ def register(app: typer.Typer) -> None:
         if sum((case is not None, devices_json is not None, demo)) != 1:
             raise InputError("give exactly one of --case NAME, --devices-json FILE or --demo")
         info: dict[str, object] = {"host": "127.0.0.1", "master_address": 1}
+        stations: Sequence[Outstation]
         if case is not None:
-            from gridresponder.env.gridsim import GridSimulator
-
-            sim = GridSimulator(case, scenario=scenario, day=day, hour=hour)
-            stations, pmap = sim.outstations, sim.point_map
-            info |= {"case": sim.case.name, "scenario": scenario, "day": sim.day, "hour": hour}
+            plant = serving_plant(case, scenario, day=day, hour=hour, seed=seed, noise=noise)
+            stations = plant.outstations
+            info |= {
+                "case": plant.case.name,
+                "scenario": scenario,
+                "day": plant.day,
+                "hour": plant.hour,
+                "seed": seed,
+                "noise": noise,
+            }
         else:
-            pmap = _device_map(devices_json)
-            stations = [Outstation(m) for m in pmap.outstations]
-        asyncio.run(_serve(stations, pmap, port, info))
+            stations = [Outstation(m) for m in _device_map(devices_json).outstations]
+        asyncio.run(_serve(stations, port, info))
 
     @sub.command("poll")
     def poll(
@@ -87,15 +115,70 @@ def register(app: typer.Typer) -> None:
         as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
     ) -> None:
         """A real integrity poll (and optional commands); prints decoded points and RTT."""
-        omap = _remote_map(address, case, map_json)
-        result = asyncio.run(_poll(port, address, operate or [], timeout_s, omap))
+        omap = remote_map(address, case, map_json)
+        result = asyncio.run(poll_outstation(port, address, operate or [], timeout_s, omap))
         if as_json:
-            print(json.dumps(result))
+            print(json.dumps(_json_safe(result), allow_nan=False))
         else:
             for k, v in result.items():
                 print(f"{k}: {v}")
 
     app.add_typer(sub, name="dnp3")
+
+
+def serving_plant(
+    case: str,
+    scenario: str = "normal",
+    *,
+    day: int | None = None,
+    hour: int = 12,
+    seed: int = 0,
+    noise: bool = False,
+) -> Plant:
+    """The plant ``dnp3 outstation --case`` serves, with ``hour`` begun.
+
+    Args:
+        case: case name or spec file.
+        scenario: scenario name or file (its physical events shape the hour).
+        day: day of the year, 0–363 (default: a typical winter weekday).
+        hour: the hour begun, 0–23 (batteries at their initial state of charge).
+        seed: the plant's seed (the day's per-load variation, network and noise).
+        noise: report with the plant's default measurement noise and deadbands (else exact).
+
+    Raises:
+        InputError: unknown case or scenario, a day or hour out of range.
+    """
+    from gridresponder.cases import load_case
+    from gridresponder.cases.profiles import typical_winter_weekday
+    from gridresponder.cases.scenarios import get_scenario
+    from gridresponder.plant import MeasurementNoise, Plant
+
+    d = typical_winter_weekday() if day is None else day
+    if not 0 <= d <= 363:
+        raise InputError(f"--day must be in 0..363, got {d}")
+    if not 0 <= hour <= 23:
+        raise InputError(f"--hour must be in 0..23, got {hour}")
+    c = load_case(case)
+    plant = Plant(
+        c,
+        get_scenario(c.name, scenario),
+        day=d,
+        seed=seed,
+        noise=MeasurementNoise() if noise else MeasurementNoise.off(),
+    )
+    plant.begin_hour(hour)
+    return plant
+
+
+def _json_safe(obj: object) -> object:
+    """``obj`` with every non-finite float (a diverged grid's NaN readings) as None (null)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_json_safe(v) for v in obj]
+    return obj
 
 
 def _device_map(devices_json: Path | None) -> PointMap:
@@ -112,7 +195,8 @@ def _device_map(devices_json: Path | None) -> PointMap:
     return build_point_map(devices)
 
 
-async def _serve(stations: list, pmap: PointMap, port: int, info: dict[str, object]) -> None:  # type: ignore[type-arg]
+async def _serve(stations: Sequence[Outstation], port: int, info: dict[str, object]) -> None:
+    """Serve ``stations`` on one port until SIGINT / SIGTERM; print the JSON line first."""
     from gridresponder.cyber.live import OutstationServer
 
     server = OutstationServer(stations, port=port)
@@ -120,7 +204,8 @@ async def _serve(stations: list, pmap: PointMap, port: int, info: dict[str, obje
         await server.start()
     except OSError as exc:
         raise InputError(f"cannot listen on 127.0.0.1:{port}: {exc}") from exc
-    info = {**info, "port": server.port, "outstations": [m.to_json() for m in pmap.outstations]}
+    maps = [o.map.to_json() for o in stations]
+    info = {**info, "port": server.port, "outstations": maps}
     print(json.dumps(info), flush=True)
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
@@ -132,8 +217,17 @@ async def _serve(stations: list, pmap: PointMap, port: int, info: dict[str, obje
         await server.stop()
 
 
-def _remote_map(address: int, case: str | None, map_json: Path | None) -> OutstationMap | None:
-    """The point map of the outstation at ``address`` from a case or the server's JSON line."""
+def remote_map(address: int, case: str | None, map_json: Path | None) -> OutstationMap | None:
+    """The point map of the outstation at ``address``, or None when neither source is given.
+
+    From ``case``: the case's SCADA spec (:class:`~gridresponder.cases.scada.ScadaSpec`, the
+    plant's own layout, branch points of the bus RTUs included); from ``map_json``: the JSON
+    line a ``dnp3 outstation`` server printed.
+
+    Raises:
+        InputError: both sources, an unknown case, no outstation at ``address`` or an
+            unreadable map file.
+    """
     from gridresponder.cyber.points import (
         DeviceSpec,
         OutstationMap,
@@ -146,9 +240,9 @@ def _remote_map(address: int, case: str | None, map_json: Path | None) -> Outsta
         raise InputError("give at most one of --case and --map-json")
     if case is not None:
         from gridresponder.cases import load_case
-        from gridresponder.env.devices import dnp3_devices
+        from gridresponder.cases.scada import ScadaSpec
 
-        for om in build_point_map(dnp3_devices(load_case(case))).outstations:
+        for om in build_point_map(ScadaSpec.of(load_case(case)).device_rows()).outstations:
             if om.address == address:
                 return om
         raise InputError(f"case {case} has no outstation at DNP3 address {address}")
@@ -203,9 +297,25 @@ def _parse_operate(spec: str, omap: OutstationMap | None) -> tuple[str, int, flo
     return hits[0].type, hits[0].index, value, hits[0].device
 
 
-async def _poll(
+async def poll_outstation(
     port: int, address: int, operate: list[str], timeout_s: float, omap: OutstationMap | None
 ) -> dict[str, object]:
+    """One integrity poll of the outstation at ``address``, then each ``--operate`` command.
+
+    Args:
+        port: TCP port on 127.0.0.1.
+        address: the outstation's DNP3 address.
+        operate: ``POINT=VALUE`` / ``DEVICE.POINT=VALUE`` (needs ``omap``) or
+            ``ao:INDEX=VALUE`` / ``crob:INDEX=0|1``, sent one DIRECT_OPERATE each.
+        timeout_s: response timeout, s.
+        omap: the outstation's point map (decodes points by name), or None.
+
+    Returns:
+        The JSON object ``dnp3 poll --json`` prints (``points`` only with ``omap``).
+
+    Raises:
+        InputError: a bad ``--operate`` or no outstation listening on ``port``.
+    """
     from gridresponder.cyber.dnp3.objects import (
         OP_LATCH_OFF,
         OP_LATCH_ON,

@@ -26,7 +26,9 @@ def run(
     ] = None,
     days_split: Annotated[
         str | None,
-        typer.Option(help="run --days days of this split (train, validation, test) instead"),
+        typer.Option(
+            help="run --days days of this split (train, validation, test), spread evenly over it"
+        ),
     ] = None,
     days: Annotated[int, typer.Option(help="how many days of --days-split")] = 20,
     seed: Annotated[int, typer.Option(help="the plant's seed")] = 0,
@@ -36,6 +38,12 @@ def run(
     db: Annotated[Path, typer.Option(help="SQLite event store")] = Path("gridresponder.sqlite"),
     report: Annotated[Path | None, typer.Option(help="report folder (HTML + PNG)")] = None,
     rid: Annotated[bool, typer.Option("--rid", help="let only RID's acting devices act")] = False,
+    detector: Annotated[
+        bool,
+        typer.Option(
+            "--detector", help="fuse the online detector (fitted on training days, per case)"
+        ),
+    ] = False,
     hmi: Annotated[
         bool, typer.Option("--hmi", help="serve the operator HMI during the run")
     ] = False,
@@ -58,7 +66,7 @@ def run(
 ) -> None:
     """Run the response engine against the plant hour by hour; score the day from the truth."""
     from gridresponder.cases import load_case
-    from gridresponder.cases.calendar import TEST_DAYS, days_of, split_of
+    from gridresponder.cases.calendar import TEST_DAYS, split_of, spread_days
     from gridresponder.cases.scenarios import get_scenario, resolve
     from gridresponder.errors import InputError
     from gridresponder.respond.store import EventStore
@@ -70,10 +78,7 @@ def run(
     if days_split is not None:
         if day is not None:
             raise InputError("give --day or --days-split, not both")
-        pool = days_of(days_split)
-        if not 1 <= days <= len(pool):
-            raise InputError(f"--days must be in 1..{len(pool)} for the {days_split} split")
-        run_days = list(pool[:days])
+        run_days = list(spread_days(days_split, days))
     else:
         d = TEST_DAYS[0] if day is None else day
         if not 0 <= d <= 363:
@@ -126,6 +131,7 @@ def run(
             auto_apply=auto_apply,
             decision_timeout_s=decision_timeout,
             use_rid=rid,
+            use_detector=detector,
             base_port=live_port,
         )
         one = len(run_days) == 1

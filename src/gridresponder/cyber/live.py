@@ -108,7 +108,7 @@ class OutstationServer:
                             out += tgt.handle_frame(item, now)
                     else:
                         for o in self.outstations:
-                            o._error(item, now)
+                            o.record_error(item, now)
                 if out:
                     writer.write(b"".join(out))
                     await writer.drain()
@@ -149,6 +149,11 @@ class LiveMaster:
         self._parser = LinkStreamParser()
         self._reader: asyncio.StreamReader | None = None
         self._writer: asyncio.StreamWriter | None = None
+
+    @property
+    def connected(self) -> bool:
+        """True while the TCP connection is open (connected and not closing)."""
+        return self._writer is not None and not self._writer.is_closing()
 
     async def connect(self, *, reset_link: bool = False) -> None:
         """Open the TCP connection (optionally RESET_LINK_STATES and wait for the ACK)."""

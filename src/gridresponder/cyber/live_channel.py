@@ -167,7 +167,7 @@ class LiveDnp3Channel:
 
     async def _master(self, name: str) -> LiveMaster | None:
         m = self._masters[name]
-        if m is not None and m._writer is not None and not m._writer.is_closing():
+        if m is not None and m.connected:
             return m
         m = LiveMaster(self._maps[name], self.ports[name], self._mcfg)
         try:

@@ -289,7 +289,7 @@ class MasterSession:
         the outstation's own user data); returns a completed fragment or None.
         """
         r = self._reasm
-        if user_data[:1] and user_data[0] & 0xC0 == 0xC0 and not r._parts:
+        if user_data[:1] and user_data[0] & 0xC0 == 0xC0 and not r.pending:
             if len(user_data) - 1 <= r.max_apdu:
                 return user_data[1:]  # single-segment fragment (Reassembler's common case)
         return r.push(user_data)

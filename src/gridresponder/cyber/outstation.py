@@ -115,7 +115,7 @@ class Outstation(PointDatabase):
             if isinstance(item, LinkFrame):
                 out += self.handle_frame(item, now_s)
             else:
-                self._error(item, now_s)
+                self.record_error(item, now_s)
         return out
 
     def handle_datagram(self, frame: bytes, now_s: float) -> list[bytes]:
@@ -123,7 +123,7 @@ class Outstation(PointDatabase):
         try:
             lf = decode_frame_cached(frame)
         except Dnp3DecodeError as exc:
-            self._error(exc, now_s)
+            self.record_error(exc, now_s)
             return []
         return self.handle_frame(lf, now_s)
 
@@ -139,7 +139,7 @@ class Outstation(PointDatabase):
         if plan is not None and plan is not _UNSEEN:
             src, seq, objects, body = plan
             r = self._reasm.get(src)
-            if r is None or not r._parts:
+            if r is None or not r.pending:
                 st = self.stats
                 st.frames_in += 1
                 st.requests += 1
@@ -245,7 +245,7 @@ class Outstation(PointDatabase):
         try:
             apdu = reasm.push(frame.user_data)
         except Dnp3DecodeError as exc:
-            self._error(exc, now_s)
+            self.record_error(exc, now_s)
             return out
         if apdu is None:
             return out
@@ -266,7 +266,8 @@ class Outstation(PointDatabase):
                 sent[f] = c
         return frames
 
-    def _error(self, exc: Dnp3DecodeError, now_s: float) -> None:
+    def record_error(self, exc: Dnp3DecodeError, now_s: float) -> None:
+        """Count and keep one decode error (the last 500-1000 kept, logged at debug)."""
         self.stats.decode_errors[type(exc).__name__] += 1
         self.errors.append((now_s, exc))
         if len(self.errors) > 1000:
@@ -298,7 +299,7 @@ class Outstation(PointDatabase):
         try:
             ac, fc, objects = self._decode(apdu)
         except Dnp3DecodeError as exc:
-            self._error(exc, now_s)
+            self.record_error(exc, now_s)
             if len(apdu) >= 2:
                 return self._response(apdu[0] & 0x0F, b"", IIN2.PARAMETER_ERROR)
             return None

@@ -16,46 +16,30 @@ Device telemetry points: capacitors ``status``; OLTCs ``tap_pos``; batteries ``s
 
 from __future__ import annotations
 
-import importlib
 import math
 from collections.abc import Mapping, Sequence
-from typing import Literal
 
 import numpy as np
 
 from gridresponder.cases import Case
+from gridresponder.cases.scada import dnp3_devices
 from gridresponder.cyber.channel import CommChannel, DosChannel, IdealChannel
+from gridresponder.cyber.sim_channel import Dnp3Channel
 from gridresponder.errors import InputError
 
-DeviceKind = Literal["capacitor", "oltc", "battery"]
 COMMS_NAMES = ("ideal", "dos", "dnp3")
-
-
-def device_table(case: Case) -> list[tuple[str, DeviceKind, str]]:
-    """``(device name, kind, outstation)`` for every device: capacitors, OLTCs, batteries.
-
-    The outstation is the device's substation when the case names one, else ``"RTU <bus>"``.
-    """
-    rows: list[tuple[str, DeviceKind, str]] = []
-
-    def station(bus: int) -> str:
-        return case.substation_of(bus) or f"RTU {bus}"
-
-    rows += [(c.name, "capacitor", station(c.bus)) for c in case.capacitors]
-    rows += [(o.name, "oltc", station(o.hv_bus)) for o in case.oltcs]
-    rows += [(b.name, "battery", station(b.bus)) for b in case.batteries]
-    return rows
 
 
 def make_channel(comms: str | CommChannel, case: Case) -> CommChannel:
     """The channel named by ``comms`` (or ``comms`` itself when it is a channel).
 
-    ``"dnp3"`` imports the DNP3 channel only now and builds it from the ``(device name, kind,
-    outstation)`` list (``gridresponder.env.devices.dnp3_devices`` when present, else
-    :func:`device_table`).
+    ``"dnp3"`` is a :class:`~gridresponder.cyber.sim_channel.Dnp3Channel` (network seed 0)
+    over the case's controllable devices, one outstation each, as the SCADA spec names them
+    (:func:`gridresponder.cases.scada.dnp3_devices` with ``buses=False``: the env reads bus
+    voltages from its state estimator, not over this channel).
 
     Raises:
-        InputError: an unknown name, or ``"dnp3"`` before the DNP3 channel exists.
+        InputError: an unknown name or something that is not a channel.
     """
     if not isinstance(comms, str):
         if not isinstance(comms, CommChannel):
@@ -73,21 +57,8 @@ def make_channel(comms: str | CommChannel, case: Case) -> CommChannel:
 
 
 def _dnp3_channel(case: Case) -> CommChannel:
-    """The DNP3 channel, imported only now (``gridresponder.cyber``, or its ``sim_channel``)."""
-    cls = getattr(importlib.import_module("gridresponder.cyber"), "Dnp3Channel", None)
-    if cls is None:
-        try:
-            cls = importlib.import_module("gridresponder.cyber.sim_channel").Dnp3Channel
-        except (ImportError, AttributeError):
-            msg = "comms='dnp3' needs gridresponder.cyber's Dnp3Channel, which is not available"
-            raise InputError(msg) from None
-    rows: Sequence[tuple[str, str, str]]
-    try:  # one outstation per device, named by substation (the DNP3 layer's own device map)
-        rows = importlib.import_module("gridresponder.env.devices").dnp3_devices(case, buses=False)
-    except (ImportError, AttributeError):
-        rows = device_table(case)
-    channel: CommChannel = cls(list(rows))
-    return channel
+    """The simulated DNP3 channel over the case's controllable devices (:func:`make_channel`)."""
+    return Dnp3Channel(list(dnp3_devices(case, buses=False)))
 
 
 class CommsLink:

@@ -13,14 +13,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from gridresponder.cases import Case
+from gridresponder.cases.calendar import HOURS as HOURS  # re-exported: env.day.HOURS
 from gridresponder.cases.calendar import TEST_DAYS, TRAIN_DAYS, days_of
 from gridresponder.cases.profiles import N_DAYS, DayProfile
 from gridresponder.cases.scenarios import ResolvedScenario
 from gridresponder.errors import InputError
 from gridresponder.grid import Setpoints
 from gridresponder.grid.operating import DayInjections
-
-HOURS = 24
 
 # TRAIN_DAYS (the default days to sample) and TEST_DAYS (held out, for evaluation) are the
 # split of gridresponder.cases.calendar: contiguous blocks of whole weeks in each season.

@@ -5,7 +5,9 @@
 layers; ``tests/env/test_fusion_data.py`` validates the tables and labels against fusion).
 One row is one hour of one scenario-day ``(s, d)``; ``docs/fusion.md`` has the full method.
 
-* Variety, ``default_rng([seed, s, d, 0])``: a random RTS-79 day, per-load hourly factors
+* Variety, ``default_rng([seed, s, d, 0])``: an RTS-79 day of the year drawn uniformly, with
+  replacement, from ``DatasetConfig.days`` (unset: all 364 days, every split; give
+  ``cases.calendar.TRAIN_DAYS`` to train on the training split only), per-load hourly factors
   ``U[1 ± bus_variation]``, per-day device settings held all day (OLTC ``U{±tap_range}``,
   capacitor on w.p. ``cap_on_probability``, battery ``U[±battery_p_fraction · p_max]`` MW).
 * Physics: ``DayConditions`` → ``PowerFlow``; |V|, angle per bus, |I| per branch. A diverged
@@ -22,6 +24,8 @@ One row is one hour of one scenario-day ``(s, d)``; ``docs/fusion.md`` has the f
   when there is none); a timed-out poll counts as the 5,000 ms timeout and sets
   ``rtt_timed_out``. On ieee24 with uc1/uc2 that is OLTC 24-3 and Gen 22: the paper's two
   DNP3-read points.
+* Meta: ``day`` is the scenario-day index (0, 1, ...; ``group`` is ``"<scenario>/d<day>"``),
+  the extra integer column ``day_of_year`` the RTS-79 day drawn for it (0..363).
 * Label (``LabelRule``): any |V| outside [0.95, 1.05] pu (± 1e-6), any branch
   ``loading_percent`` > 100 %, a diverged power flow, or ``rtt_timed_out``.
 """
@@ -85,7 +89,8 @@ class DatasetConfig:
     """Settings of :func:`generate_dataset` (see the module docstring).
 
     Attributes:
-        days: days of the year to draw from (default all 364).
+        days: days of the year (0..363) each scenario-day draws its day from, uniformly with
+            replacement (default all 364, i.e. every split of ``cases.calendar``).
         tap_range: per-day OLTC positions are uniform in ``-tap_range..tap_range``.
         cap_on_probability: per-day probability that a capacitor is switched in.
         battery_p_fraction: per-day battery P is uniform in ``±fraction · p_max_mw``.
@@ -109,8 +114,13 @@ class DatasetConfig:
             raise InputError("need tap_range >= 0 and 0 <= cap_on_probability <= 1")
         if not 0.0 <= self.battery_p_fraction <= 1.0:
             raise InputError("battery_p_fraction must be in [0, 1]")
-        if self.days is not None and (not self.days or any(not 0 <= d < N_DAYS for d in self.days)):
-            raise InputError(f"days must be a non-empty subset of 0..{N_DAYS - 1}")
+        if self.days is not None and (
+            not isinstance(self.days, tuple)
+            or not self.days
+            or any(isinstance(d, bool) or not isinstance(d, int) for d in self.days)
+            or any(not 0 <= d < N_DAYS for d in self.days)
+        ):
+            raise InputError(f"days must be a non-empty tuple of integers in 0..{N_DAYS - 1}")
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -288,7 +298,7 @@ def feature_names(case: Case) -> tuple[tuple[str, ...], tuple[str, ...]]:
 def samples_to_table(
     case: Case, samples: Sequence[HourSample], rule: LabelThresholds
 ) -> pd.DataFrame:
-    """Rows in the fusion schema: meta, ``converged``, |V|, angle, |I|, RTT, timeout flag."""
+    """Fusion-schema rows: meta, ``converged``, ``day_of_year``, |V|, angle, |I|, RTT, flag."""
     buses, branches = feature_names(case)
     nb, nbr = len(buses), len(branches)
     vm = np.zeros((len(samples), nb))
@@ -307,6 +317,7 @@ def samples_to_table(
             "group": [f"{s.scenario}/d{s.day}" for s in samples],
             "label": labels_of(samples, rule),
             "converged": np.array([s.result.converged for s in samples], dtype=bool),
+            "day_of_year": np.array([s.day_of_year for s in samples], dtype=np.int64),
         }
     )
     cols = (

@@ -51,17 +51,19 @@ def step_info(
     env: VoltVarEnv, t: Transition, dec: Decoded, prev_cap: list[int], prev_tap: list[int], h: int
 ) -> dict[str, Any]:
     """The ``info`` dict of one step (keys documented in :class:`VoltVarEnv`)."""
-    assert env._day is not None
+    day = env.current_day
+    assert day is not None
     terms, vm = t.terms, t.vm_pu
     if vm is None:
         viol, dev = env.case.n_bus, math.nan
     else:
         vl = vm.tolist()
-        lo, hi = env._vmin - 1e-6, env._vmax + 1e-6
+        band = env.band
+        lo, hi = band.vm_min_pu - 1e-6, band.vm_max_pu + 1e-6
         v_lo, v_hi = min(vl), max(vl)
         viol = sum(1 for v in vl if v < lo or v > hi) if (v_lo < lo or v_hi > hi) else 0
         dev = max(v_hi - 1.0, 1.0 - v_lo)
-    names = env._names
+    names = env.device_names
     delivered: tuple[str, ...]
     failed: tuple[str, ...]
     if all(t.delivered):
@@ -69,11 +71,11 @@ def step_info(
     else:
         delivered = tuple(n for n, ok in zip(names, t.delivered, strict=True) if ok)
         failed = tuple(n for n, ok in zip(names, t.delivered, strict=True) if not ok)
-    cmd = [f * pm for f, pm in zip(dec.battery_frac, env._pmax, strict=True)]
-    down, inj = env._day.unreachable[h], env._day.injections[h]
+    cmd = [f * pm for f, pm in zip(dec.battery_frac, env.battery_p_max_mw, strict=True)]
+    down, inj = day.unreachable[h], day.injections[h]
     return {
         "hour": h,
-        "day": env._day.day,
+        "day": day.day,
         "scenario": env.scenario_name,
         "converged": vm is not None,
         "f_volt": terms.f_volt,

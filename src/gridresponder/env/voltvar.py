@@ -9,6 +9,7 @@ import gymnasium as gym
 import numpy as np
 import numpy.typing as npt
 
+from gridresponder.band import VoltageBand
 from gridresponder.cases import Case, load_case
 from gridresponder.cases.calendar import HOURS
 from gridresponder.cases.profiles import day_profile
@@ -349,6 +350,34 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
     def hour(self) -> int:
         """The hour the next action controls (24 once the day is over)."""
         return self._hour
+
+    @property
+    def discrete_layout(self) -> ActionLayout:
+        """The devices' ``MultiDiscrete`` layout (:attr:`layout` itself unless continuous).
+
+        What :meth:`action_masks` and the baselines encode and decode with.
+        """
+        return self._discrete_layout
+
+    @property
+    def band(self) -> VoltageBand:
+        """The case's normal voltage band (``case.spec.band``, built once)."""
+        return self._band
+
+    @property
+    def device_names(self) -> tuple[str, ...]:
+        """Device names in action order: capacitors, then OLTCs, then batteries."""
+        return self._names
+
+    @property
+    def battery_p_max_mw(self) -> Sequence[float]:
+        """(n_bat,) battery ratings, MW, in device order."""
+        return self._pmax
+
+    @property
+    def current_day(self) -> DayArrays | None:
+        """The current day's per-hour conditions (None before the first :meth:`reset`)."""
+        return self._day
 
     def device_state(self) -> Decoded:
         """The true current setpoints (capacitors, taps, battery setpoint fractions)."""

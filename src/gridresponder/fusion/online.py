@@ -70,8 +70,9 @@ class CompiledTrees:
 def compile_trees(model: HistGradientBoostingClassifier) -> CompiledTrees | None:
     """Flatten a fitted binary HGB model; None when its internals are not as expected."""
     try:
-        predictors = [p[0] for p in model._predictors]
-        baseline = float(np.asarray(model._baseline_prediction).reshape(-1)[0])
+        # sklearn has no public API for the fitted trees (the fallback covers a change)
+        predictors = [p[0] for p in model._predictors]  # noqa: SLF001
+        baseline = float(np.asarray(model._baseline_prediction).reshape(-1)[0])  # noqa: SLF001
         roots, feats, thr, miss, lefts, rights, vals = [], [], [], [], [], [], []
         offset, depth = 0, 0
         for pred in predictors:

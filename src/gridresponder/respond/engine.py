@@ -170,6 +170,8 @@ class ResponseEngine:
         self.run_id = run_id if run_id is not None else store.start_run(config.case, config.label)
         self.unreachable: frozenset[str] = frozenset()
         self.hours: list[HourRecord] = []
+        self._open: frozenset[tuple[str, int]] = frozenset()
+        self._expected: dict[str, float] = {}
 
     # -- one hour ------------------------------------------------------------------------
     def step_hour(self, h: int) -> HourRecord:
@@ -187,7 +189,7 @@ class ResponseEngine:
         grid = self.reader.grid(telemetry)
         self.unreachable = cyber.unreachable
         est = self.estimator.estimate(grid.measurements, grid.settings, grid.open_branches)
-        n_alerts = self._alerts(h, cyber, est)
+        n_alerts = self._alerts(h, cyber, est) + self._scada_alerts(h, grid)
         self.model.set_operating_point(est, grid.settings)
         loading, i_ka = self.model.branch_loading(grid.settings)
         store.append_event(
@@ -206,12 +208,13 @@ class ResponseEngine:
             msg = f"state estimation failed at hour {h}: no recommendation can be checked"
             self._alert(h, "estimator", msg)
             n_alerts += 1
-        elif assessment.is_abnormal:
-            if not any(r.status == "abnormal" for r in self.hours):
+        else:
+            prev = self.hours[-1].disturbance if self.hours else "none"
+            if assessment.is_abnormal and assessment.disturbance != prev:
                 reasons = "; ".join(assessment.reasons)
                 self._alert(h, "state", f"abnormal state: {assessment.disturbance} ({reasons})")
                 n_alerts += 1
-            advice = self._rid(h, grid)
+            advice = self._rid(h, grid) if assessment.is_abnormal else RidAdvice(frozenset())
             free = [n for n in case.devices.names if n not in self.unreachable]
             if self.config.use_rid and advice.acting:
                 free = [n for n in free if n in advice.acting]
@@ -266,6 +269,32 @@ class ResponseEngine:
         for d in newly:
             self._alert(h, "master", f"{d} unreachable: its outstation did not answer", 3)
         return len(cyber.alerts) + len(est.flagged) + len(newly)
+
+    def _scada_alerts(self, h: int, grid: GridReading) -> int:
+        """Alerts for breakers that opened and device settings nobody here commanded."""
+        names = self.model.branch_names
+        opened = sorted(names.get(k, f"{k[0]} {k[1]}") for k in grid.open_branches - self._open)
+        for n in opened:
+            self._alert(h, "scada", f"{n} open: its breaker reports open", 1)
+        self._open = frozenset(grid.open_branches)
+        now = settings_of(self.case, grid.settings)
+        changed = []
+        for device, value in now.items():
+            if device in grid.stale or device not in self._expected:
+                continue
+            if self.case.devices.kind_of(device) == "battery":
+                continue  # a battery's own controller limits its set-point by SoC
+            if abs(value - self._expected[device]) > 1e-6:
+                changed.append((device, value))
+        for device, value in changed:
+            self._alert(
+                h,
+                "scada",
+                f"{device} changed to {value:g} without a command from the control centre",
+                1,
+            )
+        self._expected = now
+        return len(opened) + len(changed)
 
     def unreachable_before(self, h: int) -> frozenset[str]:
         """Devices the master found unreachable in the hour before ``h``."""
@@ -386,6 +415,7 @@ class ResponseEngine:
             self.store.mark_applied(r.id, ok, rtt)
             if ok:
                 delivered.append(r.device)
+                self._expected[r.device] = float(r.value)
             elif o is None or o.timed_out:
                 lost.add(r.device)
         self.unreachable = self.unreachable | frozenset(lost)

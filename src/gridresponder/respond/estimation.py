@@ -394,7 +394,9 @@ class StateEstimator:
         rn = np.where(ok, np.abs(r) / np.sqrt(np.where(ok, omega, 1.0)), 0.0)
         dof = len(z) - n_state
         threshold = float(chi2_dist.ppf(self.confidence, dof)) if dof > 0 else float("inf")
-        lookup = np.asarray(self._net._pd2ppc_lookups["bus"], dtype=np.int64)[self._bus_index]
+        # pandapower exposes its pd->ppc bus lookup only as a private attribute
+        lookups = self._net._pd2ppc_lookups  # noqa: SLF001
+        lookup = np.asarray(lookups["bus"], dtype=np.int64)[self._bus_index]
         inside = (lookup >= 0) & (lookup < len(v))
         vb, sb = np.full((2, len(self._bus_index)), np.nan + 0j)
         vb[inside] = v[lookup[inside]]

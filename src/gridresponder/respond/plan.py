@@ -2,9 +2,10 @@
 
 :class:`GreedyPlanner` is the engine's fallback policy (no per-case trained policy is shipped
 yet): a coordinate search over the reachable devices' settings that minimises the predicted
-band excess first, then losses, with small switching and battery-use costs, every candidate
-predicted by :class:`~gridresponder.respond.model.GridModel` at the hour's *estimated*
-operating point. Battery set-points are limited to what the reported SoC allows for one hour.
+band excess first (aiming a small margin inside the band), then losses, with small switching
+and battery-use costs, every candidate predicted by
+:class:`~gridresponder.respond.model.GridModel` at the hour's *estimated* operating point.
+Battery set-points are limited to what the reported SoC allows for one hour.
 
 :func:`propose` turns a plan into recommendations: one command per device that changes, each
 with its predicted effect (alone), held back when it worsens the band excess alone *and* the
@@ -36,6 +37,10 @@ class PlanCosts:
 
     Attributes:
         excess_per_pu: per p.u. of summed band excess over the buses.
+        margin_pu: the planner aims ``margin_pu`` inside the band: the estimate it plans on is
+            noisy (σ of a few mpu), and a plan that lands exactly on the limit lands outside
+            it about half the time.
+        margin_excess_per_pu: per p.u. of summed excess over the narrowed band.
         loss_ratio: per unit of losses / load.
         tap_step: per tap step moved.
         cap_switch: per capacitor switched.
@@ -44,6 +49,8 @@ class PlanCosts:
     """
 
     excess_per_pu: float = 100.0
+    margin_pu: float = 0.003
+    margin_excess_per_pu: float = 10.0
     loss_ratio: float = 1.0
     tap_step: float = 2e-4
     cap_switch: float = 1e-3
@@ -102,6 +109,11 @@ class GreedyPlanner:
         if not p.converged:
             return w.diverged
         j = w.excess_per_pu * band_excess_pu(self.case, p.vm_pu)
+        lo, hi = self.case.spec.vm_min_pu + w.margin_pu, self.case.spec.vm_max_pu - w.margin_pu
+        vm = p.vm_pu
+        j += w.margin_excess_per_pu * float(
+            np.sum(np.maximum(vm - hi, 0.0)) + np.sum(np.maximum(lo - vm, 0.0))
+        )
         j += w.loss_ratio * p.losses_mw / max(p.load_mw, 1e-9)
         j += w.tap_step * sum(
             abs(a - b) for a, b in zip(cand.tap_pos, current.tap_pos, strict=True)

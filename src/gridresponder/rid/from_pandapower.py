@@ -50,7 +50,7 @@ def operating_point_from_pandapower(net: pp.pandapowerNet) -> OperatingPoint:
     br = it["branch"]
     tap = np.real(br[:, TAP]).astype(float)
     tap[tap == 0] = 1.0
-    lookup = np.asarray(net._pd2ppc_lookups["bus"])
+    lookup = np.asarray(net._pd2ppc_lookups["bus"])  # noqa: SLF001  pandapower: no public API
     nb = it["bus"].shape[0]
     bus_ids = -np.ones(nb, dtype=np.int64)
     labels = np.sort(net.bus.index.to_numpy().astype(np.int64))
@@ -82,7 +82,7 @@ def operating_point_from_pandapower(net: pp.pandapowerNet) -> OperatingPoint:
 
 def internal_bus(net: pp.pandapowerNet, pp_bus: int | IntArray) -> IntArray:
     """Internal (ppc) bus index of pandapower bus index/indices ``pp_bus``."""
-    lookup = np.asarray(net._pd2ppc_lookups["bus"])
+    lookup = np.asarray(net._pd2ppc_lookups["bus"])  # noqa: SLF001  pandapower: no public API
     return np.atleast_1d(lookup[np.asarray(pp_bus, dtype=np.int64)]).astype(np.int64)
 
 
@@ -98,12 +98,12 @@ def internal_branch(net: pp.pandapowerNet, element: str, idx: int | IntArray) ->
         element: ``"line"`` or ``"trafo"``.
         idx: pandapower element index (label) or labels.
     """
-    start, _ = net._pd2ppc_lookups["branch"][element]
+    start, _ = net._pd2ppc_lookups["branch"][element]  # noqa: SLF001  pandapower: no public API
     table = getattr(net, element)
     pos = table.index.get_indexer(np.atleast_1d(idx))
     if np.any(pos < 0):
         raise ValueError(f"unknown {element} index {idx!r}")
-    status = net._ppc["branch"][:, 10].real > 0  # BR_STATUS
+    status = net._ppc["branch"][:, 10].real > 0  # noqa: SLF001  BR_STATUS; pandapower's ppc
     internal = np.cumsum(status) - 1
     k = start + pos
     return np.where(status[k], internal[k], -1).astype(np.int64)

@@ -54,6 +54,8 @@ class RunConfig:
         auto_apply: approve every recommendation at once.
         decision_timeout_s: how long the engine waits each hour for operator decisions.
         use_rid: restrict the planner to RID's acting devices.
+        use_detector: hand the engine the case's online detector, fitted here on training days
+            only (:func:`gridresponder.sim.detector.fit_case_detector`; cached per case).
         base_port: first outstation port in live mode (0: free ports).
     """
 
@@ -65,6 +67,7 @@ class RunConfig:
     auto_apply: bool = False
     decision_timeout_s: float = 0.0
     use_rid: bool = False
+    use_detector: bool = False
     base_port: int = 0
 
 
@@ -113,6 +116,11 @@ def run_day(
     resolve(scenario, case)  # validate against the case before any long work
     if split_of(cfg.day) == "train":
         logger.warning("day %d is a training day: its figures say little about new days", cfg.day)
+    detector = None
+    if cfg.use_detector:
+        from gridresponder.sim.detector import fit_case_detector
+
+        detector = fit_case_detector(case.name, seed=cfg.seed)
     plant = Plant(case, scenario, day=cfg.day, seed=cfg.seed)
     live = None
     wire: MasterWire
@@ -134,6 +142,7 @@ def run_day(
         ),
         store,
         wire,
+        detector=detector,
         stop=stop,
     )
     try:
