@@ -14,7 +14,8 @@ import numpy as np
 
 from gridresponder.cases import Case
 from gridresponder.cases.calendar import HOURS as HOURS  # re-exported: env.day.HOURS
-from gridresponder.cases.calendar import TEST_DAYS, TRAIN_DAYS, days_of
+from gridresponder.cases.calendar import TEST_DAYS as TEST_DAYS  # re-exported: env.day
+from gridresponder.cases.calendar import TRAIN_DAYS, days_of, spread_days
 from gridresponder.cases.profiles import N_DAYS, DayProfile
 from gridresponder.cases.scenarios import ResolvedScenario
 from gridresponder.errors import InputError
@@ -91,16 +92,12 @@ def check_days(days: Sequence[int] | str | None) -> tuple[int, ...]:
 
 
 def evaluation_days(n: int) -> tuple[int, ...]:
-    """``n`` held-out days spread evenly over :data:`TEST_DAYS` (the year's seasons).
+    """``n`` test days spread evenly over :data:`TEST_DAYS` (``cases.calendar.spread_days``).
 
     Raises:
         InputError: ``n`` outside 1..len(TEST_DAYS).
     """
-    if not 1 <= n <= len(TEST_DAYS):
-        msg = f"--days must be in 1..{len(TEST_DAYS)}, got {n}"
-        raise InputError(msg)
-    idx = np.linspace(0, len(TEST_DAYS) - 1, n).round().astype(int)
-    return tuple(TEST_DAYS[i] for i in idx)
+    return spread_days("test", n)
 
 
 def setpoints_of(

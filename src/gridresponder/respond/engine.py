@@ -34,7 +34,7 @@ import logging
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, Literal, Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -44,7 +44,15 @@ from gridresponder.cases import Case, load_case
 from gridresponder.cases.calendar import HOURS
 from gridresponder.respond.estimation import StateEstimate, StateEstimator
 from gridresponder.respond.model import GridModel
-from gridresponder.respond.payloads import assessment_payload, finite
+from gridresponder.respond.payloads import (
+    AlertPayload,
+    CommandPayload,
+    DevicePayload,
+    MeasurementsPayload,
+    OutstationPayload,
+    assessment_payload,
+    finite,
+)
 from gridresponder.respond.plan import GreedyPlanner, Proposal, propose
 from gridresponder.respond.reading import (
     CyberReading,
@@ -255,14 +263,27 @@ class ResponseEngine:
         return rec
 
     # -- pieces ----------------------------------------------------------------------------
-    def _alert(self, h: int, source: str, msg: str, sid: int = 0, priority: int = 1) -> None:
-        payload = {"source": source, "sid": sid, "msg": msg, "priority": priority}
+    def _alert(
+        self,
+        h: int,
+        source: Literal["ids", "master", "estimator", "scada", "state"],
+        msg: str,
+        sid: int = 0,
+        priority: int = 1,
+    ) -> None:
+        payload: AlertPayload = {"source": source, "sid": sid, "msg": msg, "priority": priority}
         self.store.append_event(self.run_id, h, "alert", payload)
 
     def _alerts(self, h: int, cyber: CyberReading, est: StateEstimate) -> int:
         for a in cyber.alerts:
-            payload = {"source": "ids", "sid": a.sid, "msg": a.msg, "priority": a.priority}
-            self.store.append_event(self.run_id, h, "alert", {**payload, "line": a.line})
+            payload: AlertPayload = {
+                "source": "ids",
+                "sid": a.sid,
+                "msg": a.msg,
+                "priority": a.priority,
+                "line": a.line,
+            }
+            self.store.append_event(self.run_id, h, "alert", payload)
         for label in est.flagged:
             self._alert(h, "estimator", f"bad data: {label} excluded by the state estimator", 2)
         newly = sorted(cyber.unreachable - self.unreachable_before(h))
@@ -335,13 +356,13 @@ class ResponseEngine:
 
     def _measurement_payload(
         self, grid: GridReading, cyber: CyberReading, est: StateEstimate
-    ) -> dict[str, Any]:
+    ) -> MeasurementsPayload:
         c = self.case
         values = settings_of(c, grid.settings)
-        devices: dict[str, dict[str, float]] = {n: {"setting": values[n]} for n in values}
+        devices: dict[str, DevicePayload] = {n: {"setting": values[n]} for n in values}
         for b, soc in zip(c.batteries, grid.soc, strict=True):
             devices[b.name]["soc"] = float(soc)
-        outstations = {
+        outstations: dict[str, OutstationPayload] = {
             n: {
                 "rtt_ms": float(cyber.device_rtt_ms[n])
                 if np.isfinite(cyber.device_rtt_ms[n])
@@ -402,9 +423,8 @@ class ResponseEngine:
         if not approved:
             return (), ()
         for r in approved:
-            self.store.append_event(
-                self.run_id, h, "command", {"rec_id": r.id, "device": r.device, "value": r.value}
-            )
+            cmd: CommandPayload = {"rec_id": r.id, "device": r.device, "value": r.value}
+            self.store.append_event(self.run_id, h, "command", cmd)
         outcomes = self.wire.send({r.device: r.value for r in approved})
         delivered = []
         lost = set()

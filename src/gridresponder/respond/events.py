@@ -6,7 +6,9 @@ Records handed between the store and its users are frozen dataclasses.
 
 Payload formats (``Event.payload``, JSON objects; extra keys are allowed and kept):
 
-``measurements`` — what data fusion saw this hour::
+``measurements`` — what data fusion saw this hour (``payloads.MeasurementsPayload``: the
+*estimated* voltages, the settings the devices report, the master's view of each outstation,
+and an ``estimator`` block with ``converged``, ``flagged`` and the normalized residuals)::
 
     {"vm_pu": [1.01, 0.94, ...],          # per bus, same order as bus_numbers
      "bus_numbers": [1, 2, ...],          # 1-based bus numbers
@@ -16,10 +18,15 @@ Payload formats (``Event.payload``, JSON objects; extra keys are allowed and kep
                                             "reachable": false}, ...},
                "links": [{"src": "master", "dst": "battery1", "up": false}, ...]}}
 
-``alert`` — one IDS or state alert::
+``alert`` — one alert (``payloads.AlertPayload``)::
 
-    {"source": "ids" | "state", "sid": 1000001, "msg": "DoS flood on battery1",
+    {"source": "ids" | "master" | "estimator" | "scada" | "state", "sid": 1000001,
+     "msg": "Battery 1 unreachable: its outstation did not answer",
      "priority": 1}                       # 1 = most severe
+
+  ``master``: a device whose outstation stopped answering; ``estimator``: a measurement the
+  state estimator rejected as bad data; ``scada``: a breaker that reports open, a device
+  setting nobody in the control centre commanded; ``state``: a new abnormal state.
 
 ``assessment`` — the state-evaluation verdict (cf. ``assess.StateAssessment``)::
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal, TypedDict
 
 import numpy as np
 
@@ -33,3 +33,67 @@ def assessment_payload(a: Any) -> dict[str, Any]:
         "reasons": list(a.reasons),
         "detector_probability": d.get("detector_probability"),
     }
+
+
+class AlertPayload(TypedDict, total=False):
+    """An ``alert`` event.
+
+    ``source`` is ``ids``, ``master``, ``estimator``, ``scada`` or ``state``; ``priority`` 1 is
+    the most severe; IDS alerts add their Snort ``line``.
+    """
+
+    source: Literal["ids", "master", "estimator", "scada", "state"]
+    sid: int
+    msg: str
+    priority: int
+    line: str
+
+
+class DevicePayload(TypedDict, total=False):
+    """A device's reported ``setting`` (and a battery's ``soc``)."""
+
+    setting: float
+    soc: float
+
+
+class OutstationPayload(TypedDict):
+    """What the master saw of a device's outstation this hour."""
+
+    rtt_ms: float
+    timed_out: bool
+    reachable: bool
+
+
+class CyberPayload(TypedDict):
+    """The cyber block of a ``measurements`` event."""
+
+    outstations: dict[str, OutstationPayload]
+    links: list[dict[str, Any]]
+
+
+class EstimatorPayload(TypedDict):
+    """The state estimator's verdict of the hour."""
+
+    converged: bool
+    flagged: list[str]
+    max_normalized_residual: float | None
+    median_normalized_residual: float | None
+
+
+class MeasurementsPayload(TypedDict):
+    """A ``measurements`` event: the estimated state, reported settings, the cyber view."""
+
+    vm_pu: list[float]
+    bus_numbers: list[int]
+    losses_mw: float
+    devices: dict[str, DevicePayload]
+    cyber: CyberPayload
+    estimator: EstimatorPayload
+
+
+class CommandPayload(TypedDict):
+    """A ``command`` event: the engine is about to send an approved recommendation."""
+
+    rec_id: int
+    device: str
+    value: float

@@ -16,7 +16,7 @@ import secrets
 import sqlite3
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -236,7 +236,7 @@ class EventStore(OperatorsMixin):
         )
         return int(cur.lastrowid or 0)
 
-    def append_event(self, run_id: int, hour: int, kind: str, payload: dict[str, Any]) -> int:
+    def append_event(self, run_id: int, hour: int, kind: str, payload: Mapping[str, Any]) -> int:
         """Persist one event and return its id (see :mod:`.events` for the payloads)."""
         try:
             with self._tx() as conn:
