@@ -13,7 +13,7 @@ from gridresponder.cases.calendar import TEST_DAYS
 from gridresponder.cases.scenarios import get_scenario
 from gridresponder.respond.store import EventStore
 from gridresponder.sim.run import RunConfig, no_control_day, run_day
-from gridresponder.sim.score import event_names, is_band_alert
+from gridresponder.sim.score import event_names, is_limit_alert
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples" / "scenarios"
 
@@ -54,15 +54,13 @@ def test_no_control_day_leaves_every_device_at_neutral() -> None:
         assert all(v == 0 for k, v in t.settings.items() if not k.startswith("Battery"))
 
 
-def test_event_names_and_band_alerts() -> None:
+def test_event_names_and_limit_alerts() -> None:
     case = load_case("ieee24")
     uc2 = get_scenario("ieee24", "uc2")
     names = [event_names(case, e) for e in uc2.events]
     assert any("24-3" in n for n in names[1])
-    msg = "abnormal state: physical (2 bus voltage(s) outside [0.95, 1.05] pu (worst bus 6: 1.06))"
-    assert is_band_alert(msg)
-    assert not is_band_alert("abnormal state: cyber (Battery 1 timed out)")
-    assert not is_band_alert("Battery 1 unreachable: its outstation did not answer")
+    assert is_limit_alert({"source": "state", "claims": "limits", "msg": "2 buses out"})
+    assert not is_limit_alert({"source": "master", "claims": "disturbance", "msg": "x"})
 
 
 @pytest.mark.parametrize(

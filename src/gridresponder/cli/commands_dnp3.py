@@ -14,7 +14,8 @@ databases).
 ``dnp3 poll`` is a real master: an integrity poll, then optional DIRECT_OPERATE commands named
 by point (``setpoint_mw=20``, ``status=1``, ``Line 4-5.closed=0``; the point map comes from
 ``--case``, built from the same SCADA spec, or from ``--map-json``) or by index (``ao:0=20``,
-``crob:0=1``).
+``crob:0=1``). With ``--json`` a reading that is not finite (NaN: the served grid diverged)
+is printed as ``null``, so the line stays valid JSON.
 """
 
 from __future__ import annotations

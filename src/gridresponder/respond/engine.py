@@ -96,6 +96,9 @@ class EngineConfig:
         decision_timeout_s: how long to wait each hour for operator decisions.
         use_rid: restrict the planner to RID's acting devices when RID finds any.
         accuracy: the metering σ the estimator assumes.
+        lnr_threshold: a measurement is bad data when its normalized residual exceeds this
+            (after the chi-squared test fails).
+        chi2_confidence: confidence of the chi-squared test on the estimate's objective.
     """
 
     case: str = "wscc9"
@@ -105,6 +108,8 @@ class EngineConfig:
     decision_timeout_s: float = 0.0
     use_rid: bool = False
     accuracy: MeteringAccuracy = field(default_factory=MeteringAccuracy)
+    lnr_threshold: float = 4.0
+    chi2_confidence: float = 0.999
 
 
 class EngineStoppedError(Exception):
@@ -171,7 +176,9 @@ class ResponseEngine:
         self.detector = detector
         self.stop = stop or threading.Event()
         self.reader = TelemetryReader(self.case, config.accuracy)
-        self.estimator = StateEstimator(self.case)
+        self.estimator = StateEstimator(
+            self.case, lnr_threshold=config.lnr_threshold, confidence=config.chi2_confidence
+        )
         self.model = GridModel(self.case)
         self.planner = GreedyPlanner(self.case, self.model)
         self.rid = RidAdvisor(self.case)
@@ -220,7 +227,8 @@ class ResponseEngine:
             prev = self.hours[-1].disturbance if self.hours else "none"
             if assessment.is_abnormal and assessment.disturbance != prev:
                 reasons = "; ".join(assessment.reasons)
-                self._alert(h, "state", f"abnormal state: {assessment.disturbance} ({reasons})")
+                msg = f"abnormal state: {assessment.disturbance} ({reasons})"
+                self._alert(h, "state", msg, claims=_claims(assessment))
                 n_alerts += 1
             advice = self._rid(h, grid) if assessment.is_abnormal else RidAdvice(frozenset())
             free = [n for n in case.devices.names if n not in self.unreachable]
@@ -270,14 +278,22 @@ class ResponseEngine:
         msg: str,
         sid: int = 0,
         priority: int = 1,
+        claims: Literal["limits", "disturbance"] = "disturbance",
     ) -> None:
-        payload: AlertPayload = {"source": source, "sid": sid, "msg": msg, "priority": priority}
+        payload: AlertPayload = {
+            "source": source,
+            "claims": claims,
+            "sid": sid,
+            "msg": msg,
+            "priority": priority,
+        }
         self.store.append_event(self.run_id, h, "alert", payload)
 
     def _alerts(self, h: int, cyber: CyberReading, est: StateEstimate) -> int:
         for a in cyber.alerts:
             payload: AlertPayload = {
                 "source": "ids",
+                "claims": "disturbance",
                 "sid": a.sid,
                 "msg": a.msg,
                 "priority": a.priority,
@@ -445,5 +461,18 @@ class ResponseEngine:
         """Nothing to release (the wire belongs to whoever made it)."""
 
 
+def _claims(a: StateAssessment) -> Literal["limits", "disturbance"]:
+    """``"limits"`` when the only rules that fired are the band and the branch-loading ones."""
+    limits = bool(a.violated_buses) + bool(a.overloaded_branches)
+    only_limits = (
+        a.converged
+        and not a.cyber_evidence
+        and not a.outaged_elements
+        and not a.controllability_lost
+        and limits > 0
+        and len(a.reasons) == limits
+    )
+    return "limits" if only_limits else "disturbance"
+
+
 __all__ = ["Detector", "EngineConfig", "EngineStoppedError", "HourRecord", "ResponseEngine"]
-_ = StateAssessment

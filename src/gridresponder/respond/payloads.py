@@ -39,10 +39,14 @@ class AlertPayload(TypedDict, total=False):
     """An ``alert`` event.
 
     ``source`` is ``ids``, ``master``, ``estimator``, ``scada`` or ``state``; ``priority`` 1 is
-    the most severe; IDS alerts add their Snort ``line``.
+    the most severe; IDS alerts add their Snort ``line``. ``claims`` says what the alert
+    asserts: ``"limits"`` — an operating limit is violated (bus voltage outside the band, a
+    branch above 100 %) and nothing else was seen; ``"disturbance"`` — a cyber or physical
+    event (every other alert).
     """
 
     source: Literal["ids", "master", "estimator", "scada", "state"]
+    claims: Literal["limits", "disturbance"]
     sid: int
     msg: str
     priority: int

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import re
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -53,7 +53,8 @@ class DaySummary:
         detection_delays_hours: the same per event, in the scenario file's event order.
         alerts: alerts stored (IDS, master, estimator, state).
         false_alerts: alerts claiming a disturbance while no scenario event is active.
-        band_alerts: alerts about a voltage-band violation only.
+        band_alerts: alerts about an operating-limit violation only (bus voltages outside the
+            band, branches above 100 %), counted apart: true on a heavy day without any event.
         recommendations, held_back, rejected: the engine's recommendations.
         policy_used: policy → hours it decided.
         estimator: median and max normalized residual over the day, measurements flagged.
@@ -116,12 +117,9 @@ def _names(text: str, name: str) -> bool:
     return re.search(rf"(?<![\w-]){re.escape(name)}(?![\w-])", text) is not None
 
 
-def is_band_alert(msg: str) -> bool:
-    """An abnormal-state alert whose only reasons are voltage-band violations."""
-    if not msg.startswith("abnormal state:"):
-        return False
-    reasons = msg.partition("(")[2].rstrip(")").split("; ")
-    return all("outside" in r and " pu" in r for r in reasons if r)
+def is_limit_alert(payload: Mapping[str, object]) -> bool:
+    """An alert that claims only an operating-limit violation (band or branch loading)."""
+    return payload.get("claims") == "limits"
 
 
 def detection_delays(
@@ -146,12 +144,11 @@ def detection_delays(
 
 
 def false_and_band_alerts(log: PlantLog, alerts: Sequence[StoredEvent]) -> tuple[int, int]:
-    """(alerts claiming a disturbance in an event-free hour, band-only alerts)."""
+    """(alerts claiming a disturbance in an event-free hour, operating-limit alerts)."""
     quiet = {t.hour for t in log.hours if not t.active_events}
     false = band = 0
     for a in alerts:
-        msg = str(a.payload.get("msg", ""))
-        if is_band_alert(msg):
+        if is_limit_alert(a.payload):
             band += 1
         elif a.hour in quiet:
             false += 1
