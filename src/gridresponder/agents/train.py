@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from stable_baselines3 import A2C, PPO
+from stable_baselines3 import A2C
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.logger import Logger
@@ -45,6 +45,7 @@ from gridresponder.agents.config import TrainConfig, load_config
 from gridresponder.agents.envs import EnvWrapper, RidSpec, make_vec_env, rid_spec_for
 from gridresponder.cases import load_case
 from gridresponder.errors import InputError
+from gridresponder.policy.loaded import algo_class
 
 logger = logging.getLogger(__name__)
 
@@ -85,19 +86,6 @@ class LinearSchedule:
     def __call__(self, progress_remaining: float) -> float:
         """The value at ``progress_remaining`` (1 at the start, 0 at the end)."""
         return self.initial * progress_remaining if self.anneal else self.initial
-
-
-def algo_class(algo: str) -> type[BaseAlgorithm]:
-    """The SB3 class of ``algo`` (``ppo``, ``a2c``, ``maskable-ppo``)."""
-    if algo == "ppo":
-        return PPO
-    if algo == "a2c":
-        return A2C
-    if algo == "maskable-ppo":
-        from sb3_contrib import MaskablePPO
-
-        return MaskablePPO  # type: ignore[no-any-return]
-    raise InputError(f"unknown algo '{algo}' (choose from ppo, a2c, maskable-ppo)")
 
 
 def make_model(cfg: TrainConfig, env: VecEnv) -> BaseAlgorithm:

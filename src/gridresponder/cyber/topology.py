@@ -3,7 +3,7 @@
 Topology (per :func:`build_topology`): control centre = SCADA master + CC switch + WAN router
 (3 nodes); per substation = router, firewall, switch (3 nodes); behind each substation switch
 its outstations (RTU nodes). With one outstation per device plus one bus-measurement outstation
-per substation (``gridresponder.env.devices``), WSCC-9 (3 substations, 6 devices) has
+per substation (``gridresponder.cases.scada``), WSCC-9 (3 substations, 6 devices) has
 3 + 3·3 + 6 + 3 = **21 nodes**. A legacy whole-substation outstation (name without ``/``) is
 one RTU with an IED node per device behind it: the demo list gives 3 + 3·4 + 6 = 21 as well.
 An attacker node, when an attack needs one, hangs off the WAN router (node 22).
@@ -136,7 +136,7 @@ def build_topology(
 ) -> Topology:
     """The control-centre / WAN / substation network for a point map (see module docstring).
 
-    Outstations named ``SUB/NAME`` (one per device, as ``gridresponder.env.devices`` names
+    Outstations named ``SUB/NAME`` (one per device, as ``gridresponder.cases.scada`` names
     them) are grouped per substation: router, firewall and switch per substation, and each
     outstation an RTU node behind its substation's switch. An outstation named without ``/``
     is a whole-substation RTU with one IED node per field device behind it.

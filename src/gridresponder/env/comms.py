@@ -9,6 +9,9 @@ With an exact :class:`~gridresponder.cyber.channel.IdealChannel` the link takes 
 with the same semantics (every command delivered, telemetry fresh, RTT constant) without
 building a ``CommandOutcome`` / ``Telemetry`` per device per step.
 
+``VoltVarEnv(comms="plant")`` uses no channel and no :class:`CommsLink`: see
+:mod:`gridresponder.env.plant_link`.
+
 Device telemetry points: capacitors ``status``; OLTCs ``tap_pos``; batteries ``soc`` and
 ``p_mw``. Bus voltages are not device telemetry: the env reads them from the state estimator
 (assumed on a separate, unattacked network).
@@ -28,6 +31,9 @@ from gridresponder.cyber.sim_channel import Dnp3Channel
 from gridresponder.errors import InputError
 
 COMMS_NAMES = ("ideal", "dos", "dnp3")
+#: ``VoltVarEnv(comms=...)`` for the plant mode: no channel, the env drives a
+#: :class:`~gridresponder.plant.Plant` (:mod:`gridresponder.env.plant_link`).
+PLANT_COMMS = "plant"
 
 
 def make_channel(comms: str | CommChannel, case: Case) -> CommChannel:
@@ -52,6 +58,9 @@ def make_channel(comms: str | CommChannel, case: Case) -> CommChannel:
         return DosChannel()
     if comms == "dnp3":
         return _dnp3_channel(case)
+    if comms == PLANT_COMMS:
+        msg = "comms 'plant' is no channel: VoltVarEnv(comms='plant') drives the plant itself"
+        raise InputError(msg)
     msg = f"unknown comms '{comms}' (known: {', '.join(COMMS_NAMES)})"
     raise InputError(msg)
 

@@ -10,9 +10,11 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 import numpy.typing as npt
 
+from gridresponder.cases.calendar import HOURS
 from gridresponder.env import reward as rw
 from gridresponder.env.comms import CommsLink
 from gridresponder.env.spaces import Decoded, observation_vector
+from gridresponder.plant import HourTruth
 
 if TYPE_CHECKING:
     from gridresponder.env.voltvar import VoltVarEnv
@@ -107,6 +109,56 @@ def step_info(
         ],
         "soc": t.soc,
     }
+
+
+def truth_transition(
+    env: VoltVarEnv,
+    truth: HourTruth,
+    prev_cap: list[int],
+    prev_tap: list[int],
+    prev_soc: list[float],
+    battery_set_mw: list[float],
+    delivered: list[bool],
+    h: int,
+) -> Transition:
+    """The :class:`Transition` of one plant hour, every reward term from its truth.
+
+    Args:
+        env: the env (its case, weights, band and battery ratings).
+        truth: the plant's :class:`~gridresponder.plant.HourTruth` of hour ``h``.
+        prev_cap: (n_cap,) true capacitor status at the end of the previous hour.
+        prev_tap: (n_oltc,) true tap positions at the end of the previous hour.
+        prev_soc: (n_bat,) true SoC before the hour, fractions.
+        battery_set_mw: (n_bat,) battery setpoints the plant holds, MW.
+        delivered: per device (env order), whether its command was delivered.
+        h: the hour.
+
+    Returns:
+        The transition: devices, SoC, voltages (None when the hour did not converge), losses,
+        load and the terms of ``R = -F_volt - F_ctrl - F_power`` (a non-converged hour:
+        ``-F_ctrl - F_diverge``).
+    """
+    c, st = env.case, truth.settings
+    cap = [1 if st[x.name] >= 0.5 else 0 for x in c.capacitors]
+    tap = [round(st[x.name]) for x in c.oltcs]
+    p = [float(st[x.name]) for x in c.batteries]
+    soc = [float(x) for x in truth.soc]
+    w = env.weights
+    soc_c = soc if w.soc_at == "next" else prev_soc
+    soc0 = [b.soc_init for b in c.batteries]
+    pmax = list(env.battery_p_max_mw)
+    c_cap, c_reg, c_dis, c_soc = rw.f_ctrl(w, prev_cap, cap, prev_tap, tap, p, pmax, soc_c, soc0)
+    losses, load = truth.losses_mw, truth.load_mw
+    total = load + losses + sum(-x for x in p if x < 0.0)
+    vm = truth.vm_pu.copy() if truth.converged else None
+    if vm is None:
+        terms = rw.RewardTerms(
+            0.0, c_cap, c_reg, c_dis, c_soc, 0.0, rw.f_diverge(w, c.n_bus, HOURS - h)
+        )
+    else:
+        f_volt = env.band.excess_pu(vm.tolist())
+        terms = rw.RewardTerms(f_volt, c_cap, c_reg, c_dis, c_soc, rw.f_power(w, losses, total))
+    return Transition(cap, tap, battery_set_mw, p, soc, vm, losses, load, total, terms, delivered)
 
 
 def read_telemetry(

@@ -17,16 +17,24 @@ from gridresponder.cases.scenarios import DeviceUnreachable, ResolvedScenario, g
 from gridresponder.cyber.channel import CommChannel, IdealChannel
 from gridresponder.env import reward as rw
 from gridresponder.env.battery import BatteryBank, BatteryLimits
-from gridresponder.env.comms import CommsLink, make_channel
+from gridresponder.env.comms import PLANT_COMMS, CommsLink, make_channel
 from gridresponder.env.day import DayArrays, check_days, day_arrays, setpoints_of
+from gridresponder.env.plant_link import PlantLink, PlantView
 from gridresponder.env.spaces import (
     ActionLayout,
     Decoded,
     ObservationLayout,
     check_battery_mode,
     hold_mask,
+    observation_vector,
 )
-from gridresponder.env.transition import Transition, build_observation, read_telemetry, step_info
+from gridresponder.env.transition import (
+    Transition,
+    build_observation,
+    read_telemetry,
+    step_info,
+    truth_transition,
+)
 from gridresponder.errors import InputError
 from gridresponder.grid import PowerFlow
 
@@ -74,6 +82,45 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
     variation from ``self.np_random``; capacitors off, taps 0, batteries idle at
     ``soc_init``. The first observation is hour 0 solved with these devices.
 
+    ## The plant mode (``comms="plant"``)
+    The env drives the one true system, :class:`gridresponder.plant.Plant`, hour by hour as
+    :func:`gridresponder.sim.run.run_day` does, through its master wire
+    (:mod:`gridresponder.env.plant_link`); its own power flow is not used for the episode.
+
+    * ``reset``: draws the day (as above), then a plant seed from ``self.np_random`` (same
+      env seed, same episode); the per-load variation is the plant's
+      (``day_profile(..., default_rng(plant_seed))``). Builds the plant for the day and the
+      scenario, ``begin_hour(0)``, and the first observation is the wire's first poll.
+    * ``step``: sends **every** device's setting of the action over the wire each hour
+      (DIRECT_OPERATE; the plant changes only through an outstation that decoded it; a DoS
+      is a flood that makes the command time out, so the device holds), then
+      ``end_hour()``. The reward terms are computed from that hour's **true**
+      :class:`~gridresponder.plant.HourTruth`: F_volt on its ``vm_pu``; F_ctrl from the true
+      settings at the end of the previous hour (the initial state before hour 0) and at the
+      end of this one (so an attacker's injection counts as switching, as in the other
+      modes) and the delivered battery power; F_power from the true losses and load (plus
+      charging power); the SoC term from the plant's SoC. Then ``begin_hour(h + 1)`` (the
+      attacker's frames of that hour arrive) and the wire is polled (after hour 23: polled
+      after ``end_hour``).
+    * Observation: what the RTUs report (:class:`~gridresponder.env.plant_link.PlantView`):
+      bus voltages from the bus RTUs of :class:`~gridresponder.cases.scada.ScadaSpec`
+      (measurement noise σ 0.002 p.u., deadbands, measurement injections, stale under a
+      timed-out READ; a bus no RTU measures or one never heard from reads 1.0 p.u.; an RTU
+      reporting no valid voltage, a collapsed grid, reads 0.8 everywhere); device states as
+      reported (never heard: nominal); the comms blocks from the poll's timeouts, RTTs and
+      ages. Observed comms by default.
+    * ``info``: the same keys; ``delivered`` / ``failed`` from the commands' outcomes,
+      ``converged``, ``violations``, ``max_dev_pu``, losses, load, ``cap_on``, ``tap_pos``,
+      ``battery_p_mw``, ``soc`` from the true hour; ``unreachable`` and ``injected`` are the
+      scenario's (labels, not what the agent saw). A non-converged true hour terminates.
+    * :meth:`action_masks`: the devices whose last READ timed out (what the control centre
+      knows) may only hold, at the setting the control centre knows (capacitor and tap as
+      last reported, battery the last setpoint an outstation acknowledged).
+    * :meth:`device_state`, :meth:`hold_action`, :meth:`soc_now`, :meth:`last_vm`: the true
+      plant state, mirrored from the hours' truths and the commands the plant's log records
+      as applied. :meth:`simulate`, :meth:`grid_result` and :meth:`measure` keep using the
+      env's own model (the plant's loads, no noise) at those true setpoints.
+
     ## Episode End
     1. Termination: the power flow diverged (voltage collapse, islanding).
     2. Truncation: the day is over (24 steps).
@@ -91,7 +138,9 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
       ``options["scenario"]`` overrides it for one episode.
     * ``days``: days of the year to sample (default ``TRAIN_DAYS``; ``TEST_DAYS`` held out).
     * ``comms``: ``"auto"`` (``"dos"`` when the scenario has a DoS, else ``"ideal"``),
-      ``"ideal"``, ``"dos"``, ``"dnp3"`` or a ``CommChannel`` object (one per env).
+      ``"ideal"``, ``"dos"``, ``"dnp3"`` (a simulated DNP3 channel that carries commands
+      and device telemetry; the env applies the physics), ``"plant"`` (see above) or a
+      ``CommChannel`` object (one per env).
     * ``observe_comms``: include the cyber blocks (default: unless the channel is ideal).
     * ``battery``: ``"discrete"`` or ``"continuous"``.
     * ``weights``: :class:`RewardWeights`.
@@ -125,9 +174,15 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
         if comms == "auto":
             dos = any(isinstance(e, DeviceUnreachable) for e in scen.scenario.events)
             comms = "dos" if dos else "ideal"
-        self.link = CommsLink(make_channel(comms, self.case), self.case.devices.names)
+        self.link: CommsLink | PlantLink
+        if isinstance(comms, str) and comms == PLANT_COMMS:
+            self.link = PlantLink(self.case)
+        else:
+            self.link = CommsLink(make_channel(comms, self.case), self.case.devices.names)
         if observe_comms is None:
-            observe_comms = not isinstance(self.link.channel, IdealChannel)
+            observe_comms = isinstance(self.link, PlantLink) or not isinstance(
+                self.link.channel, IdealChannel
+            )
         if solver not in ("lightsim2grid", "pandapower"):
             msg = f"solver must be 'lightsim2grid' or 'pandapower', got {solver!r}"
             raise InputError(msg)
@@ -176,7 +231,8 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
         opts = options or {}
         self.scenario_name = str(opts.get("scenario", self.scenario_name))
         resolved = self._scenario(self.scenario_name)
-        if self.link.fast and any(resolved.unreachable):
+        link = self.link
+        if isinstance(link, CommsLink) and link.fast and any(resolved.unreachable):
             msg = (
                 f"scenario '{self.scenario_name}' has a DoS, which the ideal channel cannot "
                 "carry: use comms='dos' or 'dnp3'"
@@ -186,7 +242,12 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
             day = check_days([int(opts["day"])])[0]
         else:
             day = self.days[int(self.np_random.integers(len(self.days)))]
-        profile = day_profile(self.case.spec.profile, day, len(self.case.net.load), self.np_random)
+        rng = self.np_random
+        plant_seed = 0
+        if isinstance(link, PlantLink):
+            plant_seed = int(rng.integers(2**32))
+            rng = np.random.default_rng(plant_seed)  # the plant's own draw of the day
+        profile = day_profile(self.case.spec.profile, day, len(self.case.net.load), rng)
         self._day = day_arrays(self.case, profile, resolved)
         self._hour = 0
         self._cap = [0] * self._nc
@@ -195,11 +256,17 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
         self._bat_p = [0.0] * len(self._lims)
         self._soc = list(self._soc0)
         self._done = False
-        self.link.reset(self.np_random, self._day.unreachable[0])
         self._pf.reset_warm_start()
         vm, losses, load = self._solve(self._tap, self._cap, self._bat_p, 0)
         self._vm = vm
-        self._observe(self._cap, self._tap, self._soc, self._bat_p, 0.0)
+        if isinstance(link, PlantLink):
+            self._end_cap, self._end_tap = list(self._cap), list(self._tap)
+            self._acked_mw = [0.0] * len(self._lims)
+            self._view = link.start(resolved.scenario, day, plant_seed)
+            self._mirror(link.applied())
+        else:
+            link.reset(self.np_random, self._day.unreachable[0])
+            self._observe(self._cap, self._tap, self._soc, self._bat_p, 0.0)
         info = {
             "hour": 0,
             "day": day,
@@ -300,13 +367,16 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
             raise InputError(msg)
         dec = self.layout.decode(action)
         h = self._hour
-        self.link.set_attacked(self._day.unreachable[h])
-        if self.link.fast:
-            delivered = self.link.send([])
+        link = self.link
+        if isinstance(link, PlantLink):
+            return self._step_plant(link, dec, h)
+        link.set_attacked(self._day.unreachable[h])
+        if link.fast:
+            delivered = link.send([])
         else:
             cmds = [float(x) for x in dec.cap_on] + [float(x) for x in dec.tap_pos]
             cmds += [f * pm for f, pm in zip(dec.battery_frac, self._pmax, strict=True)]
-            delivered = self.link.send(cmds)
+            delivered = link.send(cmds)
         t = self._transition(dec, delivered)
         prev_cap, prev_tap = self._cap, self._tap
         self._cap, self._tap, self._bat_set, self._bat_p, self._soc = (
@@ -325,14 +395,65 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
         info = step_info(self, t, dec, prev_cap, prev_tap, h)
         return self._obs(), t.terms.reward, terminated, truncated, info
 
+    def _step_plant(
+        self, link: PlantLink, dec: Decoded, h: int
+    ) -> tuple[npt.NDArray[np.float32], SupportsFloat, bool, bool, dict[str, Any]]:
+        """One hour on the plant (the class docstring's plant mode)."""
+        bset = [f * pm for f, pm in zip(dec.battery_frac, self._pmax, strict=True)]
+        settings = dict(zip(self._names, [*map(float, dec.cap_on), *map(float, dec.tap_pos),
+                                          *bset], strict=True))  # fmt: skip
+        delivered = link.send(settings)
+        nb0 = self._nc + self._no
+        for k, ok in enumerate(delivered[nb0:]):
+            if ok:
+                self._acked_mw[k] = bset[k]
+        self._mirror(link.applied())
+        truth = link.end_hour()
+        prev_cap, prev_tap = self._end_cap, self._end_tap
+        t = truth_transition(self, truth, prev_cap, prev_tap, self._soc, list(self._bat_set),
+                             delivered, h)  # fmt: skip
+        # copies: the mirror changes in place when the next hour's attacker frames land
+        self._cap, self._tap, self._bat_p = list(t.cap_on), list(t.tap_pos), t.battery_p_mw
+        self._soc = t.soc
+        self._end_cap, self._end_tap = t.cap_on, t.tap_pos
+        self._vm = t.vm_pu
+        self._hour = h + 1
+        link.begin_hour(self._hour)
+        self._mirror(link.applied())
+        self._view = link.poll()
+        terminated = t.vm_pu is None
+        truncated = not terminated and self._hour >= HOURS
+        self._done = terminated or truncated
+        info = step_info(self, t, dec, prev_cap, prev_tap, h)
+        return self._obs(), t.terms.reward, terminated, truncated, info
+
+    def _mirror(self, applied: list[tuple[str, float]]) -> None:
+        """Mirror the commands the plant applied onto the env's copy of the true setpoints."""
+        devs = self.case.devices
+        for name, value in applied:
+            kind, i = devs.kind_of(name), devs.index_of(name)
+            if kind == "capacitor":
+                self._cap[i] = 1 if value >= 0.5 else 0
+            elif kind == "oltc":
+                self._tap[i] = round(value)
+            else:
+                self._bat_set[i] = float(value)
+
     # -- observation ---------------------------------------------------------------------
     def _observe(
         self, cap: list[int], tap: list[int], soc: list[float], p: list[float], dt_s: float
     ) -> None:
         """Read device telemetry through the channel into the control centre's view."""
+        assert isinstance(self.link, CommsLink)
         self._seen = read_telemetry(self.link, cap, tap, soc, p, dt_s, self._soc0)
 
     def _obs(self) -> npt.NDArray[np.float32]:
+        link = self.link
+        if isinstance(link, PlantLink):
+            v: PlantView = self._view
+            comms = (v.reachable, v.rtt_ms, v.age_s) if self.obs_layout.comms else None
+            return observation_vector(v.vm_pu, self.case.n_bus, v.cap_on, v.tap_pos,
+                                      self._tap_norm, v.soc, self._hour / HOURS, comms)  # fmt: skip
         cap, tap, soc = self._seen
         return build_observation(
             self._vm,
@@ -342,7 +463,7 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
             self._tap_norm,
             soc,
             self._hour / HOURS,
-            self.link if self.obs_layout.comms else None,
+            link if self.obs_layout.comms else None,
         )
 
     # -- for agents and baselines --------------------------------------------------------
@@ -403,17 +524,27 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
 
         Every choice is valid, except for a device under DoS this hour: only its current
         setpoint ("hold") is. With ``battery="continuous"`` the mask refers to the
-        equivalent ``MultiDiscrete`` choices.
+        equivalent ``MultiDiscrete`` choices. In the plant mode "under DoS" is what the
+        control centre knows: the devices whose last READ timed out, held at the setting it
+        knows (reported capacitor and tap, last acknowledged battery setpoint).
         """
-        down = self.unreachable_now()
-        d = self.device_state()
+        if isinstance(self.link, PlantLink) and self._day is not None:
+            v: PlantView = self._view
+            down = v.timed_out
+            fr = [p / pm for p, pm in zip(self._acked_mw, self._pmax, strict=True)]
+            d = Decoded(list(v.cap_on), list(v.tap_pos), fr)
+        else:
+            down = self.unreachable_now()
+            d = self.device_state()
         hold = self._discrete_layout.encode(d.cap_on, d.tap_pos, d.battery_frac).tolist()
         return hold_mask(self._discrete_layout, hold, [self._dev_index[n] for n in down])
 
     def simulate(self, action: npt.NDArray[Any]) -> Transition:
         """The outcome of ``action`` this hour, without changing the env (for search baselines).
 
-        Commands to this hour's DoS targets are assumed lost; the channel is not used.
+        Commands to this hour's DoS targets are assumed lost; the channel is not used. Always
+        the env's own model (its power flow, the scenario's DoS set and injections), also in
+        the plant mode, where it starts from the true setpoints the env mirrors.
         """
         if self._day is None or self._done:
             msg = "call reset() before simulate()"

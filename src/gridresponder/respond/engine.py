@@ -99,6 +99,9 @@ class EngineConfig:
         lnr_threshold: a measurement is bad data when its normalized residual exceeds this
             (after the chi-squared test fails).
         chi2_confidence: confidence of the chi-squared test on the estimate's objective.
+        load_step_fraction: a bus whose estimated load moves by more than this fraction
+            beyond the system-wide change in one hour is alerted on (load loss, feeder trip).
+        load_step_min_mw: buses with less load than this (or 2 % of the system's) are not.
     """
 
     case: str = "wscc9"
@@ -110,6 +113,8 @@ class EngineConfig:
     accuracy: MeteringAccuracy = field(default_factory=MeteringAccuracy)
     lnr_threshold: float = 4.0
     chi2_confidence: float = 0.999
+    load_step_fraction: float = 0.3
+    load_step_min_mw: float = 5.0
 
 
 class EngineStoppedError(Exception):
@@ -186,6 +191,7 @@ class ResponseEngine:
         self.unreachable: frozenset[str] = frozenset()
         self.hours: list[HourRecord] = []
         self._open: frozenset[tuple[str, int]] = frozenset()
+        self._bus_load: npt.NDArray[np.float64] | None = None
         self._expected: dict[str, float] = {}
 
     # -- one hour ------------------------------------------------------------------------
@@ -206,6 +212,7 @@ class ResponseEngine:
         est = self.estimator.estimate(grid.measurements, grid.settings, grid.open_branches)
         n_alerts = self._alerts(h, cyber, est) + self._scada_alerts(h, grid)
         self.model.set_operating_point(est, grid.settings)
+        n_alerts += self._load_alerts(h)
         loading, i_ka = self.model.branch_loading(grid.settings)
         store.append_event(
             run_id, h, "measurements", finite(self._measurement_payload(grid, cyber, est))
@@ -306,6 +313,36 @@ class ResponseEngine:
         for d in newly:
             self._alert(h, "master", f"{d} unreachable: its outstation did not answer", 3)
         return len(cyber.alerts) + len(est.flagged) + len(newly)
+
+    def _load_alerts(self, h: int) -> int:
+        """Alerts for a bus whose estimated demand moved far more than the system's in an hour.
+
+        A bus whose load changes by more than ``load_step_fraction`` of itself beyond the
+        system-wide relative change (a feeder trip, a lost customer) is named; the hourly load
+        ramp moves every bus together and the per-bus variation stays well inside it.
+        """
+        now = self.model.bus_load_mw()
+        prev, self._bus_load = self._bus_load, now
+        if prev is None or not (np.all(np.isfinite(now)) and np.all(np.isfinite(prev))):
+            return 0
+        total_prev, total_now = float(prev.sum()), float(now.sum())
+        if total_prev <= 0:
+            return 0
+        ramp = total_now / total_prev
+        frac = self.config.load_step_fraction
+        big = prev > max(self.config.load_step_min_mw, 0.02 * total_prev)
+        rel = np.where(big, now / np.where(big, prev, 1.0) - ramp, 0.0)
+        n = 0
+        for k in np.flatnonzero(np.abs(rel) > frac):
+            bus = int(self.case.bus_numbers[k])
+            verb = "dropped" if rel[k] < 0 else "rose"
+            msg = (
+                f"Bus {bus} load {verb} {abs(rel[k]) * 100:.0f} % beyond the system's change in "
+                f"an hour (estimated {prev[k]:.1f} → {now[k]:.1f} MW)"
+            )
+            self._alert(h, "estimator", msg, priority=2)
+            n += 1
+        return n
 
     def _scada_alerts(self, h: int, grid: GridReading) -> int:
         """Alerts for breakers that opened and device settings nobody here commanded."""
