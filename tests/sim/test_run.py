@@ -77,3 +77,16 @@ def test_scenario_files_run_end_to_end(tmp_path: Path, case: str, scenario: str)
     s = run_day(cfg, store).summary
     assert len(s.detection_delays_hours) == len(get_scenario(case, str(EXAMPLES / scenario)).events)
     json.dumps(s.to_dict())
+
+
+def test_a_training_day_warns(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    from gridresponder.cases.calendar import TRAIN_DAYS
+
+    store = EventStore.open(tmp_path / "s.sqlite")
+    with caplog.at_level("WARNING", logger="gridresponder.sim.run"):
+        run_day(RunConfig(case="wscc9", scenario="normal", day=TRAIN_DAYS[0]), store)
+    assert any("training day" in r.message for r in caplog.records)
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="gridresponder.sim.run"):
+        run_day(RunConfig(case="wscc9", scenario="normal", day=TEST_DAYS[0]), store)
+    assert not any("training day" in r.message for r in caplog.records)

@@ -66,7 +66,7 @@ def run(
 ) -> None:
     """Run the response engine against the plant hour by hour; score the day from the truth."""
     from gridresponder.cases import load_case
-    from gridresponder.cases.calendar import TEST_DAYS, split_of, spread_days
+    from gridresponder.cases.calendar import TEST_DAYS, spread_days
     from gridresponder.cases.scenarios import get_scenario, resolve
     from gridresponder.errors import InputError
     from gridresponder.respond.store import EventStore
@@ -83,10 +83,6 @@ def run(
         d = TEST_DAYS[0] if day is None else day
         if not 0 <= d <= 363:
             raise InputError(f"--day must be in 0..363, got {d}")
-        if split_of(d) == "train":
-            err_console.print(
-                f"[yellow]warning: day {d} is a training day; its figures say little[/yellow]"
-            )
         run_days = [d]
     db.parent.mkdir(parents=True, exist_ok=True)
     store = EventStore.open(db)
