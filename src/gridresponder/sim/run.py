@@ -24,7 +24,12 @@ from gridresponder.cases import Case, load_case
 from gridresponder.cases.calendar import HOURS, TEST_DAYS, split_of
 from gridresponder.cases.scenarios import Scenario, get_scenario, resolve
 from gridresponder.plant import Plant
-from gridresponder.respond.engine import EngineConfig, HourRecord, ResponseEngine
+from gridresponder.respond.engine import (
+    EngineConfig,
+    EngineStoppedError,
+    HourRecord,
+    ResponseEngine,
+)
 from gridresponder.respond.reading import MasterWire
 from gridresponder.respond.store import EventStore
 from gridresponder.sim.report import write_report
@@ -107,6 +112,10 @@ def run_day(
 ) -> DayResult:
     """Run and score one day (see the module docstring).
 
+    A day that does not finish leaves its run ``aborted`` (``stop`` was set) or ``failed`` in
+    the store; the simulated plant does not survive the process, so a new run starts afresh
+    (resuming a run exactly once, across crashes, is the operator-loop issue's).
+
     Raises:
         InputError: unknown case or scenario, a bad scenario file, a day outside 0–363.
         EngineStoppedError: ``stop`` was set before the day was over.
@@ -152,6 +161,12 @@ def run_day(
             plant.end_hour()
             if on_hour is not None:
                 on_hour(rec)
+    except EngineStoppedError:
+        store.update_run(engine.run_id, status="aborted")
+        raise
+    except BaseException:
+        store.update_run(engine.run_id, status="failed")
+        raise
     finally:
         if live is not None:
             live.close()
