@@ -24,7 +24,7 @@ from gridresponder.errors import InputError
 
 ALGOS = ("ppo", "a2c", "maskable-ppo")
 VEC_ENVS = ("dummy", "subproc")
-COMMS = ("auto", "ideal", "dos", "dnp3")
+COMMS = ("auto", "ideal", "dos", "dnp3", "plant")
 
 
 @dataclass(frozen=True)

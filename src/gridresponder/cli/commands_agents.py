@@ -20,7 +20,9 @@ def train(
     scenario: Annotated[str | None, typer.Option("--scenario", help="scenario name")] = None,
     algo: Annotated[str | None, typer.Option("--algo", help="ppo, a2c or maskable-ppo")] = None,
     rid: Annotated[bool | None, typer.Option("--rid/--no-rid", help="RID-reduced env")] = None,
-    comms: Annotated[str | None, typer.Option("--comms", help="auto, ideal, dos, dnp3")] = None,
+    comms: Annotated[
+        str | None, typer.Option("--comms", help="auto, ideal, dos, dnp3, plant")
+    ] = None,
     config: Annotated[Path | None, typer.Option("--config", help="TOML overrides")] = None,
     resume: Annotated[bool, typer.Option("--resume", help="continue from a checkpoint")] = False,
     total_steps: Annotated[int | None, typer.Option("--total-steps", help="env steps")] = None,
