@@ -35,7 +35,7 @@ def test_agent_view_with_rid():
 
 def test_rid_spec_keeps_the_oltcs_on_ieee24_uc2() -> None:
     """The agent's RID asks for taps: OLTCs act (ranked by RID, or all of them as fallback)."""
-    from gridresponder.agents.envs import RidSpec, rid_spec_for
+    from gridresponder.agents.envs import ReducedSpace, rid_spec_for
     from gridresponder.cases import load_case
 
     spec = rid_spec_for("ieee24", "uc2")
@@ -43,9 +43,9 @@ def test_rid_spec_keeps_the_oltcs_on_ieee24_uc2() -> None:
     assert oltcs & set(spec.acting) and spec.taps in ("rid", "all")
     assert spec.taps == "rid" or oltcs <= set(spec.acting)
     assert 0 < spec.action_space_reduction_percent < 100
-    assert RidSpec.from_dict(spec.to_dict()) == spec
+    assert ReducedSpace.from_dict(spec.to_dict()) == spec
     old = {k: v for k, v in spec.to_dict().items() if k != "taps"}  # sidecars before taps
-    assert RidSpec.from_dict(old).taps == "excluded"
+    assert ReducedSpace.from_dict(old).taps == "excluded"
 
 
 def test_tap_delta_uses_the_policy_coding():

@@ -13,7 +13,7 @@ from gridresponder.agents.policy import load_pretrained, pretrained_available, p
 from gridresponder.cases import load_case
 from gridresponder.env.voltvar import VoltVarEnv
 from gridresponder.errors import InputError
-from gridresponder.policy import LoadedPolicy, RidSpec, case_policy_path, load_policy
+from gridresponder.policy import LoadedPolicy, ReducedSpace, case_policy_path, load_policy
 
 DAY = 9
 
@@ -104,7 +104,7 @@ def test_rid_masked_toggle_policy(tmp_path):
     """A RID-reduced MaskablePPO with capacitor toggles and tap deltas (untrained weights)."""
     env = VoltVarEnv("wscc9", "dos-battery1")
     oltc = env.case.oltcs[0].name
-    rid = RidSpec(("Capacitor 1", oltc, "Battery 1"), (5, 9), 50.0, 50.0, "rid")
+    rid = ReducedSpace(("Capacitor 1", oltc, "Battery 1"), (5, 9), 50.0, 50.0, "rid")
     view = agent_view(env, rid, 2, True)
     model = MaskablePPO("MlpPolicy", view, seed=1, device="cpu")
     meta = {"algo": "maskable-ppo", "case": "wscc9", "scenario": "dos-battery1",

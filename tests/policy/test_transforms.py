@@ -6,7 +6,7 @@ import pytest
 from gridresponder.cases import load_case
 from gridresponder.cases.layout import ActionLayout, ObservationLayout
 from gridresponder.errors import InputError
-from gridresponder.policy.transforms import Reduction, RidSpec, TapDeltaCoding
+from gridresponder.policy.transforms import ReducedSpace, Reduction, TapDeltaCoding
 
 
 @pytest.fixture(scope="module")
@@ -82,9 +82,9 @@ def test_tap_delta_by_hand(wscc9):
 
 
 def test_rid_spec_round_trip_and_bad_input():
-    spec = RidSpec(("Capacitor 1",), (5, 9), 83.3, 50.0, "rid")
-    assert RidSpec.from_dict(spec.to_dict()) == spec
+    spec = ReducedSpace(("Capacitor 1",), (5, 9), 83.3, 50.0, "rid")
+    assert ReducedSpace.from_dict(spec.to_dict()) == spec
     old = {k: v for k, v in spec.to_dict().items() if k != "taps"}
-    assert RidSpec.from_dict(old).taps == "excluded"
+    assert ReducedSpace.from_dict(old).taps == "excluded"
     with pytest.raises(InputError, match="malformed rid spec"):
-        RidSpec.from_dict({"acting": ["Capacitor 1"]})
+        ReducedSpace.from_dict({"acting": ["Capacitor 1"]})

@@ -27,13 +27,13 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 from gridresponder.agents.config import TrainConfig
 from gridresponder.agents.reduction import RidReduction, monitored_buses_of
 from gridresponder.env.voltvar import VoltVarEnv
-from gridresponder.policy.transforms import RidSpec, TapDeltaCoding
+from gridresponder.policy.transforms import ReducedSpace, TapDeltaCoding
 
 logger = logging.getLogger(__name__)
 
 __all__ = [
     "EnvWrapper",
-    "RidSpec",
+    "ReducedSpace",
     "TapDelta",
     "TrainingView",
     "agent_view",
@@ -47,7 +47,7 @@ _Act = npt.NDArray[Any]
 
 
 @functools.lru_cache(maxsize=8)
-def rid_spec_for(case: str, scenario: str, comms: str = "auto") -> RidSpec:
+def rid_spec_for(case: str, scenario: str, comms: str = "auto") -> ReducedSpace:
     """Case-level RID of ``case``/``scenario`` with the OLTCs as candidate controllers.
 
     The case specs leave taps out of RID by default (``[rid].include_taps``), which left
@@ -70,7 +70,7 @@ def rid_spec_for(case: str, scenario: str, comms: str = "auto") -> RidSpec:
         rid = rid_for_case(case, scenario, include_taps=False)
         acting, taps = tuple(rid.acting) + tuple(o for o in oltcs if o not in rid.acting), "all"
     red = RidReduction(full, acting, monitored_buses_of(rid))
-    return RidSpec(
+    return ReducedSpace(
         red.acting,
         red.monitored_buses,
         red.action_space_reduction_percent,
@@ -105,7 +105,10 @@ EnvWrapper = Callable[[gym.Env[_Obs, _Act]], gym.Env[_Obs, _Act]]
 
 
 def env_factory(
-    cfg: TrainConfig, rid: RidSpec | None, days: tuple[int, ...], wrap: EnvWrapper | None = None
+    cfg: TrainConfig,
+    rid: ReducedSpace | None,
+    days: tuple[int, ...],
+    wrap: EnvWrapper | None = None,
 ) -> Callable[[], gym.Env[_Obs, _Act]]:
     """A picklable thunk building one training env copy."""
     return functools.partial(_build_env, cfg.case, cfg.scenario, cfg.comms, rid, days,
@@ -117,7 +120,7 @@ def _build_env(
     case: str,
     scenario: str,
     comms: str,
-    rid: RidSpec | None,
+    rid: ReducedSpace | None,
     days: tuple[int, ...],
     reward_scale: float,
     tap_delta_steps: int,
@@ -131,7 +134,9 @@ def _build_env(
     return Monitor(TrainingView(view, reward_scale))
 
 
-def make_vec_env(cfg: TrainConfig, rid: RidSpec | None, wrap: EnvWrapper | None = None) -> VecEnv:
+def make_vec_env(
+    cfg: TrainConfig, rid: ReducedSpace | None, wrap: EnvWrapper | None = None
+) -> VecEnv:
     """``cfg.n_envs`` copies on the training days, env ``i`` seeded ``cfg.seed + i``."""
     fns = [env_factory(cfg, rid, cfg.train_days, wrap) for _ in range(cfg.n_envs)]
     vec: VecEnv = DummyVecEnv(fns) if cfg.vec_env == "dummy" else SubprocVecEnv(fns)
@@ -181,7 +186,7 @@ class TapDelta(gym.ActionWrapper[_Obs, _Act, _Act]):
 
 
 def agent_view(
-    env: VoltVarEnv, rid: RidSpec | None, tap_delta_steps: int, toggle_caps: bool = False
+    env: VoltVarEnv, rid: ReducedSpace | None, tap_delta_steps: int, toggle_caps: bool = False
 ) -> gym.Env[_Obs, _Act]:
     """The env as the agent sees it: ``[RidReduction] → [TapDelta]`` over ``env``."""
     view: gym.Env[_Obs, _Act] = env

@@ -23,7 +23,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 
 from gridresponder.env.voltvar import VoltVarEnv
 from gridresponder.errors import InputError
-from gridresponder.policy import LoadedPolicy, RidSpec, load_policy
+from gridresponder.policy import LoadedPolicy, ReducedSpace, load_policy
 
 
 class AgentPolicy:
@@ -39,7 +39,7 @@ class AgentPolicy:
         self.name = name
         m = policy.meta
         self.algo, self.case, self.scenario, self.comms = m.algo, m.case, m.scenario, m.comms
-        self.rid: RidSpec | None = m.rid
+        self.rid: ReducedSpace | None = m.rid
         self.tap_delta_steps, self.toggle_caps = m.tap_delta_steps, m.toggle_caps
         self._env: VoltVarEnv | None = None
 

@@ -42,7 +42,7 @@ from gridresponder.agents.callbacks import (
     truncate_csv,
 )
 from gridresponder.agents.config import TrainConfig, load_config
-from gridresponder.agents.envs import EnvWrapper, RidSpec, make_vec_env, rid_spec_for
+from gridresponder.agents.envs import EnvWrapper, ReducedSpace, make_vec_env, rid_spec_for
 from gridresponder.cases import load_case
 from gridresponder.errors import InputError
 from gridresponder.policy.loaded import algo_class
@@ -132,7 +132,7 @@ def train(
     command: str = "",
     callbacks: Sequence[BaseCallback] = (),
     init_model: BaseAlgorithm | None = None,
-    rid: RidSpec | None = None,
+    rid: ReducedSpace | None = None,
     env_wrapper: EnvWrapper | None = None,
     extra_meta: dict[str, Any] | None = None,
 ) -> TrainResult:

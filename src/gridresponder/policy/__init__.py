@@ -15,13 +15,13 @@ from gridresponder.policy.loaded import (
     case_policy_path,
     load_policy,
 )
-from gridresponder.policy.transforms import Reduction, RidSpec, TapDeltaCoding
+from gridresponder.policy.transforms import ReducedSpace, Reduction, TapDeltaCoding
 
 __all__ = [
     "LoadedPolicy",
     "PolicyMeta",
     "Reduction",
-    "RidSpec",
+    "ReducedSpace",
     "TapDeltaCoding",
     "algo_class",
     "case_policy_path",

@@ -29,7 +29,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from gridresponder.cases.layout import ActionLayout, ObservationLayout, hold_mask
 from gridresponder.cases.registry import Case, load_case
 from gridresponder.errors import InputError
-from gridresponder.policy.transforms import Reduction, RidSpec, TapDeltaCoding
+from gridresponder.policy.transforms import ReducedSpace, Reduction, TapDeltaCoding
 
 logger = logging.getLogger(__name__)
 
@@ -72,7 +72,7 @@ class PolicyMeta:
     case: str
     scenario: str
     comms: str
-    rid: RidSpec | None
+    rid: ReducedSpace | None
     tap_delta_steps: int
     toggle_caps: bool
 
@@ -93,7 +93,7 @@ class PolicyMeta:
                 str(d["case"]),
                 str(d["scenario"]),
                 str(d.get("comms", "auto")),
-                RidSpec.from_dict(rid) if rid else None,
+                ReducedSpace.from_dict(rid) if rid else None,
                 int(cfg.get("tap_delta_steps", 0)),
                 bool(cfg.get("toggle_caps", False)),
             )

@@ -28,7 +28,7 @@ _BLOCK = {"capacitor": "cap_on", "oltc": "tap", "battery": "soc"}
 
 
 @dataclass(frozen=True)
-class RidSpec:
+class ReducedSpace:
     """What a RID-reduced agent acts on and observes (the sidecar's ``rid`` entry).
 
     Attributes:
@@ -58,7 +58,7 @@ class RidSpec:
         }
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, object]) -> RidSpec:
+    def from_dict(cls, d: Mapping[str, object]) -> ReducedSpace:
         """Inverse of :meth:`to_dict` (a missing ``taps`` reads ``"excluded"``).
 
         Raises:
