@@ -61,7 +61,7 @@ def step_info(
     else:
         vl = vm.tolist()
         band = env.band
-        lo, hi = band.vm_min_pu - 1e-6, band.vm_max_pu + 1e-6
+        lo, hi = band.lo_pu, band.hi_pu  # the limits widened by the band's tolerance
         v_lo, v_hi = min(vl), max(vl)
         viol = sum(1 for v in vl if v < lo or v > hi) if (v_lo < lo or v_hi > hi) else 0
         dev = max(v_hi - 1.0, 1.0 - v_lo)

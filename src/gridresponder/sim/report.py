@@ -10,6 +10,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from gridresponder.band import VoltageBand
+
 
 def write_report(
     out_dir: Path,
@@ -17,7 +19,7 @@ def write_report(
     bus_numbers: npt.NDArray[np.int64],
     vm_with: npt.NDArray[np.float64],
     vm_without: npt.NDArray[np.float64],
-    vm_band: tuple[float, float],
+    band: VoltageBand,
     timeline: list[dict[str, Any]],
 ) -> Path:
     """Write ``report.html`` and ``voltages.png`` into ``out_dir``; returns the HTML path.
@@ -28,7 +30,7 @@ def write_report(
         bus_numbers: (n_bus,) bus numbers.
         vm_with: (24, n_bus) voltages with the engine, p.u. (NaN for a diverged hour).
         vm_without: (24, n_bus) voltages with no control.
-        vm_band: (vm_min_pu, vm_max_pu).
+        band: the voltage band (a diverged hour's NaN voltages count as outside it).
         timeline: one dict per hour (hour, status, disturbance, commands, alerts).
     """
     import matplotlib
@@ -37,7 +39,7 @@ def write_report(
     import matplotlib.pyplot as plt
 
     out_dir.mkdir(parents=True, exist_ok=True)
-    lo, hi = vm_band
+    lo, hi = band.vm_min_pu, band.vm_max_pu
     fig, axes = plt.subplots(1, 2, figsize=(11, 0.32 * len(bus_numbers) + 2), sharey=True)
     for ax, vm, title in (
         (axes[0], vm_without, "without engine"),
@@ -52,7 +54,7 @@ def write_report(
             origin="lower",
             extent=(-0.5, 23.5, -0.5, len(bus_numbers) - 0.5),
         )
-        bad = (vm < lo - 1e-6) | (vm > hi + 1e-6)
+        bad = band.violated(vm, nan_violates=True)
         hs, bs = np.nonzero(bad)
         ax.scatter(hs, bs, marker="x", c="k", s=12, linewidths=0.8)
         ax.set_title(f"{title}\n{int(bad.sum())} bus-hours outside {lo}–{hi} pu", fontsize=10)

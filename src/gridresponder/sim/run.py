@@ -210,8 +210,13 @@ def run_day(
     )
     if report_dir is not None:
         timeline = [r.entry() for r in engine.hours]
-        band_pu = (case.spec.vm_min_pu, case.spec.vm_max_pu)
         write_report(
-            report_dir, summary.to_dict(), case.bus_numbers, vm_with, vm_without, band_pu, timeline
+            report_dir,
+            summary.to_dict(),
+            case.bus_numbers,
+            vm_with,
+            vm_without,
+            case.spec.band,
+            timeline,
         )
     return DayResult(summary, vm_with, vm_without, tuple(engine.hours))
