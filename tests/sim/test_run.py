@@ -90,3 +90,21 @@ def test_a_training_day_warns(tmp_path: Path, caplog: pytest.LogCaptureFixture) 
     with caplog.at_level("WARNING", logger="gridresponder.sim.run"):
         run_day(RunConfig(case="wscc9", scenario="normal", day=TEST_DAYS[0]), store)
     assert not any("training day" in r.message for r in caplog.records)
+
+
+def test_false_alerts_allow_one_hour_for_the_traffic_just_read() -> None:
+    from gridresponder.plant.records import HourTruth, PlantLog
+    from gridresponder.respond.events import Event
+    from gridresponder.sim.score import false_and_band_alerts
+
+    log = PlantLog()
+    for h in range(24):
+        active = (0,) if 3 <= h < 6 else ()
+        log.hours.append(HourTruth(h, True, np.ones(3), 1.0, 10.0, {}, np.ones(0), active))
+
+    def alert(h: int, claims: str) -> Event:
+        return Event(h, 1, h, "alert", {"claims": claims, "msg": "x"}, 0.0)
+
+    alerts = [alert(2, "disturbance"), alert(4, "disturbance"), alert(6, "disturbance")]
+    alerts += [alert(7, "disturbance"), alert(8, "limits")]
+    assert false_and_band_alerts(log, alerts) == (2, 1)  # hours 2 and 7 are false

@@ -52,7 +52,8 @@ class DaySummary:
             its element or device (None: no event, or never named).
         detection_delays_hours: the same per event, in the scenario file's event order.
         alerts: alerts stored (IDS, master, estimator, state).
-        false_alerts: alerts claiming a disturbance while no scenario event is active.
+        false_alerts: alerts claiming a disturbance while no scenario event is active (in the
+            alert's hour or the hour before, whose traffic the hour's first poll reports).
         band_alerts: alerts about an operating-limit violation only (bus voltages outside the
             band, branches above 100 %), counted apart: true on a heavy day without any event.
         recommendations, held_back, rejected: the engine's recommendations.
@@ -144,8 +145,14 @@ def detection_delays(
 
 
 def false_and_band_alerts(log: PlantLog, alerts: Sequence[StoredEvent]) -> tuple[int, int]:
-    """(alerts claiming a disturbance in an event-free hour, operating-limit alerts)."""
-    quiet = {t.hour for t in log.hours if not t.active_events}
+    """(alerts claiming a disturbance in an event-free hour, operating-limit alerts).
+
+    What the engine reads at the start of hour ``h`` (IDS alerts drained since the last poll,
+    the poll's timeouts) describes the traffic of the hour before, so an alert at hour ``h`` is
+    false only when no event was active in hour ``h`` nor in hour ``h - 1``.
+    """
+    active = {t.hour for t in log.hours if t.active_events}
+    quiet = {t.hour for t in log.hours if t.hour not in active and t.hour - 1 not in active}
     false = band = 0
     for a in alerts:
         if is_limit_alert(a.payload):
