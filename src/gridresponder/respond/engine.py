@@ -99,9 +99,10 @@ class EngineConfig:
         lnr_threshold: a measurement is bad data when its normalized residual exceeds this
             (after the chi-squared test fails).
         chi2_confidence: confidence of the chi-squared test on the estimate's objective.
-        load_step_fraction: a bus whose estimated load moves by more than this fraction
-            beyond the system-wide change in one hour is alerted on (load loss, feeder trip).
-        load_step_min_mw: buses with less load than this (or 2 % of the system's) are not.
+        load_step_fraction: a bus whose estimated injection moves by more than this fraction
+            of its share of the load beyond the system-wide change in one hour is alerted on
+            (load loss, feeder trip).
+        load_step_min_mw: the smallest such move alerted on, MW.
     """
 
     case: str = "wscc9"
@@ -114,7 +115,7 @@ class EngineConfig:
     lnr_threshold: float = 4.0
     chi2_confidence: float = 0.999
     load_step_fraction: float = 0.3
-    load_step_min_mw: float = 5.0
+    load_step_min_mw: float = 10.0
 
 
 class EngineStoppedError(Exception):
@@ -191,7 +192,16 @@ class ResponseEngine:
         self.unreachable: frozenset[str] = frozenset()
         self.hours: list[HourRecord] = []
         self._open: frozenset[tuple[str, int]] = frozenset()
-        self._bus_load: npt.NDArray[np.float64] | None = None
+        self._bus_p: tuple[npt.NDArray[np.float64], float] | None = None
+        net = self.case.net
+        pos = {int(b): k for k, b in enumerate(net.bus.index)}
+        self._battery_pos = np.array([pos[b.bus - 1] for b in self.case.batteries], dtype=int)
+        base = np.zeros(len(pos))
+        np.add.at(base, [pos[int(b)] for b in net.load.bus], net.load.p_mw.to_numpy(dtype=float))
+        self._base_bus_load = base
+        self._base_load_total = float(base.sum()) or 1.0
+        slack = {pos[int(b)] for b in net.ext_grid.bus}
+        self._watched = np.array([k not in slack for k in range(len(pos))])
         self._expected: dict[str, float] = {}
 
     # -- one hour ------------------------------------------------------------------------
@@ -212,7 +222,7 @@ class ResponseEngine:
         est = self.estimator.estimate(grid.measurements, grid.settings, grid.open_branches)
         n_alerts = self._alerts(h, cyber, est) + self._scada_alerts(h, grid)
         self.model.set_operating_point(est, grid.settings)
-        n_alerts += self._load_alerts(h)
+        n_alerts += self._load_alerts(h, est, grid)
         loading, i_ka = self.model.branch_loading(grid.settings)
         store.append_event(
             run_id, h, "measurements", finite(self._measurement_payload(grid, cyber, est))
@@ -314,31 +324,38 @@ class ResponseEngine:
             self._alert(h, "master", f"{d} unreachable: its outstation did not answer", 3)
         return len(cyber.alerts) + len(est.flagged) + len(newly)
 
-    def _load_alerts(self, h: int) -> int:
-        """Alerts for a bus whose estimated demand moved far more than the system's in an hour.
+    def _load_alerts(self, h: int, est: StateEstimate, grid: GridReading) -> int:
+        """Alerts for a bus whose estimated injection jumped beyond the system's hourly ramp.
 
-        A bus whose load changes by more than ``load_step_fraction`` of itself beyond the
-        system-wide relative change (a feeder trip, a lost customer) is named; the hourly load
-        ramp moves every bus together and the per-bus variation stays well inside it.
+        The estimated net injection of every bus but the slack (batteries netted out, as their
+        set-points are known) is compared with last hour's scaled by the system's load ramp; a
+        bus that moved by more than ``load_step_fraction`` of its share of the load, or of its
+        own injection at a generator bus (at least ``load_step_min_mw``), is named: a feeder
+        trip, a lost customer, a load that appeared. The daily ramp moves every bus together
+        and the per-bus variation stays inside it.
         """
-        now = self.model.bus_load_mw()
-        prev, self._bus_load = self._bus_load, now
-        if prev is None or not (np.all(np.isfinite(now)) and np.all(np.isfinite(prev))):
+        if not est.converged:
+            self._bus_p = None
             return 0
-        total_prev, total_now = float(prev.sum()), float(now.sum())
-        if total_prev <= 0:
+        p = np.asarray(est.bus_p_mw, dtype=float).copy()
+        np.subtract.at(p, self._battery_pos, np.asarray(grid.settings.battery_p_mw, dtype=float))
+        load = float(self.model.predict(grid.settings).load_mw)
+        prev, self._bus_p = self._bus_p, (p, load)
+        if prev is None or not np.isfinite(load) or prev[1] <= 0:
             return 0
-        ramp = total_now / total_prev
-        frac = self.config.load_step_fraction
-        big = prev > max(self.config.load_step_min_mw, 0.02 * total_prev)
-        rel = np.where(big, now / np.where(big, prev, 1.0) - ramp, 0.0)
+        p_prev, load_prev = prev
+        ramp = load / load_prev
+        dev = p - ramp * p_prev
+        share = self._base_bus_load * (load / self._base_load_total)
+        scale = np.maximum(share, np.abs(ramp * p_prev))  # a generator bus: its own output
+        limit = np.maximum(self.config.load_step_min_mw, self.config.load_step_fraction * scale)
         n = 0
-        for k in np.flatnonzero(np.abs(rel) > frac):
+        for k in np.flatnonzero((np.abs(dev) > limit) & self._watched & np.isfinite(dev)):
             bus = int(self.case.bus_numbers[k])
-            verb = "dropped" if rel[k] < 0 else "rose"
+            verb = "dropped" if dev[k] > 0 else "rose"  # injection up = demand down
             msg = (
-                f"Bus {bus} load {verb} {abs(rel[k]) * 100:.0f} % beyond the system's change in "
-                f"an hour (estimated {prev[k]:.1f} → {now[k]:.1f} MW)"
+                f"Bus {bus} demand {verb} by {abs(dev[k]):.0f} MW beyond the system's hourly "
+                "change (state estimate)"
             )
             self._alert(h, "estimator", msg, priority=2)
             n += 1

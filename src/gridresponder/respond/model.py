@@ -280,11 +280,3 @@ class GridModel:
         except pp.LoadflowNotConverged:
             return None
         return net
-
-    def bus_load_mw(self) -> npt.NDArray[np.float64]:
-        """(n_bus,) active demand per bus at the operating point, MW (NaN without one)."""
-        if self._point is None:
-            return np.full(self._n_bus, np.nan)
-        out = np.zeros(self._n_bus)
-        np.add.at(out, self._load_bus, np.asarray(self._point.load_p_mw, dtype=float))
-        return out
