@@ -13,6 +13,7 @@ import numpy as np
 import pandapower as pp
 import pandas as pd
 import pytest
+from respond_truth import plant_truth
 
 from gridresponder.cases import Case, load_case
 from gridresponder.errors import InputError
@@ -40,23 +41,6 @@ def settings_of(
         battery_p_mw=(0.0,) * len(case.batteries),
         battery_q_mvar=(0.0,) * len(case.batteries),
     )
-
-
-def true_state(
-    case: Case, settings: DeviceSettings, load_scale: float = 1.0, open_lines: tuple[int, ...] = ()
-) -> pp.pandapowerNet:
-    """The plant: the case net with the settings applied, solved by pandapower."""
-    net = case.copy_net()
-    for o, pos in zip(case.oltcs, settings.tap_pos, strict=True):
-        net.trafo.at[o.trafo_index, "tap_pos"] = pos
-    for c, on in zip(case.capacitors, settings.cap_on, strict=True):
-        net.shunt.at[c.shunt_index, "in_service"] = on
-    net.load["p_mw"] *= load_scale
-    net.load["q_mvar"] *= load_scale
-    for idx in open_lines:
-        net.line.at[idx, "in_service"] = False
-    pp.runpp(net, tolerance_mva=1e-10, numba=False, init="flat")
-    return net
 
 
 def telemetry(
@@ -124,7 +108,7 @@ def injections(net: pp.pandapowerNet) -> tuple[np.ndarray, np.ndarray]:
 def test_noise_free_matches_truth(name: str) -> None:
     case = load_case(name)
     s = settings_of(case, cap_on={0: True}, taps={0: 3, 1: -2})
-    truth = true_state(case, s, load_scale=1.1)
+    truth = plant_truth(case, s, load_scale=1.1)
     est = StateEstimator(case).estimate(telemetry(truth, None), s)
     assert est.converged
     assert np.abs(est.vm_pu - truth.res_bus.vm_pu.to_numpy()).max() < 1e-4
@@ -142,7 +126,7 @@ def test_noise_free_matches_truth(name: str) -> None:
 def test_noisy_within_three_sigma(name: str) -> None:
     case = load_case(name)
     s = settings_of(case)
-    truth = true_state(case, s, load_scale=0.9)
+    truth = plant_truth(case, s, load_scale=0.9)
     est = StateEstimator(case).estimate(telemetry(truth, np.random.default_rng(7)), s)
     assert est.converged
     assert np.abs(est.vm_pu - truth.res_bus.vm_pu.to_numpy()).max() < 3 * SIGMA_V
@@ -156,7 +140,7 @@ def test_noisy_within_three_sigma(name: str) -> None:
 def test_falsified_voltage_is_flagged(name: str, bus: int) -> None:
     case = load_case(name)
     s = settings_of(case)
-    truth = true_state(case, s)
+    truth = plant_truth(case, s)
     meas = telemetry(truth, np.random.default_rng(3))
     k = next(i for i, m in enumerate(meas) if m.kind == "v" and m.element == bus)
     m = meas[k]
@@ -174,7 +158,7 @@ def test_falsified_voltage_is_flagged(name: str, bus: int) -> None:
 def test_falsified_without_removal_fails_chi2() -> None:
     case = load_case("wscc9")
     s = settings_of(case)
-    truth = true_state(case, s)
+    truth = plant_truth(case, s)
     meas = telemetry(truth, None)
     m = meas[12]
     meas[12] = Measurement(
@@ -191,7 +175,7 @@ def test_falsified_without_removal_fails_chi2() -> None:
 def test_open_line(name: str, line: int) -> None:
     case = load_case(name)
     s = settings_of(case)
-    truth = true_state(case, s, open_lines=(line,))
+    truth = plant_truth(case, s, open_lines=(line,))
     meas = telemetry(truth, None)
     est = StateEstimator(case).estimate(meas, s, open_branches=[("line", line)])
     assert est.converged
@@ -207,7 +191,7 @@ def test_open_line(name: str, line: int) -> None:
 def test_wrong_tap_belief_fails_chi2() -> None:
     case = load_case("wscc9")
     true_s = settings_of(case, taps={0: 8})
-    truth = true_state(case, true_s)
+    truth = plant_truth(case, true_s)
     est = StateEstimator(case, max_removals=0).estimate(telemetry(truth, None), settings_of(case))
     assert est.converged and est.chi2 > est.chi2_threshold
 
@@ -215,7 +199,7 @@ def test_wrong_tap_belief_fails_chi2() -> None:
 def test_nan_measurements_are_not_used() -> None:
     case = load_case("wscc9")
     s = settings_of(case)
-    truth = true_state(case, s)
+    truth = plant_truth(case, s)
     meas = telemetry(truth, None)
     stale = [
         Measurement(m.kind, m.element_type, m.element, m.side, float("nan"), m.std_dev, m.label)
@@ -232,7 +216,7 @@ def test_nan_measurements_are_not_used() -> None:
 def test_zero_injection_virtual_measurements() -> None:
     case = load_case("wscc9")  # buses 4, 6, 8 (indices 3, 5, 7) carry nothing
     s = settings_of(case)
-    truth = true_state(case, s)
+    truth = plant_truth(case, s)
     est = StateEstimator(case).estimate(telemetry(truth, None), s)
     assert est.n_virtual == 6
     assert np.abs(est.bus_p_mw[[3, 5, 7]]).max() < 1e-3
@@ -241,7 +225,7 @@ def test_zero_injection_virtual_measurements() -> None:
 def test_unobservable_is_not_converged() -> None:
     case = load_case("wscc9")
     s = settings_of(case)
-    truth = true_state(case, s)
+    truth = plant_truth(case, s)
     meas = [m for m in telemetry(truth, None) if m.kind == "v"][:3]
     est = StateEstimator(case).estimate(meas, s)
     assert isinstance(est, StateEstimate)
@@ -298,7 +282,7 @@ def test_bad_inputs_to_estimate() -> None:
 def test_timing_ieee24(caplog: pytest.LogCaptureFixture) -> None:
     case = load_case("ieee24")
     s = settings_of(case)
-    meas = telemetry(true_state(case, s), np.random.default_rng(0))
+    meas = telemetry(plant_truth(case, s), np.random.default_rng(0))
     estimator = StateEstimator(case)
     estimator.estimate(meas, s)
     t0 = time.perf_counter()

@@ -13,6 +13,7 @@ import time
 import numpy as np
 import pandapower as pp
 import pytest
+from respond_truth import plant_truth
 
 from gridresponder.cases import Case, load_case
 from gridresponder.errors import InputError
@@ -34,29 +35,6 @@ def settings_of(
         battery_p_mw=tuple(bat.get(k, 0.0) for k in range(len(case.batteries))),
         battery_q_mvar=(0.0,) * len(case.batteries),
     )
-
-
-def plant(
-    case: Case,
-    s: DeviceSettings,
-    load_scale: np.ndarray | float,
-    open_lines: tuple[int, ...] = (),
-) -> pp.pandapowerNet:
-    """The true grid: loads scaled per load row, devices as ``s``, solved by pandapower."""
-    net = case.copy_net()
-    for o, pos in zip(case.oltcs, s.tap_pos, strict=True):
-        net.trafo.at[o.trafo_index, "tap_pos"] = pos
-    for c, on in zip(case.capacitors, s.cap_on, strict=True):
-        net.shunt.at[c.shunt_index, "in_service"] = on
-    for b, p, q in zip(case.batteries, s.battery_p_mw, s.battery_q_mvar, strict=True):
-        net.storage.at[b.storage_index, "p_mw"] = -p
-        net.storage.at[b.storage_index, "q_mvar"] = -q
-    net.load["p_mw"] *= load_scale
-    net.load["q_mvar"] *= load_scale
-    for idx in open_lines:
-        net.line.at[idx, "in_service"] = False
-    pp.runpp(net, tolerance_mva=1e-10, numba=False, init="flat")
-    return net
 
 
 def telemetry(net: pp.pandapowerNet, rng: np.random.Generator | None) -> list[Measurement]:
@@ -109,7 +87,7 @@ def uneven(case: Case, seed: int) -> np.ndarray:
 def test_reproduces_the_true_state(name: str) -> None:
     case = load_case(name)
     s = settings_of(case, cap_on={1: True}, taps={0: 2}, battery_p_mw={0: 15.0})
-    truth = plant(case, s, uneven(case, 1))
+    truth = plant_truth(case, s, uneven(case, 1))
     pred = model_at(case, s, truth).predict(s)
     assert pred.converged
     assert np.abs(pred.vm_pu - vm_of(truth)).max() < 1e-3
@@ -121,7 +99,7 @@ def test_reproduces_the_true_state(name: str) -> None:
 def test_load_with_an_even_profile(name: str) -> None:
     case = load_case(name)
     s = settings_of(case)
-    truth = plant(case, s, 1.15)
+    truth = plant_truth(case, s, 1.15)
     pred = model_at(case, s, truth).predict(s)
     assert pred.load_mw == pytest.approx(truth.load.p_mw.sum(), abs=0.1)
 
@@ -141,13 +119,13 @@ def test_predicts_a_command(name: str, change: dict[str, dict[int, object]]) -> 
     before = settings_of(case)
     after = settings_of(case, **change)  # type: ignore[arg-type]
     scale = uneven(case, 2)
-    model = model_at(case, before, plant(case, before, scale))
-    truth_after = plant(case, after, scale)
+    model = model_at(case, before, plant_truth(case, before, scale))
+    truth_after = plant_truth(case, after, scale)
     pred = model.predict(after)
     assert pred.converged
     assert np.abs(pred.vm_pu - vm_of(truth_after)).max() < 5e-3
     # the change itself is visible: the prediction moved with the plant
-    moved = vm_of(truth_after) - vm_of(plant(case, before, scale))
+    moved = vm_of(truth_after) - vm_of(plant_truth(case, before, scale))
     assert np.abs(pred.vm_pu - model.predict(before).vm_pu - moved).max() < 1e-3
 
 
@@ -157,25 +135,25 @@ def test_from_a_noisy_estimate(name: str) -> None:
     before = settings_of(case)
     after = settings_of(case, cap_on={0: True}, taps={0: 4})
     scale = uneven(case, 3)
-    model = model_at(case, before, plant(case, before, scale), np.random.default_rng(5))
+    model = model_at(case, before, plant_truth(case, before, scale), np.random.default_rng(5))
     pred = model.predict(after)
-    assert np.abs(pred.vm_pu - vm_of(plant(case, after, scale))).max() < 5e-3
+    assert np.abs(pred.vm_pu - vm_of(plant_truth(case, after, scale))).max() < 5e-3
 
 
 def test_open_line_stays_open() -> None:
     case = load_case("ieee24")
     s = settings_of(case)
     after = settings_of(case, cap_on={1: True})
-    truth = plant(case, s, 1.0, open_lines=(10,))
+    truth = plant_truth(case, s, 1.0, open_lines=(10,))
     model = model_at(case, s, truth, open_lines=(10,))
     pred = model.predict(after)
-    assert np.abs(pred.vm_pu - vm_of(plant(case, after, 1.0, open_lines=(10,)))).max() < 5e-3
+    assert np.abs(pred.vm_pu - vm_of(plant_truth(case, after, 1.0, open_lines=(10,)))).max() < 5e-3
 
 
 def test_diverging_case_is_data() -> None:
     case = load_case("wscc9")
     s = settings_of(case)
-    est = StateEstimator(case).estimate(telemetry(plant(case, s, 1.0), None), s)
+    est = StateEstimator(case).estimate(telemetry(plant_truth(case, s, 1.0), None), s)
     p = est.bus_p_mw.copy()
     p[4] = -6000.0  # a 6 GW load at bus 5: no power-flow solution
     heavy = dataclasses.replace(est, bus_p_mw=p)
@@ -205,7 +183,7 @@ def test_non_converged_estimate_and_bad_input() -> None:
 def test_predict_timing_wscc9() -> None:
     case = load_case("wscc9")
     s = settings_of(case)
-    model = model_at(case, s, plant(case, s, 1.0))
+    model = model_at(case, s, plant_truth(case, s, 1.0))
     other = settings_of(case, cap_on={0: True})
     times = []
     for k in range(200):
