@@ -19,7 +19,7 @@ lint: $(STAMP)
 	$(BIN)/ruff check src tests
 	$(BIN)/ruff format --check src tests
 	$(BIN)/mypy
-	$(BIN)/lint-imports
+	$(BIN)/lint-imports --no-cache
 
 # The browser tests drive Debian's chromium (no browser download: there is no internet).
 chromium:
@@ -29,4 +29,4 @@ test: lint chromium
 	$(BIN)/pytest -m "not slow" -q
 
 clean:
-	rm -rf $(VENV) .mypy_cache .ruff_cache .pytest_cache
+	rm -rf $(VENV) .mypy_cache .ruff_cache .pytest_cache .import_linter_cache

@@ -49,7 +49,7 @@ def test_no_control_day_leaves_every_device_at_neutral() -> None:
     case = load_case("wscc9")
     plant = no_control_day(case, get_scenario("wscc9", "normal"), TEST_DAYS[0], 0)
     assert len(plant.log.hours) == 24
-    assert all(c.source == "master" for c in plant.log.commands) and not plant.log.commands
+    assert not plant.log.commands
     for t in plant.log.hours:
         assert all(v == 0 for k, v in t.settings.items() if not k.startswith("Battery"))
 
@@ -76,6 +76,10 @@ def test_scenario_files_run_end_to_end(tmp_path: Path, case: str, scenario: str)
     cfg = RunConfig(case=case, scenario=str(EXAMPLES / scenario), day=TEST_DAYS[1], auto_apply=True)
     s = run_day(cfg, store).summary
     assert len(s.detection_delays_hours) == len(get_scenario(case, str(EXAMPLES / scenario)).events)
+    # every example's event is named by an alert at its onset hour, and nothing is sent blind
+    assert all(d is not None and d <= 1 for d in s.detection_delays_hours)
+    assert s.commands_to_unreachable == 0
+    assert s.violations_with_engine <= s.violations_without_engine
     json.dumps(s.to_dict())
 
 

@@ -11,12 +11,12 @@ import numpy.typing as npt
 
 from gridresponder.band import VoltageBand
 from gridresponder.cases import Case, load_case
+from gridresponder.cases.battery import BatteryBank, BatteryLimits
 from gridresponder.cases.calendar import HOURS
 from gridresponder.cases.profiles import day_profile
 from gridresponder.cases.scenarios import DeviceUnreachable, ResolvedScenario, get_scenario, resolve
 from gridresponder.cyber.channel import CommChannel, IdealChannel
 from gridresponder.env import reward as rw
-from gridresponder.env.battery import BatteryBank, BatteryLimits
 from gridresponder.env.comms import PLANT_COMMS, CommsLink, make_channel
 from gridresponder.env.day import DayArrays, check_days, day_arrays, setpoints_of
 from gridresponder.env.plant_link import PlantLink, PlantView

@@ -28,6 +28,7 @@ import numpy as np
 import numpy.typing as npt
 
 from gridresponder.cases import Case
+from gridresponder.cases.battery import BatteryLimits, next_soc, project_power_mw
 from gridresponder.cases.calendar import HOURS, N_DAYS
 from gridresponder.cases.profiles import day_profile
 from gridresponder.cases.scada import ScadaSpec
@@ -41,7 +42,6 @@ from gridresponder.errors import InputError
 from gridresponder.grid import PowerFlow, PowerFlowResult, Setpoints
 from gridresponder.grid.operating import DayConditions
 from gridresponder.plant.attacker import cyber_trace
-from gridresponder.plant.battery import BatteryLimits, next_soc, project_power_mw
 from gridresponder.plant.measure import FieldMeasurements
 from gridresponder.plant.records import EventOnset, HourTruth, MeasurementNoise, PlantLog
 from gridresponder.plant.wire import CommandTap, Decoded, SimMasterWire

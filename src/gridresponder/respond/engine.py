@@ -14,9 +14,12 @@ grid. Each hour (:meth:`ResponseEngine.step_hour`):
    handed in (it is trained outside the engine, on training days).
 4. **State evaluation** (:func:`gridresponder.assess.assess_step`) on the estimate and the
    master's cyber view: the devices it could not reach are *inferred* from its own timeouts.
-5. **If abnormal**: RID at the estimated operating point without the unreachable devices
-   (cached per topology and reachability), then the policy for the case: the greedy planner
-   on the engine's own model (:mod:`gridresponder.respond.plan`), over the reachable devices.
+5. **Alerts and RID**: the hour's alerts (:mod:`gridresponder.respond.alerts`); if abnormal,
+   an alert for a new abnormal state and RID at the estimated operating point without the
+   unreachable devices (cached per topology and reachability).
+   **Policy**, every hour the estimate converged: the greedy planner on the engine's own model
+   (:mod:`gridresponder.respond.plan`), over the reachable devices (RID's acting ones with
+   ``use_rid``); it proposes nothing when nothing improves.
 6. **Recommend**: one command per device that changes, each checked by the model; a command
    predicted to worsen the violations is held back.
 7. **HMI**: recommendations wait for approval (or ``auto_apply``); every event is stored.
@@ -24,8 +27,8 @@ grid. Each hour (:meth:`ResponseEngine.step_hour`):
    command that times out marks its device unreachable until a poll answers again.
 
 Retry policy: an unreachable device is never commanded; every hour's poll probes it again, and
-the first poll it answers makes it commandable again. A command lost to a DoS that began
-between the hour's poll and the command is therefore the only kind that reaches nobody.
+the first poll it answers makes it commandable again. A command can still be lost when the
+DoS began between the hour's poll and the command, or when a flood let that poll through.
 """
 
 from __future__ import annotations
@@ -34,16 +37,17 @@ import logging
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import Any, Literal, Protocol
+from typing import Any, Protocol
 
 import numpy as np
 import numpy.typing as npt
 
-from gridresponder.assess import StateAssessment, StepEvidence, assess_step
+from gridresponder.assess import StepEvidence, assess_step
 from gridresponder.cases import Case, load_case
 from gridresponder.cases.calendar import HOURS
+from gridresponder.respond.alerts import AlertRules, LoadStepRule, alert, state_alert_claims
 from gridresponder.respond.estimation import StateEstimate, StateEstimator
-from gridresponder.respond.model import GridModel
+from gridresponder.respond.model import GridModel, Prediction
 from gridresponder.respond.payloads import (
     AlertPayload,
     CommandPayload,
@@ -91,7 +95,6 @@ class EngineConfig:
         case: case name.
         label: what the run is called in the store and the HMI (e.g. the scenario the
             orchestration layer runs, for the operator's records); the engine never reads it.
-        day: day of the year, for the records.
         auto_apply: approve every recommendation at once (no operator).
         decision_timeout_s: how long to wait each hour for operator decisions.
         use_rid: restrict the planner to RID's acting devices when RID finds any.
@@ -107,7 +110,6 @@ class EngineConfig:
 
     case: str = "wscc9"
     label: str = ""
-    day: int = 0
     auto_apply: bool = False
     decision_timeout_s: float = 0.0
     use_rid: bool = False
@@ -122,7 +124,7 @@ class EngineStoppedError(Exception):
     """The engine was asked to stop before the day was over."""
 
 
-@dataclass
+@dataclass(frozen=True, slots=True)
 class HourRecord:
     """What one hour of the engine did (the CLI's live view and the run's totals)."""
 
@@ -160,7 +162,6 @@ class ResponseEngine:
         config: the engine's settings.
         store: the event store (shared with the HMI).
         wire: the DNP3 master's side of the SCADA network.
-        run_id: the store's run to write into (None: a new run).
         detector: a fitted online detector, or None.
         stop: when set, the engine stops at the next hour (:class:`EngineStoppedError`).
     """
@@ -171,7 +172,6 @@ class ResponseEngine:
         store: EventStore,
         wire: MasterWire,
         *,
-        run_id: int | None = None,
         detector: Detector | None = None,
         stop: threading.Event | None = None,
     ) -> None:
@@ -188,21 +188,14 @@ class ResponseEngine:
         self.model = GridModel(self.case)
         self.planner = GreedyPlanner(self.case, self.model)
         self.rid = RidAdvisor(self.case)
-        self.run_id = run_id if run_id is not None else store.start_run(config.case, config.label)
+        self.rules = AlertRules(
+            self.case,
+            self.model.branch_names,
+            LoadStepRule(config.load_step_fraction, config.load_step_min_mw),
+        )
+        self.run_id = store.start_run(config.case, config.label)
         self.unreachable: frozenset[str] = frozenset()
         self.hours: list[HourRecord] = []
-        self._open: frozenset[tuple[str, int]] = frozenset()
-        self._bus_p: tuple[npt.NDArray[np.float64], float] | None = None
-        net = self.case.net
-        pos = {int(b): k for k, b in enumerate(net.bus.index)}
-        self._battery_pos = np.array([pos[b.bus - 1] for b in self.case.batteries], dtype=int)
-        base = np.zeros(len(pos))
-        np.add.at(base, [pos[int(b)] for b in net.load.bus], net.load.p_mw.to_numpy(dtype=float))
-        self._base_bus_load = base
-        self._base_load_total = float(base.sum()) or 1.0
-        slack = {pos[int(b)] for b in net.ext_grid.bus}
-        self._watched = np.array([k not in slack for k in range(len(pos))])
-        self._expected: dict[str, float] = {}
 
     # -- one hour ------------------------------------------------------------------------
     def step_hour(self, h: int) -> HourRecord:
@@ -218,15 +211,15 @@ class ResponseEngine:
         telemetry = self.wire.poll()
         cyber = self.reader.cyber(telemetry, self.wire.drain_alerts())
         grid = self.reader.grid(telemetry)
-        self.unreachable = cyber.unreachable
         est = self.estimator.estimate(grid.measurements, grid.settings, grid.open_branches)
-        n_alerts = self._alerts(h, cyber, est) + self._scada_alerts(h, grid)
         self.model.set_operating_point(est, grid.settings)
-        n_alerts += self._load_alerts(h, est, grid)
+        now = self.model.predict(grid.settings)
+        alerts = self.rules.hour(cyber, grid, est, now.load_mw, self.unreachable)
+        self.unreachable = cyber.unreachable
+        n_alerts = self._store_alerts(h, alerts)
         loading, i_ka = self.model.branch_loading(grid.settings)
-        store.append_event(
-            run_id, h, "measurements", finite(self._measurement_payload(grid, cyber, est))
-        )
+        payload = self._measurement_payload(grid, cyber, est, now)
+        store.append_event(run_id, h, "measurements", finite(payload))
         prob = None
         if self.detector is not None and est.converged:
             prob = self.detector.probability(
@@ -238,15 +231,14 @@ class ResponseEngine:
         policy = "none"
         if not est.converged:
             msg = f"state estimation failed at hour {h}: no recommendation can be checked"
-            self._alert(h, "estimator", msg)
-            n_alerts += 1
+            n_alerts += self._store_alerts(h, [alert("estimator", msg)])
         else:
             prev = self.hours[-1].disturbance if self.hours else "none"
             if assessment.is_abnormal and assessment.disturbance != prev:
                 reasons = "; ".join(assessment.reasons)
                 msg = f"abnormal state: {assessment.disturbance} ({reasons})"
-                self._alert(h, "state", msg, claims=_claims(assessment))
-                n_alerts += 1
+                state = alert("state", msg, claims=state_alert_claims(assessment))
+                n_alerts += self._store_alerts(h, [state])
             advice = self._rid(h, grid) if assessment.is_abnormal else RidAdvice(frozenset())
             free = [n for n in case.devices.names if n not in self.unreachable]
             if self.config.use_rid and advice.acting:
@@ -288,109 +280,10 @@ class ResponseEngine:
         return rec
 
     # -- pieces ----------------------------------------------------------------------------
-    def _alert(
-        self,
-        h: int,
-        source: Literal["ids", "master", "estimator", "scada", "state"],
-        msg: str,
-        sid: int = 0,
-        priority: int = 1,
-        claims: Literal["limits", "disturbance"] = "disturbance",
-    ) -> None:
-        payload: AlertPayload = {
-            "source": source,
-            "claims": claims,
-            "sid": sid,
-            "msg": msg,
-            "priority": priority,
-        }
-        self.store.append_event(self.run_id, h, "alert", payload)
-
-    def _alerts(self, h: int, cyber: CyberReading, est: StateEstimate) -> int:
-        for a in cyber.alerts:
-            payload: AlertPayload = {
-                "source": "ids",
-                "claims": "disturbance",
-                "sid": a.sid,
-                "msg": a.msg,
-                "priority": a.priority,
-                "line": a.line,
-            }
+    def _store_alerts(self, h: int, alerts: list[AlertPayload]) -> int:
+        for payload in alerts:
             self.store.append_event(self.run_id, h, "alert", payload)
-        for label in est.flagged:
-            self._alert(h, "estimator", f"bad data: {label} excluded by the state estimator", 2)
-        newly = sorted(cyber.unreachable - self.unreachable_before(h))
-        for d in newly:
-            self._alert(h, "master", f"{d} unreachable: its outstation did not answer", 3)
-        return len(cyber.alerts) + len(est.flagged) + len(newly)
-
-    def _load_alerts(self, h: int, est: StateEstimate, grid: GridReading) -> int:
-        """Alerts for a bus whose estimated injection jumped beyond the system's hourly ramp.
-
-        The estimated net injection of every bus but the slack (batteries netted out, as their
-        set-points are known) is compared with last hour's scaled by the system's load ramp; a
-        bus that moved by more than ``load_step_fraction`` of its share of the load, or of its
-        own injection at a generator bus (at least ``load_step_min_mw``), is named: a feeder
-        trip, a lost customer, a load that appeared. The daily ramp moves every bus together
-        and the per-bus variation stays inside it.
-        """
-        if not est.converged:
-            self._bus_p = None
-            return 0
-        p = np.asarray(est.bus_p_mw, dtype=float).copy()
-        np.subtract.at(p, self._battery_pos, np.asarray(grid.settings.battery_p_mw, dtype=float))
-        load = float(self.model.predict(grid.settings).load_mw)
-        prev, self._bus_p = self._bus_p, (p, load)
-        if prev is None or not np.isfinite(load) or prev[1] <= 0:
-            return 0
-        p_prev, load_prev = prev
-        ramp = load / load_prev
-        dev = p - ramp * p_prev
-        share = self._base_bus_load * (load / self._base_load_total)
-        scale = np.maximum(share, np.abs(ramp * p_prev))  # a generator bus: its own output
-        limit = np.maximum(self.config.load_step_min_mw, self.config.load_step_fraction * scale)
-        n = 0
-        for k in np.flatnonzero((np.abs(dev) > limit) & self._watched & np.isfinite(dev)):
-            bus = int(self.case.bus_numbers[k])
-            verb = "dropped" if dev[k] > 0 else "rose"  # injection up = demand down
-            msg = (
-                f"Bus {bus} demand {verb} by {abs(dev[k]):.0f} MW beyond the system's hourly "
-                "change (state estimate)"
-            )
-            self._alert(h, "estimator", msg, priority=2)
-            n += 1
-        return n
-
-    def _scada_alerts(self, h: int, grid: GridReading) -> int:
-        """Alerts for breakers that opened and device settings nobody here commanded."""
-        names = self.model.branch_names
-        opened = sorted(names.get(k, f"{k[0]} {k[1]}") for k in grid.open_branches - self._open)
-        for n in opened:
-            self._alert(h, "scada", f"{n} open: its breaker reports open", 1)
-        self._open = frozenset(grid.open_branches)
-        now = settings_of(self.case, grid.settings)
-        changed = []
-        for device, value in now.items():
-            if device in grid.stale or device not in self._expected:
-                continue
-            if self.case.devices.kind_of(device) == "battery":
-                continue  # a battery's own controller limits its set-point by SoC
-            if abs(value - self._expected[device]) > 1e-6:
-                changed.append((device, value))
-        for device, value in changed:
-            self._alert(
-                h,
-                "scada",
-                f"{device} changed to {value:g} without a command from the control centre",
-                1,
-            )
-        self._expected = now
-        return len(opened) + len(changed)
-
-    def unreachable_before(self, h: int) -> frozenset[str]:
-        """Devices the master found unreachable in the hour before ``h``."""
-        prev = [r for r in self.hours if r.hour == h - 1]
-        return frozenset(prev[0].unreachable) if prev else frozenset()
+        return len(alerts)
 
     def _evidence(
         self,
@@ -425,7 +318,7 @@ class ResponseEngine:
         return advice
 
     def _measurement_payload(
-        self, grid: GridReading, cyber: CyberReading, est: StateEstimate
+        self, grid: GridReading, cyber: CyberReading, est: StateEstimate, now: Prediction
     ) -> MeasurementsPayload:
         c = self.case
         values = settings_of(c, grid.settings)
@@ -446,9 +339,7 @@ class ResponseEngine:
         return {
             "vm_pu": [float(v) if np.isfinite(v) else 0.0 for v in vm],
             "bus_numbers": [int(b) for b in c.bus_numbers],
-            "losses_mw": float(self.model.predict(grid.settings).losses_mw)
-            if est.converged
-            else 0.0,
+            "losses_mw": float(now.losses_mw) if now.converged else 0.0,
             "devices": devices,
             "cyber": {"outstations": outstations, "links": []},
             "estimator": {
@@ -505,28 +396,11 @@ class ResponseEngine:
             self.store.mark_applied(r.id, ok, rtt)
             if ok:
                 delivered.append(r.device)
-                self._expected[r.device] = float(r.value)
+                self.rules.commanded(r.device, r.value)
             elif o is None or o.timed_out:
                 lost.add(r.device)
         self.unreachable = self.unreachable | frozenset(lost)
         return tuple(r.device for r in approved), tuple(delivered)
-
-    def close(self) -> None:
-        """Nothing to release (the wire belongs to whoever made it)."""
-
-
-def _claims(a: StateAssessment) -> Literal["limits", "disturbance"]:
-    """``"limits"`` when the only rules that fired are the band and the branch-loading ones."""
-    limits = bool(a.violated_buses) + bool(a.overloaded_branches)
-    only_limits = (
-        a.converged
-        and not a.cyber_evidence
-        and not a.outaged_elements
-        and not a.controllability_lost
-        and limits > 0
-        and len(a.reasons) == limits
-    )
-    return "limits" if only_limits else "disturbance"
 
 
 __all__ = ["Detector", "EngineConfig", "EngineStoppedError", "HourRecord", "ResponseEngine"]

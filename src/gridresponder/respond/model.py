@@ -130,6 +130,7 @@ class GridModel:
             gens[bus_pos[int(net.gen.bus.iat[k])]].append(int(k))
         self._pv_gens = {b: g for b, g in gens.items() if kind[b] == 1}  # first takes the P
         self._point: _OperatingPoint | None = None
+        self._branch_names = PowerFlow.branch_names(case)
         self._have_point = False
 
     def set_operating_point(self, estimate: StateEstimate, settings: DeviceSettings) -> None:
@@ -231,7 +232,7 @@ class GridModel:
     @property
     def branch_names(self) -> dict[tuple[str, int], str]:
         """``(element, pandapower index)`` → branch name, every line and transformer."""
-        return PowerFlow.branch_names(self.case)
+        return self._branch_names
 
     def _setpoints(self, settings: DeviceSettings) -> Setpoints | None:
         op = self._point

@@ -21,7 +21,9 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from gridresponder.band import band_excess_pu as excess_between
 from gridresponder.cases import Case
+from gridresponder.cases.battery import BatteryLimits, feasible_range_mw
 from gridresponder.respond.estimation import DeviceSettings
 from gridresponder.respond.events import PredictedEffect, Why
 from gridresponder.respond.model import GridModel, Prediction
@@ -70,16 +72,6 @@ def band_violations(case: Case, vm_pu: npt.NDArray[np.float64]) -> int:
     return case.spec.band.violations(vm_pu, nan_violates=True)
 
 
-def battery_limits_mw(case: Case, soc: tuple[float, ...]) -> list[tuple[float, float]]:
-    """(min, max) battery P for one hour at the reported SoC (generator convention)."""
-    out = []
-    for b, s in zip(case.batteries, soc, strict=True):
-        dis = max(0.0, (s - b.soc_min) * b.e_max_mwh * b.efficiency)
-        chg = max(0.0, (b.soc_max - s) * b.e_max_mwh / b.efficiency)
-        out.append((-min(b.p_max_mw, chg), min(b.p_max_mw, dis)))
-    return out
-
-
 class GreedyPlanner:
     """Coordinate search on the control centre's model (see the module docstring).
 
@@ -110,10 +102,7 @@ class GreedyPlanner:
             return w.diverged
         j = w.excess_per_pu * band_excess_pu(self.case, p.vm_pu)
         lo, hi = self.case.spec.vm_min_pu + w.margin_pu, self.case.spec.vm_max_pu - w.margin_pu
-        vm = p.vm_pu
-        j += w.margin_excess_per_pu * float(
-            np.sum(np.maximum(vm - hi, 0.0)) + np.sum(np.maximum(lo - vm, 0.0))
-        )
+        j += w.margin_excess_per_pu * excess_between(p.vm_pu, lo, hi)
         j += w.loss_ratio * p.losses_mw / max(p.load_mw, 1e-9)
         j += w.tap_step * sum(
             abs(a - b) for a, b in zip(cand.tap_pos, current.tap_pos, strict=True)
@@ -156,7 +145,10 @@ class GreedyPlanner:
             Only the devices whose setting changes.
         """
         c = self.case
-        lim = {b.name: lh for b, lh in zip(c.batteries, battery_limits_mw(c, soc), strict=True)}
+        lim = {
+            b.name: feasible_range_mw(BatteryLimits.of(b), s)
+            for b, s in zip(c.batteries, soc, strict=True)
+        }
         base = settings_of(c, current)
         best: dict[str, float] = {}
         for name in free:  # a battery outside its SoC window is first brought inside it

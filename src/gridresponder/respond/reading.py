@@ -26,8 +26,6 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Protocol
 
-import numpy as np
-
 from gridresponder.cases import Case
 from gridresponder.cases.scada import ScadaSpec
 from gridresponder.cyber.channel import CommandOutcome, Telemetry
@@ -242,7 +240,6 @@ __all__ = [
     "MasterWire",
     "MeteringAccuracy",
     "TelemetryReader",
-    "np",
     "settings_of",
     "with_settings",
 ]

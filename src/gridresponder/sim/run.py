@@ -144,7 +144,6 @@ def run_day(
         EngineConfig(
             case=case.name,
             label=scenario.name,
-            day=cfg.day,
             auto_apply=cfg.auto_apply,
             decision_timeout_s=cfg.decision_timeout_s,
             use_rid=cfg.use_rid,
@@ -176,7 +175,6 @@ def run_day(
     delays = detection_delays(case, scenario, plant.log, alerts)
     false, band = false_and_band_alerts(plant.log, alerts)
     recs = store.recommendations(engine.run_id)
-    sent = [r for r in recs if r.status == "applied" or r.status == "failed"]
     cmds = store.commands()
     ids = {r.id for r in recs}
     mine = [c for c in cmds if c.rec_id in ids]
@@ -204,7 +202,6 @@ def run_day(
         estimator=estimator_figures(engine.hours),
         decision_ms_median=float(np.median([r.decision_ms for r in engine.hours])),
     )
-    del sent
     store.append_event(
         engine.run_id, HOURS - 1, "report", {"msg": "day summary", **summary.to_dict()}
     )

@@ -164,7 +164,7 @@ def false_and_band_alerts(log: PlantLog, alerts: Sequence[StoredEvent]) -> tuple
 
 def violations(case: Case, vm: npt.NDArray[np.float64]) -> int:
     """Bus-hours outside the band of a (24, n_bus) voltage table (a diverged hour: every bus)."""
-    return int(sum(case.spec.band.violations(row, nan_violates=True) for row in vm))
+    return case.spec.band.violations(vm, nan_violates=True)
 
 
 def loss_ratio(log: PlantLog) -> float:

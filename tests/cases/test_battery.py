@@ -2,7 +2,7 @@
 
 import pytest
 
-from gridresponder.env.battery import BatteryLimits, feasible_range_mw, next_soc, project_power_mw
+from gridresponder.cases.battery import BatteryLimits, feasible_range_mw, next_soc, project_power_mw
 
 LIM = BatteryLimits(
     p_max_mw=10.0, e_max_mwh=40.0, soc_min=0.1, soc_max=0.9, soc_init=0.5, efficiency=0.9
@@ -36,7 +36,7 @@ def test_projection_cuts_to_the_limit_and_lands_on_the_bound():
 
 
 def test_battery_bank_matches_the_scalar_functions():
-    from gridresponder.env.battery import BatteryBank
+    from gridresponder.cases.battery import BatteryBank
 
     bank = BatteryBank([LIM, LIM, LIM])
     soc, cmd = [0.2, 0.85, 0.5], [8.0, -10.0, 4.0]

@@ -17,6 +17,9 @@ the largest power of the same sign that stays feasible (PowerGym lowers the disc
 instead; the continuous cut is exact and never leaves energy unused). The projection is
 reported in the step's ``info`` so an agent's infeasible commands are visible, not silent.
 
+The one battery model: the plant integrates its batteries with it, the env's own model
+projects commands with it, and the control centre's planner limits its set-points with it.
+
 Pure functions on Python floats: a case has one to four batteries, where numpy costs more
 than it saves.
 """
@@ -25,7 +28,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from gridresponder.cases import Battery
+from gridresponder.cases.augment import Battery
 
 
 @dataclass(frozen=True, slots=True)
