@@ -25,7 +25,7 @@ from gridresponder.agents.train import train
 from gridresponder.cli import commands_agents
 from gridresponder.env.voltvar import VoltVarEnv
 from gridresponder.errors import InputError
-from gridresponder.respond.events import PredictedEffect, Why
+from gridresponder.respond.events import PlanItem, PredictedEffect, Why
 from gridresponder.respond.store import EventStore
 
 BASE = {
@@ -50,18 +50,51 @@ def _app() -> typer.Typer:
 
 
 def _make_db(path, device: str, value: float, vm: list[float], hour: int = 12) -> int:
-    """One run, one recommendation, rejected, as the response engine would store them."""
+    """One run, one plan of one command, rejected, as the response engine would store them."""
     store = EventStore.open(path)
     run = store.start_run("wscc9", "normal")
     buses = list(range(1, len(vm) + 1))
     store.append_event(run, hour, "measurements", {"vm_pu": vm, "bus_numbers": buses})
     store.append_event(run, hour, "assessment", {"normal": False, "violated_buses": []})
     eff = PredictedEffect(tuple(vm), tuple(vm), 1.0, 1.0, 0, 0, tuple(buses))
-    rec = store.add_recommendation(run, hour, device, value, f"Set {device}", eff,
-                                   Why("critical", 0.1))  # fmt: skip
-    store.decide(rec, False, "alice", "crew working at that bank")
+    item = PlanItem(device, value, f"Set {device}", eff, Why("critical", 0.1))
+    plan = store.add_plan(run, hour, [item], eff, offered=True, check="check passed")
+    assert plan is not None
+    store.decide_plan(plan.id, False, "alice", "crew working at that bank")
+    (rec,) = store.plan_recommendations(plan.id)
     store.close()
-    return rec
+    return rec.id
+
+
+def test_feedback_is_one_row_per_refused_command(tmp_path) -> None:
+    """A rejected plan refuses each of its commands; an approval refuses only the dropped."""
+    db = tmp_path / "events.db"
+    store = EventStore.open(db)
+    run = store.start_run("wscc9", "normal")
+    vm = [1.0] * 9
+    eff = PredictedEffect(tuple(vm), tuple(vm), 1.0, 1.0, 0, 0, tuple(range(1, 10)))
+
+    def plan_of(hour: int, *devices: tuple[str, float]) -> int:
+        store.append_event(
+            run, hour, "measurements", {"vm_pu": vm, "bus_numbers": list(range(1, 10))}
+        )
+        items = [PlanItem(d, v, f"Set {d}", eff, Why("critical", 0.1)) for d, v in devices]
+        plan = store.add_plan(run, hour, items, eff, offered=True, check="check passed")
+        assert plan is not None
+        return plan.id
+
+    rejected = plan_of(3, ("Capacitor 1", 1.0), ("Capacitor 2", 1.0))
+    store.decide_plan(rejected, False, "alice", "crew on site")
+    approved = plan_of(4, ("Capacitor 1", 0.0), ("Capacitor 2", 0.0))
+    cap2 = store.plan_recommendations(approved)[1].id
+    store.decide_plan(approved, True, "bob", "bank 2 tagged out", drop=[cap2])
+    store.close()
+    got = sorted((r.hour, r.device, r.value, r.reason) for r in read_rejections(db, "wscc9"))
+    assert got == [
+        (3, "Capacitor 1", 1.0, "crew on site"),
+        (3, "Capacitor 2", 1.0, "crew on site"),
+        (4, "Capacitor 2", 0.0, "bank 2 tagged out"),
+    ]
 
 
 def test_rejection_from_row_reorders_buses_and_skips_missing() -> None:

@@ -86,3 +86,55 @@ def test_unknown_base_and_missing_file(tmp_path):
     bad.write_text("name = ")
     with pytest.raises(InputError, match="malformed spec bad.toml"):
         load_spec(bad)
+
+
+_CAP = {"name": "C", "bus": 2, "q_mvar": 1.0}
+_BAT = {"name": "B", "bus": 3, "p_max_mw": 1.0, "e_max_mwh": 1.0}
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), float("-inf")])
+@pytest.mark.parametrize(
+    ("raw", "message"),
+    [
+        (lambda v: {**MINIMAL, "capacitor": [{**_CAP, "q_mvar": v}]}, "q_mvar must be a finite"),
+        (lambda v: {**MINIMAL, "battery": [{**_BAT, "p_max_mw": v}]}, "p_max_mw must be a finite"),
+        (lambda v: {**MINIMAL, "battery": [{**_BAT, "q_max_mvar": v}]}, "q_max_mvar must be"),
+        (lambda v: {**MINIMAL, "profile": {"load_max": v}}, "load_max must be a finite"),
+        (lambda v: {**MINIMAL, "vm_max_pu": v}, "vm_max_pu must be a finite"),
+        (lambda v: {**MINIMAL, "vm_setpoints": {"1": v}}, "finite vm_pu values"),
+        (lambda v: {**MINIMAL, "rid": {"load_scale": v}}, "load_scale must be a finite"),
+        (lambda v: {**MINIMAL, "rid": {"q_limit_overrides": {"1": [0.0, v]}}}, "must be finite"),
+        (
+            lambda v: {
+                **MINIMAL,
+                "oltc": [{"name": "T", "hv_bus": 4, "lv_bus": 7, "step_percent": v}],
+            },
+            "step_percent must be a finite",
+        ),
+    ],
+)
+def test_non_finite_numbers_are_refused(raw, message, bad):
+    with pytest.raises(InputError, match=re.escape(message)) as info:
+        parse_spec(raw(bad))
+    assert "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize(
+    ("raw", "message"),
+    [
+        ({**MINIMAL, "capacitor": [{**_CAP, "q_mvar": "4"}]}, "q_mvar must be a finite number"),
+        ({**MINIMAL, "capacitor": [{**_CAP, "bus": 7.5}]}, "bus must be an integer"),
+        ({**MINIMAL, "capacitor": [{**_CAP, "bus": True}]}, "bus must be an integer"),
+        ({**MINIMAL, "capacitor": {"name": "C"}}, "capacitor must be an array of tables"),
+        ({**MINIMAL, "capacitor": [3]}, "capacitor 1: must be a table"),
+        ({**MINIMAL, "remove_gen_buses": ["x"]}, "remove_gen_buses: expected a list of bus"),
+        ({**MINIMAL, "substations": {"A": [1, "x"]}}, "substation A: expected a list of bus"),
+        ({**MINIMAL, "substations": [1]}, "[substations] must map names"),
+        ({**MINIMAL, "vm_setpoints": {"1": 3.0}}, "vm_pu must be in 0.5..1.5, got 3.0"),
+        ({**MINIMAL, "vm_setpoints": {"1": True}}, "finite vm_pu values"),
+    ],
+)
+def test_wrong_types_and_ranges_are_refused(raw, message):
+    with pytest.raises(InputError, match=re.escape(message)) as info:
+        parse_spec(raw)
+    assert "\n" not in str(info.value)

@@ -54,17 +54,17 @@ def _day(env: VoltVarEnv, seed: int, actions) -> list[dict]:
 
 
 def test_dos_battery_commands_are_lost_and_its_true_soc_holds():
-    # Seed 4: the plant's flood (98 % of frames dropped) loses every command to Battery 1
+    # Seed 5: the plant's flood (98 % of frames dropped) loses every command to Battery 1
     # after 06:00 (asserted from the plant's own log below).
     env = VoltVarEnv("wscc9", "dos-battery1", comms="plant")
-    charge = _day(env, 4, [HOLD_18] * 6 + [CHARGE] * 18)
+    charge = _day(env, 5, [HOLD_18] * 6 + [CHARGE] * 18)
     log = env.link.plant.log
     bat = [c for c in log.commands if c.device == "Battery 1" and c.source == "master"]
     assert len(bat) == 24 and all(c.reached for c in bat[:6])
     assert not any(c.reached or c.applied for c in bat[6:])
     for info in charge[6:]:
         assert "Battery 1" in info["failed"] and info["unreachable"] == ("Battery 1",)
-    held = _day(VoltVarEnv("wscc9", "dos-battery1", comms="plant"), 4, [HOLD_18] * 24)
+    held = _day(VoltVarEnv("wscc9", "dos-battery1", comms="plant"), 5, [HOLD_18] * 24)
     # the true trajectory is the one of a battery that kept its 10.625 MW setpoint
     assert [i["soc"] for i in charge] == [i["soc"] for i in held]
     assert [i["battery_p_mw"] for i in charge] == [i["battery_p_mw"] for i in held]
@@ -91,7 +91,7 @@ def test_a_dos_battery_changes_only_through_commands_its_outstation_decoded():
 
 def test_masks_follow_the_last_polls_timeouts_not_the_scenario():
     env = VoltVarEnv("wscc9", "dos-battery1", comms="plant")
-    env.reset(seed=4, options={"day": 49})
+    env.reset(seed=5, options={"day": 49})
     sl = env.obs_layout.slices()
     nb = env.layout.nvec[-1]
     seen = []

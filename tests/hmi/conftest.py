@@ -31,7 +31,7 @@ def fake(store: EventStore) -> FakeRun:
 
 @pytest.fixture
 def client(db: Path, fake: FakeRun) -> Iterator[TestClient]:
-    app = create_app(db, sse_heartbeat_s=0.1, sse_poll_s=0.05)
+    app = create_app(db, sse_heartbeat_s=0.1, sse_poll_s=0.05, allowed_hosts=("testserver",))
     with TestClient(app, base_url="http://testserver", follow_redirects=False) as c:
         yield c
 

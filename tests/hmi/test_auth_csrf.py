@@ -19,6 +19,8 @@ API_GETS = [
     "/api/assessment",
     "/api/rid",
     "/api/recommendations",
+    "/api/plans",
+    "/api/plans/1",
     "/api/events",
     "/api/events/stream",
     "/api/auth/me",
@@ -29,6 +31,7 @@ PAGES = ["/", "/grid", "/cyber", "/alerts", "/assessment", "/rid", "/recommendat
 def snapshot(store: EventStore, fake: FakeRun) -> tuple:
     return (
         [(r.id, r.status, r.operator, r.reason) for r in store.recommendations(fake.run_id)],
+        [(p.id, p.status, p.operator, p.reason, p.dropped) for p in store.plans(fake.run_id)],
         store.last_event_id(),
         len(store.feedback_rows()),
         len(store.commands()),
@@ -53,12 +56,14 @@ def test_unauthenticated_decisions_change_nothing(
     client: TestClient, store: EventStore, fake: FakeRun
 ) -> None:
     before = snapshot(store, fake)
-    r = client.post(f"/api/recommendations/{fake.rec_tap}/decision", json={"approve": True})
+    r = client.post(f"/api/plans/{fake.plan_id}/decision", json={"approve": True})
     assert r.status_code == 401
-    r = client.post(f"/api/recommendations/{fake.rec_tap}/decision", json={"approve": "bad"})
+    r = client.post(f"/api/plans/{fake.plan_id}/decision", json={"approve": "bad"})
     assert r.status_code == 401  # auth before payload validation
+    r = client.post(f"/api/recommendations/{fake.rec_tap}/decision", json={"approve": True})
+    assert r.status_code == 401  # the old endpoint (410 Gone) is behind login too
     r = client.post(
-        f"/recommendations/{fake.rec_cap}/decision",
+        f"/plans/{fake.plan_id}/decision",
         data={"action": "reject", "reason": "x", "csrf_token": "x"},
     )
     assert r.status_code == 303 and r.headers["location"].startswith("/login")
@@ -114,9 +119,7 @@ def test_csrf_missing_or_wrong_api(
 ) -> None:
     before = snapshot(store, fake)
     headers = {} if token is None else {"X-CSRF-Token": token}
-    r = authed.post(
-        f"/api/recommendations/{fake.rec_tap}/decision", json={"approve": True}, headers=headers
-    )
+    r = authed.post(f"/api/plans/{fake.plan_id}/decision", json={"approve": True}, headers=headers)
     assert r.status_code == 403 and "CSRF" in r.json()["detail"]
     assert snapshot(store, fake) == before
 
@@ -129,7 +132,7 @@ def test_csrf_missing_or_wrong_form(
     data = {"action": "reject", "reason": "looks wrong"}
     if token is not None:
         data["csrf_token"] = token
-    r = authed.post(f"/recommendations/{fake.rec_cap}/decision", data=data)
+    r = authed.post(f"/plans/{fake.plan_id}/decision", data=data)
     assert r.status_code == 403 and "CSRF" in r.text
     assert snapshot(store, fake) == before
 
@@ -140,7 +143,7 @@ def test_other_sessions_token_refused(
     _, other = store.create_session(USER)
     before = snapshot(store, fake)
     r = authed.post(
-        f"/api/recommendations/{fake.rec_tap}/decision",
+        f"/api/plans/{fake.plan_id}/decision",
         json={"approve": True},
         headers={"X-CSRF-Token": other.csrf},
     )
@@ -158,14 +161,14 @@ def test_cross_origin_refused_even_with_token(
         {"Referer": "http://evil.example/page"},
     ):
         r = authed.post(
-            f"/api/recommendations/{fake.rec_tap}/decision",
+            f"/api/plans/{fake.plan_id}/decision",
             json={"approve": True},
             headers={"X-CSRF-Token": authed.csrf, **headers},
         )  # type: ignore[attr-defined]
         assert r.status_code == 403, headers
     assert snapshot(store, fake) == before
     ok = authed.post(
-        f"/api/recommendations/{fake.rec_tap}/decision",
+        f"/api/plans/{fake.plan_id}/decision",
         json={"approve": True},
         headers={
             "X-CSRF-Token": authed.csrf,  # type: ignore[attr-defined]
@@ -185,13 +188,16 @@ def test_pages_embed_csrf_token(authed: TestClient) -> None:
 def test_secret_signs_cookies(db, fake: FakeRun) -> None:  # noqa: ANN001
     from gridresponder.hmi import create_app
 
-    with TestClient(create_app(db, secret="first secret"), follow_redirects=False) as c1:
+    def app(secret: str):  # the test client talks to "testserver"
+        return create_app(db, secret=secret, allowed_hosts=("testserver",))
+
+    with TestClient(app("first secret"), follow_redirects=False) as c1:
         r = c1.post("/api/auth/login", json={"username": USER, "password": PASSWORD})
         assert r.status_code == 200 and c1.get("/api/status").status_code == 200
         cookie = c1.cookies["gr_session"]
-    with TestClient(create_app(db, secret="other secret"), follow_redirects=False) as c2:
+    with TestClient(app("other secret"), follow_redirects=False) as c2:
         c2.cookies.set("gr_session", cookie)
         assert c2.get("/api/status").status_code == 401  # rotating the secret logs out
-    with TestClient(create_app(db, secret="first secret"), follow_redirects=False) as c3:
+    with TestClient(app("first secret"), follow_redirects=False) as c3:
         c3.cookies.set("gr_session", cookie)
         assert c3.get("/api/status").status_code == 200

@@ -14,6 +14,7 @@ from hmi_server import serve
 
 from gridresponder.hmi import create_app
 from gridresponder.respond.engine import EngineStoppedError
+from gridresponder.respond.events import DecisionConflictError, Plan
 from gridresponder.respond.store import EventStore
 from gridresponder.sim.run import RunConfig, run_day
 
@@ -33,16 +34,19 @@ pytestmark = pytest.mark.skipif(
 )
 
 
-def _wait_pending(store: EventStore, n: int, timeout_s: float = 60.0) -> list[int]:
+def _wait_plan(store: EventStore, seen: set[int], timeout_s: float = 60.0) -> Plan | None:
+    """The newest run's plan waiting for a decision, other than ``seen`` (None if none came)."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         run = store.latest_run()
         if run is not None:
-            ids = [r.id for r in store.pending(run.id)]
-            if len(ids) >= n:
-                return ids
+            plan = store.current_plan(run.id)
+            if plan is not None and plan.id not in seen:
+                return plan
+            if run.status != "running":
+                return None
         time.sleep(0.1)
-    raise AssertionError("no pending recommendation in time")
+    return None
 
 
 def test_operator_flow_with_the_real_engine(tmp_path: Path) -> None:
@@ -77,35 +81,42 @@ def test_operator_flow_with_the_real_engine(tmp_path: Path) -> None:
             page.click("button[type=submit]")
             expect(page).to_have_url(base + "/")
 
-            pending = _wait_pending(store, 1)
+            first = _wait_plan(store, set())
+            assert first is not None, "no plan in time"
             page.reload()
             expect(page.locator("main")).to_contain_text(re.compile("flood|abnormal state"))
 
+            # approve the whole plan: the engine re-checks it and sends it
             page.goto(base + "/recommendations")
-            first = page.locator(f"#rec-{pending[0]}")
-            expect(first.locator("[data-status]")).to_have_text("pending")
-            first.locator("button.approve").click()
-            expect(first.locator("[data-status]")).to_have_text(re.compile("approved|applied"))
-            for rid in pending[1:]:  # the same hour's others: reject with a reason
-                rec = page.locator(f"#rec-{rid}")
-                rec.locator("input[name=reason]").fill("crew on site")
-                rec.locator("button.reject").click()
-                expect(rec.locator("[data-status]")).to_have_text("rejected")
-            expect(first.locator("[data-delivered]")).to_contain_text("delivered")
-            expect(first.locator("[data-status]")).to_have_text("applied")
+            form = page.locator(f"#decide-{first.id}")
+            expect(form.locator("tr[data-rec]")).to_have_count(
+                len(store.plan_recommendations(first.id))
+            )
+            form.locator("button.approve").click()
+            done = page.locator(f"#plan-{first.id}")
+            expect(done.locator("header [data-status]")).to_have_text(
+                re.compile("approved|applied")
+            )
+            expect(done.locator("header [data-status]")).to_have_text("applied")
+            expect(done.locator("[data-delivered]").first).to_contain_text("delivered")
+            assert store.plan(first.id).operator == USER
 
-            nxt = [r for r in _wait_pending(store, 1) if r not in pending][:1]
-            if nxt:
+            # the next hour's plan, if the grid still needs one: reject it with a reason
+            nxt = _wait_plan(store, {first.id})
+            refused: list[int] = []
+            if nxt is not None:
                 page.reload()
-                rec = page.locator(f"#rec-{nxt[0]}")
-                rec.locator("input[name=reason]").fill("cap1 is under maintenance")
-                rec.locator("button.reject").click()
-                expect(rec.locator("[data-status]")).to_have_text("rejected")
-                pending.append(nxt[0])
+                form = page.locator(f"#decide-{nxt.id}")
+                form.locator("input[name=reason]").fill("cap1 is under maintenance")
+                form.locator("button.reject").click()
+                expect(page.locator(f"#plan-{nxt.id} header [data-status]")).to_have_text(
+                    "rejected"
+                )
+                refused = [r.id for r in store.plan_recommendations(nxt.id)]
             fb = {f.rec_id: f.reason for f in store.feedback_rows()}
-            assert all(fb.get(r) for r in pending[1:]), fb
+            assert all(fb.get(r) == "cap1 is under maintenance" for r in refused), fb
 
-            approved_hour = store.recommendation(pending[0]).hour
+            approved_hour = first.hour
             recovered = None
             deadline = time.monotonic() + 60
             while recovered is None and time.monotonic() < deadline:
@@ -119,7 +130,12 @@ def test_operator_flow_with_the_real_engine(tmp_path: Path) -> None:
                 ):
                     recovered = m.hour
                     break
-                _ = [store.decide(r.id, True, USER) for r in store.pending(last.id)]
+                plan = store.current_plan(last.id)
+                if plan is not None:
+                    try:
+                        store.decide_plan(plan.id, True, USER)
+                    except DecisionConflictError:  # superseded meanwhile: the next one
+                        pass
                 time.sleep(0.1)
             assert recovered is not None, "the voltages did not recover"
             stop.set()  # hold the engine still so the page and the store agree

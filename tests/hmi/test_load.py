@@ -30,7 +30,8 @@ PATHS = [
 
 
 def test_fifty_concurrent_clients(db: Path, store: EventStore, fake: FakeRun) -> None:
-    app = create_app(db, sse_poll_s=0.05, sse_heartbeat_s=0.1)
+    # one operator opens all the streams here: lift the per-operator cap for this test
+    app = create_app(db, sse_poll_s=0.05, sse_heartbeat_s=0.1, sse_max_streams_per_user=N_CLIENTS)
     token, sess = store.create_session("alice")
     cookie = sign_token(store.secret(), token)
     results: list[tuple[str, int, bool]] = []
@@ -72,9 +73,9 @@ def test_fifty_concurrent_clients(db: Path, store: EventStore, fake: FakeRun) ->
         with httpx.Client(base_url=base, cookies={SESSION_COOKIE: cookie}, timeout=10) as c:
             assert c.get("/healthz").json() == {"ok": True}
             r = c.post(
-                f"/api/recommendations/{fake.rec_tap}/decision",
+                f"/api/plans/{fake.plan_id}/decision",
                 json={"approve": True},
                 headers={"X-CSRF-Token": sess.csrf},
             )
             assert r.status_code == 200 and r.json()["status"] == "approved"
-    assert store.recommendation(fake.rec_tap).status == "approved"
+    assert store.plan(fake.plan_id).status == "approved"

@@ -34,7 +34,7 @@ def test_public_api_has_no_direct_command(wscc9) -> None:  # type: ignore[no-unt
     p = Plant(wscc9, get_scenario("wscc9", "normal"), day=9, seed=0)
     public = {n for n in dir(p) if not n.startswith("_")}
     assert public == {
-        "attacks", "begin_hour", "case", "day", "end_hour", "flooded", "hour", "log",
+        "attacks", "begin_hour", "case", "day", "end_hour", "flooded", "hour", "hour_open", "log",
         "now_s", "outstations", "scada", "scenario", "tap", "wire",
     }  # fmt: skip
     wire = p.wire()

@@ -15,17 +15,8 @@ from pathlib import Path
 import pytest
 
 from gridresponder.errors import InputError
-from gridresponder.respond.events import (
-    DecisionConflictError,
-    NotFoundError,
-    PredictedEffect,
-    StoreError,
-    Why,
-)
+from gridresponder.respond.events import NotFoundError, StoreError
 from gridresponder.respond.store import SCHEMA_VERSION, EventStore
-
-EFFECT = PredictedEffect((0.93, 1.0), (0.97, 1.0), 5.0, 4.5, 1, 0, (1, 2))
-WHY = Why("essential", 0.42)
 
 
 @pytest.fixture
@@ -103,65 +94,6 @@ def test_bad_input(store: EventStore) -> None:
     assert len(store.events(run)) == 0
 
 
-def test_decide_approve_apply(store: EventStore) -> None:
-    run = store.start_run("wscc9", "dos-battery1")
-    rec = store.add_recommendation(run, 3, "tap1", 2.0, "raise tap1", EFFECT, WHY)
-    r = store.recommendation(rec)
-    assert r.status == "pending" and r.effect == EFFECT and r.why == WHY
-    assert [p.id for p in store.pending(run)] == [rec]
-    d = store.decide(rec, True, "alice", "")
-    assert d.status == "approved" and d.operator == "alice" and d.decided_at is not None
-    assert store.decide(rec, True, "alice", "").status == "approved"  # idempotent
-    with pytest.raises(DecisionConflictError):
-        store.decide(rec, False, "alice", "changed my mind")
-    assert [a.id for a in store.approved_unapplied(run)] == [rec]
-    store.mark_applied(rec, delivered=False, rtt_ms=None)  # timed out: retry later
-    assert [a.id for a in store.approved_unapplied(run)] == [rec]
-    store.mark_applied(rec, delivered=True, rtt_ms=12.5)
-    assert store.approved_unapplied(run) == []
-    assert store.recommendation(rec).status == "applied"
-    assert [(c.delivered, c.rtt_ms) for c in store.commands(rec)] == [(False, None), (True, 12.5)]
-    with pytest.raises(DecisionConflictError):
-        store.mark_applied(rec, True, 1.0)
-    kinds = [e.kind for e in store.events(run)]
-    assert kinds == ["recommendation", "approval", "delivery", "delivery"]
-    assert store.feedback_rows() == []
-
-
-def test_reject_stores_feedback(store: EventStore) -> None:
-    run = store.start_run("wscc9", "dos-battery1")
-    store.append_event(run, 2, "measurements", {"vm_pu": [0.93, 1.0], "bus_numbers": [1, 2]})
-    store.append_event(run, 2, "assessment", {"normal": False})
-    rec = store.add_recommendation(run, 2, "cap1", 1.0, "switch cap1", EFFECT, WHY)
-    with pytest.raises(InputError, match="reason"):
-        store.decide(rec, False, "bob", "  ")
-    assert store.recommendation(rec).status == "pending"
-    store.decide(rec, False, "bob", "cap1 is under maintenance")
-    store.decide(rec, False, "bob", "cap1 is under maintenance")  # identical: no-op
-    (fb,) = store.feedback_rows()
-    assert fb.rec_id == rec and fb.reason == "cap1 is under maintenance" and fb.operator == "bob"
-    assert fb.state["measurements"]["vm_pu"] == [0.93, 1.0]
-    assert fb.state["assessment"] == {"normal": False}
-    assert fb.action == {"device": "cap1", "value": 1.0, "description": "switch cap1"}
-    with pytest.raises(DecisionConflictError):
-        store.decide(rec, True, "bob", "")
-    with pytest.raises(DecisionConflictError):
-        store.mark_applied(rec, True, 1.0)
-    with pytest.raises(NotFoundError):
-        store.decide(rec + 10, True, "bob")
-
-
-def test_held_back_cannot_be_decided(store: EventStore) -> None:
-    run = store.start_run("wscc9", "dos-battery1")
-    rec = store.add_recommendation(
-        run, 1, "battery1", 5.0, "q battery1", EFFECT, WHY, held_back=True, held_reason="DoS"
-    )
-    assert store.recommendation(rec).status == "held"
-    assert store.pending(run) == []
-    with pytest.raises(DecisionConflictError, match="DoS"):
-        store.decide(rec, True, "alice")
-
-
 def test_users_and_sessions(store: EventStore) -> None:
     store.add_user("alice", "correct horse")
     with pytest.raises(InputError, match="exists"):
@@ -218,23 +150,25 @@ def test_concurrent_readers_during_writes(store: EventStore) -> None:
 CHILD = textwrap.dedent(
     """
     import sys
-    from gridresponder.respond.events import PredictedEffect, Why
+    from gridresponder.respond.events import PlanItem, PredictedEffect, Why
     from gridresponder.respond.store import EventStore
     s = EventStore.open(sys.argv[1])
     run = s.start_run("wscc9", "dos-battery1")
     eff = PredictedEffect((0.93,) * 24, (0.97,) * 24, 5.0, 4.0, 1, 0)
     i = 0
     while True:
-        s.append_event(run, i % 24, "measurements", {"vm_pu": [1.0] * 24, "pad": "x" * 4000})
-        rec = s.add_recommendation(run, i % 24, "tap1", float(i), "r", eff, Why("critical", 1.0))
+        s.append_event(run, i, "measurements", {"vm_pu": [1.0] * 24, "pad": "x" * 4000})
+        item = PlanItem("tap1", float(i), "r", eff, Why("critical", 1.0))
+        plan = s.add_plan(run, i, [item], eff, offered=True, check="ok")
         if i % 2:
-            s.decide(rec, False, "op", f"reason {i}")
-            print("rejected", rec, flush=True)
+            s.decide_plan(plan.id, False, "op", f"reason {i}")
+            print("rejected", plan.id, flush=True)
         else:
-            s.decide(rec, True, "op", "")
-            print("approved", rec, flush=True)
-            s.mark_applied(rec, True, 3.0)
-            print("applied", rec, flush=True)
+            s.decide_plan(plan.id, True, "op", "")
+            print("approved", plan.id, flush=True)
+            (cmd,) = s.command_intents(plan.id, [r.id for r in s.plan_recommendations(plan.id)])
+            s.command_outcome(cmd.id, "delivered", 3.0)
+            print("applied", plan.id, flush=True)
         i += 1
     """
 )
@@ -250,12 +184,12 @@ def test_sigkill_mid_write_loses_nothing_committed(tmp_path: Path) -> None:
         assert proc.stdout is not None
         n = 0
         for line in proc.stdout:
-            what, rec = line.split()
-            seen[what].add(int(rec))
+            what, plan = line.split()
+            seen[what].add(int(plan))
             n += 1
             if n >= 60:
                 break
-        proc.send_signal(signal.SIGKILL)  # kill mid-day, most likely inside a transaction
+        proc.send_signal(signal.SIGKILL)  # kill mid-run, most likely inside a transaction
     finally:
         proc.kill()
         proc.wait(10)
@@ -265,18 +199,19 @@ def test_sigkill_mid_write_loses_nothing_committed(tmp_path: Path) -> None:
         assert s.integrity_ok()
         run = s.latest_run()
         assert run is not None
-        for rec in seen["approved"]:
-            assert s.recommendation(rec).status in ("approved", "applied")
-        for rec in seen["applied"]:
-            assert s.recommendation(rec).status == "applied"
-            assert [c.delivered for c in s.commands(rec)] == [True]
+        for plan in seen["approved"]:
+            assert s.plan(plan).status in ("approved", "applied")
+        for plan in seen["applied"]:
+            assert s.plan(plan).status == "applied"
+            (rec,) = s.plan_recommendations(plan)
+            assert [c.state for c in s.commands(rec_id=rec.id)] == ["delivered"]
         fb = {f.rec_id: f.reason for f in s.feedback_rows()}
-        assert seen["rejected"] <= set(fb)
-        for rec in seen["rejected"]:
-            assert s.recommendation(rec).status == "rejected"
-        # every decided recommendation has its approval event (same transaction)
-        approvals = {e.payload["rec_id"] for e in s.events(run.id, "approval")}
-        decided = {r.id for r in s.recommendations(run.id) if r.status != "pending"}
+        for plan in seen["rejected"]:
+            assert s.plan(plan).status == "rejected"
+            assert {r.id for r in s.plan_recommendations(plan)} <= set(fb)
+        # every decided plan has its approval event (same transaction)
+        approvals = {e.payload["plan_id"] for e in s.events(run.id, "approval")}
+        decided = {p.id for p in s.plans(run.id) if p.status not in ("pending", "superseded")}
         assert decided == approvals
         # the store is writable again after the crash
         s.append_event(run.id, 0, "error", {"msg": "engine restarted"})

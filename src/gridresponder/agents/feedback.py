@@ -1,9 +1,10 @@
 """Operator feedback into learning (paper Section III-E): rejected actions are penalized.
 
-Every operator rejection in the response engine's event store (``feedback`` table, written by
-``EventStore.decide``) holds the state the engine saw (the run's latest ``measurements``:
-per-bus ``vm_pu``) and the rejected command (``device``, ``value``). Each row becomes a
-:class:`Rejection`. Its *neighbourhood* is every env state whose bus voltages lie within
+Every command an operator refused in the response engine's event store (``feedback`` table,
+written by ``EventStore.decide_plan``: one row per command of a rejected plan, and one per
+command dropped from an approved plan) holds the state the engine saw (the run's latest
+``measurements``: per-bus ``vm_pu``) and the refused command (``device``, ``value``). Each row
+becomes a :class:`Rejection`. Its *neighbourhood* is every env state whose bus voltages lie within
 ``radius_pu`` (L2 norm over all buses, p.u.) of the stored ones at an hour within
 ``hour_window`` (circular, default ±1) of the rejection's hour.
 
@@ -49,7 +50,7 @@ _Act = npt.NDArray[Any]
 
 @dataclass(frozen=True)
 class Rejection:
-    """One rejected recommendation as training data.
+    """One refused command (its plan rejected, or it was dropped) as training data.
 
     Attributes:
         device: device name (case device names).

@@ -25,8 +25,9 @@ Example::
 
 from __future__ import annotations
 
+import math
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -155,10 +156,19 @@ _RID_FIELDS = (
 )
 
 
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _is_finite(v: Any) -> bool:
+    """A TOML number that is not NaN or infinite (an integer counts)."""
+    return _is_int(v) or (isinstance(v, float) and math.isfinite(v))
+
+
 def _int_tuple(raw: Any, where: str) -> tuple[int, ...] | None:
     if raw is None:
         return None
-    if not isinstance(raw, list) or not all(isinstance(b, int) for b in raw):
+    if not isinstance(raw, list) or not all(_is_int(b) for b in raw):
         msg = f"{where}: expected a list of bus numbers, got {raw!r}"
         raise InputError(msg)
     return tuple(int(b) for b in raw)
@@ -230,6 +240,8 @@ def _validate_rid(r: RidSpec, where: str) -> None:
         bad = f"slack_bus must be a bus number >= 1, got {r.slack_bus!r}"
     elif r.include_taps is not None and not isinstance(r.include_taps, bool):
         bad = f"include_taps must be true or false, got {r.include_taps!r}"
+    elif not all(math.isfinite(lo) and math.isfinite(hi) for _, lo, hi in r.q_limit_overrides):
+        bad = "q_limit_overrides: limits must be finite numbers (MVAr)"
     elif any(lo > hi for _, lo, hi in r.q_limit_overrides):
         bad = "q_limit_overrides: need q_min_mvar <= q_max_mvar"
     if bad:
@@ -262,17 +274,55 @@ class CaseSpec:
         return VoltageBand(self.vm_min_pu, self.vm_max_pu)
 
 
+#: What a scalar field of a spec dataclass accepts, by its annotation (None also when optional).
+_SCALARS: dict[str, tuple[str, Any]] = {
+    "float": ("a finite number", _is_finite),
+    "int": ("an integer", _is_int),
+    "bool": ("true or false", lambda v: isinstance(v, bool)),
+    "str": ("a string", lambda v: isinstance(v, str)),
+}
+
+
+def _check_scalars(obj: Any, where: str) -> None:
+    """Every scalar field of ``obj`` has its annotated type; floats are finite (no NaN, inf)."""
+    for f in fields(obj):
+        kind, optional = str(f.type), False
+        if kind.endswith(" | None"):
+            kind, optional = kind.removesuffix(" | None"), True
+        if kind not in _SCALARS:
+            continue
+        v = getattr(obj, f.name)
+        what, ok = _SCALARS[kind]
+        if not (ok(v) or (optional and v is None)):
+            msg = f"{where}: {f.name} must be {what}, got {v!r}"
+            raise InputError(msg)
+
+
 def _build(cls: Any, raw: dict[str, Any], where: str) -> Any:
+    if not isinstance(raw, dict):
+        msg = f"{where}: must be a table, got {raw!r}"
+        raise InputError(msg)
     names = set(cls.__dataclass_fields__)
     unknown = sorted(set(raw) - names)
     if unknown:
         msg = f"{where}: unknown key(s) {', '.join(unknown)}"
         raise InputError(msg)
     try:
-        return cls(**raw)
+        obj = cls(**raw)
     except TypeError as exc:
         msg = f"{where}: {exc}"
         raise InputError(msg) from None
+    _check_scalars(obj, where)
+    return obj
+
+
+def _tables(raw: dict[str, Any], key: str, source: str) -> list[Any]:
+    """The ``[[key]]`` array of tables (empty when absent)."""
+    items = raw.pop(key, [])
+    if not isinstance(items, list):
+        msg = f"{source}: {key} must be an array of tables ([[{key}]]), got {items!r}"
+        raise InputError(msg)
+    return items
 
 
 def parse_spec(raw: dict[str, Any], source: str = "spec") -> CaseSpec:
@@ -288,25 +338,33 @@ def parse_spec(raw: dict[str, Any], source: str = "spec") -> CaseSpec:
             raise InputError(msg)
     caps = tuple(
         _build(CapacitorSpec, c, f"{source}: capacitor {i + 1}")
-        for i, c in enumerate(raw.pop("capacitor", []))
+        for i, c in enumerate(_tables(raw, "capacitor", source))
     )
     oltcs = tuple(
-        _build(OltcSpec, o, f"{source}: oltc {i + 1}") for i, o in enumerate(raw.pop("oltc", []))
+        _build(OltcSpec, o, f"{source}: oltc {i + 1}")
+        for i, o in enumerate(_tables(raw, "oltc", source))
     )
     bats = tuple(
         _build(BatterySpec, b, f"{source}: battery {i + 1}")
-        for i, b in enumerate(raw.pop("battery", []))
+        for i, b in enumerate(_tables(raw, "battery", source))
     )
     profile = _build(ProfileSpec, raw.pop("profile", {}), f"{source}: [profile]")
     subs_raw = raw.pop("substations", {})
-    subs = tuple((str(k), tuple(int(b) for b in v)) for k, v in subs_raw.items())
+    if not isinstance(subs_raw, dict):
+        msg = f"{source}: [substations] must map names to lists of bus numbers"
+        raise InputError(msg)
+    subs = tuple(
+        (str(k), _int_tuple(v, f"{source}: substation {k}") or ()) for k, v in subs_raw.items()
+    )
     rid = parse_rid(raw.pop("rid", {}), f"{source}: [rid]")
-    remove = tuple(int(b) for b in raw.pop("remove_gen_buses", []))
+    remove = _int_tuple(raw.pop("remove_gen_buses", []), f"{source}: remove_gen_buses") or ()
     vm_raw = raw.pop("vm_setpoints", {})
     try:
+        if not all(_is_finite(v) for v in vm_raw.values()):
+            raise ValueError
         vm_set = tuple((int(k), float(v)) for k, v in vm_raw.items())
     except (TypeError, ValueError, AttributeError):
-        msg = f"{source}: [vm_setpoints] must map bus numbers to vm_pu values"
+        msg = f"{source}: [vm_setpoints] must map bus numbers to finite vm_pu values"
         raise InputError(msg) from None
     spec = _build(CaseSpec, raw, source)
     spec = CaseSpec(
@@ -343,6 +401,10 @@ def validate_spec(spec: CaseSpec) -> None:
     if not 0 < spec.vm_min_pu < spec.vm_max_pu:
         msg = f"{spec.name}: need 0 < vm_min_pu < vm_max_pu, got {spec.vm_min_pu}, {spec.vm_max_pu}"
         raise InputError(msg)
+    for bus, vm in spec.vm_setpoints:
+        if not 0.5 <= vm <= 1.5:  # also rejects NaN
+            msg = f"{spec.name}: [vm_setpoints] bus {bus}: vm_pu must be in 0.5..1.5, got {vm}"
+            raise InputError(msg)
     for o in spec.oltcs:
         if o.positions < 3 or o.positions % 2 == 0:
             msg = f"{o.name}: positions must be an odd number ≥ 3, got {o.positions}"

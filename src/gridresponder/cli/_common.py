@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import json
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from rich.console import Console
+
+if TYPE_CHECKING:
+    from gridresponder.cases import Case
 
 console = Console()
 err_console = Console(stderr=True)
@@ -22,6 +25,14 @@ def _clean(obj: Any) -> Any:
     if hasattr(obj, "item") and callable(obj.item):  # numpy scalar
         return _clean(obj.item())
     return obj
+
+
+def outstation_count(case: Case) -> int:
+    """How many DNP3 outstations (so TCP ports, in live mode) the plant of ``case`` serves."""
+    from gridresponder.cases.scada import ScadaSpec
+    from gridresponder.cyber.points import build_point_map
+
+    return len(build_point_map(ScadaSpec.of(case).device_rows()).outstations)
 
 
 def print_json(obj: Any) -> None:

@@ -4,14 +4,18 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from gridresponder.cli import checks
 from gridresponder.cli._common import console, err_console, print_json
 from gridresponder.errors import InputError
+
+if TYPE_CHECKING:
+    from gridresponder.agents.feedback import Rejection
 
 
 def train(
@@ -43,6 +47,18 @@ def train(
     With ``--feedback DB --model M``: fine-tune ``M`` for ``--total-steps`` (default 20000)
     with the operator's rejected actions penalized in similar states (docs/agents.md).
     """
+    checks.output_dir("--out", out)
+    if config is not None:
+        checks.input_file("--config", config)
+    if total_steps is not None:
+        checks.count("--total-steps", total_steps)
+    if seed is not None:
+        checks.seed("--seed", seed)
+    if feedback is not None:
+        checks.input_file("--feedback", feedback)
+    checks.number("--feedback-penalty", penalty, minimum=0.0)
+    checks.number("--feedback-radius-pu", radius_pu, minimum=0.0)
+    checks.count("--feedback-hours", hours, minimum=0, maximum=12)
     from gridresponder.agents.config import load_config
     from gridresponder.agents.train import train as run_train
 
@@ -134,10 +150,19 @@ def evaluate(
     With ``--feedback DB``: also how often the model (and, for a fine-tuned model, its base)
     commands a rejected action in a rejected state on those days (``"feedback"`` key).
     """
+    checks.count("--days", days)
+    checks.seed("--seed", seed)
+    if feedback is not None:
+        checks.input_file("--feedback", feedback)
+    checks.number("--feedback-radius-pu", radius_pu, minimum=0.0)
+    checks.count("--feedback-hours", hours, minimum=0, maximum=12)
     from gridresponder.agents.baselines import POLICY_NAMES
     from gridresponder.agents.evaluate import METRICS
     from gridresponder.agents.evaluate_agent import evaluate_agent
+    from gridresponder.agents.feedback import read_rejections
 
+    # a bad store fails here, not after the days are evaluated
+    rejections = None if feedback is None else read_rejections(feedback, case)
     progress = Progress(
         TextColumn("[bold]evaluate"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
         console=err_console, transient=True, disable=not err_console.is_terminal,
@@ -147,8 +172,8 @@ def evaluate(
         result = evaluate_agent(
             model, case, scenario, days, seed, progress=lambda n: progress.advance(task, n)
         )
-    if feedback is not None:
-        result["feedback"] = _feedback_check(model, case, scenario, feedback, result["days"],
+    if rejections is not None:
+        result["feedback"] = _feedback_check(model, case, scenario, rejections, result["days"],
                                              seed, (radius_pu, hours))  # fmt: skip
     if json_out:
         print_json(result)
@@ -164,15 +189,14 @@ def evaluate(
 
 
 def _feedback_check(
-    model: str, case: str, scenario: str, db: Path, days: list[int], seed: int,
-    fb: tuple[float, int],
+    model: str, case: str, scenario: str, rejections: tuple[Rejection, ...], days: list[int],
+    seed: int, fb: tuple[float, int],
 ) -> dict[str, dict[str, object]]:  # fmt: skip
     from gridresponder.agents.evaluate_agent import resolve_agent
-    from gridresponder.agents.feedback import FeedbackSettings, read_rejections
+    from gridresponder.agents.feedback import FeedbackSettings
     from gridresponder.agents.finetune import feedback_check
 
     settings = FeedbackSettings(radius_pu=fb[0], hour_window=fb[1])
-    rejections = read_rejections(db, case)
     agent = resolve_agent(model, case, scenario)
     out = {"model": feedback_check(agent, rejections, days, settings, seed).to_dict()}
     base = agent.meta.get("fine_tuned_from")
@@ -188,6 +212,7 @@ def reproduce(
     json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
 ) -> None:
     """Reproduce the paper's RL figures (3, 4, 7, 8, 9) and a Markdown summary."""
+    checks.output_dir("--out", out)
     from gridresponder.agents.reproduce import reproduce as run_reproduce
 
     result = run_reproduce(out, quick=quick, progress=err_console.is_terminal)

@@ -6,6 +6,7 @@ from typing import Annotated
 
 import typer
 
+from gridresponder.cli import checks
 from gridresponder.cli._common import console, print_json
 
 bench_app = typer.Typer(
@@ -22,13 +23,12 @@ def bench_powerflow(
     json_out: Annotated[bool, typer.Option("--json")] = False,
 ) -> None:
     """Engine vs ``pandapower.runpp`` per solve, on the same random setpoints."""
+    checks.count("--n", n)
+    checks.count("--n-pandapower", n_pandapower)
+    checks.seed("--seed", seed)
     from gridresponder.cases import load_case
-    from gridresponder.errors import InputError
     from gridresponder.grid.bench import bench_powerflow as run
 
-    if n < 1 or n_pandapower < 1:
-        msg = "--n and --n-pandapower must be ≥ 1"
-        raise InputError(msg)
     res = run(load_case(case), n_engine=n, n_pandapower=n_pandapower, seed=seed)
     if json_out:
         print_json(res.to_dict())
@@ -54,6 +54,7 @@ def bench_rid(
     if mode not in ("practical", "exact"):
         msg = f"--mode must be practical or exact, got '{mode}'"
         raise InputError(msg)
+    checks.count("--states", states)
     names = tuple(case) if case else ("case2869pegase", "case9241pegase")
     out = bench_rid_json(names, n_states=states, mode=mode, paper_cases=paper)
     if json_out:
@@ -79,6 +80,10 @@ def bench_comms(
     json_out: Annotated[bool, typer.Option("--json")] = False,
 ) -> None:
     """Added cost per env step of the simulated DNP3 layer, and live loopback poll RTT."""
+    checks.count("--steps", steps)
+    checks.count("--repeats", repeats)
+    checks.count("--live-polls", live_polls)
+    checks.seed("--seed", seed)
     import dataclasses
 
     from gridresponder.cyber.bench import bench_comms as run
@@ -103,12 +108,11 @@ def bench_env(
     json_out: Annotated[bool, typer.Option("--json")] = False,
 ) -> None:
     """Env steps per second (ideal channel) against the same env solving with pandapower."""
+    checks.count("--steps", steps)
+    checks.count("--reference-steps", reference_steps)
+    checks.seed("--seed", seed)
     from gridresponder.env.bench import bench_env as run
-    from gridresponder.errors import InputError
 
-    if steps < 1 or reference_steps < 1:
-        msg = "--steps and --reference-steps must be ≥ 1"
-        raise InputError(msg)
     out = run(case, steps, seed, n_reference_steps=reference_steps)
     if json_out:
         print_json(out)
@@ -126,13 +130,11 @@ def bench_fusion(
     json_out: Annotated[bool, typer.Option("--json")] = False,
 ) -> None:
     """PCA → t-SNE → k-means on ``rows`` samples, the online detector, state evaluation."""
+    checks.count("--rows", rows, minimum=50)
+    checks.seed("--seed", seed)
     from gridresponder.assess.state import bench_assess
-    from gridresponder.errors import InputError
     from gridresponder.fusion.bench import bench_tsne
 
-    if rows < 50:
-        msg = f"--rows must be ≥ 50, got {rows}"
-        raise InputError(msg)
     out = dict(bench_tsne(rows, seed=seed))
     out["assess_us_per_step"] = bench_assess()
     if json_out:
@@ -156,6 +158,9 @@ def bench_respond(
     json_out: Annotated[bool, typer.Option("--json")] = False,
 ) -> None:
     """Response engine: per-hour decision time (data in → recommendation out), no training."""
+    if day is not None:
+        checks.day("--day", day)
+    checks.seed("--seed", seed)
     from gridresponder.cases.calendar import TEST_DAYS
     from gridresponder.sim.bench import bench_respond as run
 

@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
+from gridresponder.cli import checks
 from gridresponder.errors import InputError
 
 if TYPE_CHECKING:
@@ -64,7 +65,7 @@ def register(app: typer.Typer) -> None:
             ),
         ] = False,
         devices_json: Annotated[
-            Path | None, typer.Option(help="JSON list of \\[name, kind, outstation].")
+            Path | None, typer.Option(help="JSON list of [name, kind, outstation].")
         ] = None,
         demo: Annotated[
             bool, typer.Option("--demo", help="Use the wscc9 demo device list.")
@@ -76,6 +77,13 @@ def register(app: typer.Typer) -> None:
         """Serve outstations until stopped; prints ONE JSON line (port, addresses, points)."""
         from gridresponder.cyber.outstation import Outstation
 
+        if day is not None:
+            checks.day("--day", day)
+        checks.hour("--hour", hour)
+        checks.seed("--seed", seed)
+        checks.port("--port", port, allow_zero=True)
+        if devices_json is not None:
+            checks.input_file("--devices-json", devices_json)
         if sum((case is not None, devices_json is not None, demo)) != 1:
             raise InputError("give exactly one of --case NAME, --devices-json FILE or --demo")
         info: dict[str, object] = {"host": "127.0.0.1", "master_address": 1}
@@ -116,6 +124,13 @@ def register(app: typer.Typer) -> None:
         as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
     ) -> None:
         """A real integrity poll (and optional commands); prints decoded points and RTT."""
+        checks.dnp3_address("--address", address)
+        checks.port("--port", port)
+        checks.seconds("--timeout-s", timeout_s, positive=True)
+        if map_json is not None:
+            checks.input_file("--map-json", map_json)
+        for spec in operate or []:
+            _operate_value(spec)
         omap = remote_map(address, case, map_json)
         result = asyncio.run(poll_outstation(port, address, operate or [], timeout_s, omap))
         if as_json:
@@ -274,8 +289,12 @@ def remote_map(address: int, case: str | None, map_json: Path | None) -> Outstat
     raise InputError(f"{map_json} lists no outstation at DNP3 address {address}")
 
 
-def _parse_operate(spec: str, omap: OutstationMap | None) -> tuple[str, int, float, str | None]:
-    """``(type, index, value, device)`` of one ``--operate`` argument."""
+def _operate_value(spec: str) -> float:
+    """The value of one ``--operate POINT=VALUE``: a number a float32 analog output can carry.
+
+    Raises:
+        InputError: no ``=``, no point, a value that is not a number or does not fit a float32.
+    """
     lhs, sep, rhs = spec.partition("=")
     try:
         value = float(rhs)
@@ -283,10 +302,19 @@ def _parse_operate(spec: str, omap: OutstationMap | None) -> tuple[str, int, flo
         sep = ""
     if not sep or not lhs:
         raise InputError(f"bad --operate {spec!r}; expected POINT=VALUE or ao:INDEX=VALUE")
+    return checks.float32(f"--operate {spec!r}:", value)
+
+
+def _parse_operate(spec: str, omap: OutstationMap | None) -> tuple[str, int, float, str | None]:
+    """``(type, index, value, device)`` of one ``--operate`` argument."""
+    value = _operate_value(spec)
+    lhs = spec.partition("=")[0]
     typ, colon, idx = lhs.partition(":")
     if colon:
-        if typ not in ("ao", "crob") or not idx.isdigit():
+        if typ not in ("ao", "crob") or not idx.isdigit() or int(idx) > 65535:
             raise InputError(f"bad --operate {spec!r}; expected ao:INDEX=VALUE or crob:INDEX=0|1")
+        if typ == "crob" and value not in (0.0, 1.0):
+            raise InputError(f"bad --operate {spec!r}; a crob value is 0 (off) or 1 (on)")
         return typ, int(idx), value, None
     if omap is None:
         raise InputError(f"--operate {lhs}=...: naming a point needs --case or --map-json")
@@ -295,6 +323,8 @@ def _parse_operate(spec: str, omap: OutstationMap | None) -> tuple[str, int, flo
         names = sorted({f"{p.device}.{p.point}" for p in (*omap.ao, *omap.crob)})
         why = "is ambiguous" if hits else "is not a command point"
         raise InputError(f"--operate {lhs!r} {why} of {omap.name}; known: {', '.join(names)}")
+    if hits[0].type == "crob" and value not in (0.0, 1.0):
+        raise InputError(f"bad --operate {spec!r}; {lhs} is a crob: 0 (off) or 1 (on)")
     return hits[0].type, hits[0].index, value, hits[0].device
 
 

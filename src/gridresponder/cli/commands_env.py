@@ -8,6 +8,7 @@ import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from gridresponder.cli import checks
 from gridresponder.cli._common import console, err_console, print_json
 from gridresponder.errors import InputError
 
@@ -29,6 +30,8 @@ def baseline(
     if policy not in _CHOICES:
         msg = f"unknown policy '{policy}' (choose from {', '.join(_CHOICES)})"
         raise InputError(msg)
+    checks.count("--days", days)
+    checks.seed("--seed", seed)
     names = list(POLICY_NAMES) if policy == "all" else [policy]
     progress = Progress(
         TextColumn("[bold]baseline"),

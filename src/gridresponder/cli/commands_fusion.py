@@ -20,6 +20,7 @@ from typing import Annotated
 
 import typer
 
+from gridresponder.cli import checks
 from gridresponder.errors import InputError
 
 fusion_app = typer.Typer(
@@ -51,6 +52,12 @@ def analyze_cmd(
     ] = True,
 ) -> None:
     """Paper mode vs HGB vs IsolationForest, physical vs cyber-physical features."""
+    checks.input_file("--data", data)
+    if plot is not None:
+        checks.output_dir("--plot", plot)
+    checks.seed("--seed", seed)
+    checks.number("--perplexity", perplexity, positive=True)
+    checks.count("--tsne-iter", tsne_iter)
     from gridresponder.fusion.detectors import DetectorConfig
     from gridresponder.fusion.features import read_table
     from gridresponder.fusion.paper import PaperConfig
@@ -135,8 +142,9 @@ def dataset_cmd(
 
     if out.suffix.lower() != ".parquet":
         raise InputError(f"--out must end in .parquet, got {out.name!r}")
-    if samples < 1:
-        raise InputError(f"--samples must be >= 1, got {samples}")
+    checks.output_file("--out", out)
+    checks.count("--samples", samples)
+    checks.seed("--seed", seed)
     names = [s.strip() for s in scenarios.split(",") if s.strip()]
     if not names:
         raise InputError("--scenarios names no scenario")

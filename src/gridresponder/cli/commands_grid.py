@@ -9,6 +9,7 @@ import numpy as np
 import typer
 from rich.table import Table
 
+from gridresponder.cli import checks
 from gridresponder.cli._common import console, print_json
 
 cases_app = typer.Typer(help="The augmented cases.", no_args_is_help=True)
@@ -119,6 +120,7 @@ def cases_export(
     out: Annotated[Path, typer.Option("--out", help="pandapower JSON file to write")],
 ) -> None:
     """Write the augmented network as pandapower JSON (``pandapower.from_json`` loads it)."""
+    checks.output_file("--out", out)
     import pandapower as pp
 
     from gridresponder.cases import load_case
@@ -136,6 +138,7 @@ def powerflow(
     json_out: Annotated[bool, typer.Option("--json")] = False,
 ) -> None:
     """Solve one AC power flow (devices at neutral)."""
+    checks.number("--load-scale", load_scale, positive=True)
     from gridresponder.cases import load_case
     from gridresponder.grid import PowerFlow
     from gridresponder.grid.screening import base_setpoints, parse_contingency
@@ -177,9 +180,10 @@ def contingencies(
     from gridresponder.errors import InputError
     from gridresponder.grid.screening import screen
 
-    if top < 1:
-        msg = f"--top must be ≥ 1, got {top}"
-        raise InputError(msg)
+    if order not in (1, 2):
+        raise InputError(f"--order must be 1 or 2, got {order}")
+    checks.count("--top", top)
+    checks.number("--load-scale", load_scale, positive=True)
     c = load_case(case)
     if executor == "ray":
         from gridresponder.grid.distributed import screen_ray
@@ -228,6 +232,9 @@ def profile(
     json_out: Annotated[bool, typer.Option("--json")] = False,
 ) -> None:
     """The day's hourly load and the voltages with every device at neutral (no control)."""
+    if day is not None:
+        checks.day("--day", day)
+    checks.seed("--seed", seed)
     from gridresponder.cases import load_case
     from gridresponder.cases.calendar import HOURS
     from gridresponder.cases.profiles import day_profile, typical_winter_weekday

@@ -62,19 +62,46 @@ def run(
     live_port: Annotated[
         int, typer.Option(help="first outstation port in --live mode (0: free ports)")
     ] = 0,
+    new_run: Annotated[
+        bool,
+        typer.Option(
+            "--new-run",
+            help="start afresh even if --db holds an unfinished run (it is marked aborted); "
+            "without it, an unfinished run of the same options is resumed",
+        ),
+    ] = False,
     json_out: Annotated[bool, typer.Option("--json")] = False,
 ) -> None:
-    """Run the response engine against the plant hour by hour; score the day from the truth."""
+    """Run the response engine against the plant hour by hour; score the day from the truth.
+
+    A run killed mid-day is resumed by the same command: the plant is rebuilt where it was,
+    and every command is sent exactly once.
+    """
+    from gridresponder.cli import checks
+    from gridresponder.cli._common import outstation_count
+
+    if day is not None:
+        checks.day("--day", day)
+    checks.count("--days", days)
+    checks.seed("--seed", seed)
+    checks.sqlite_file("--db", db)
+    if report is not None:
+        checks.output_dir("--report", report)
+    checks.port("--port", port, allow_zero=True)
+    checks.seconds("--decision-timeout", decision_timeout)
+    checks.port("--live-port", live_port, allow_zero=True)
     from gridresponder.cases import load_case
     from gridresponder.cases.calendar import TEST_DAYS, spread_days
     from gridresponder.cases.scenarios import get_scenario, resolve
     from gridresponder.errors import InputError
     from gridresponder.respond.store import EventStore
-    from gridresponder.sim.run import RunConfig, run_day
+    from gridresponder.sim.run import RunConfig, run_day, run_identity
     from gridresponder.sim.summary_stats import mean_summary
 
     c = load_case(case)
     resolve(get_scenario(c.name, scenario), c)  # a bad scenario fails here, before any work
+    if live:
+        checks.port_block("--live-port", live_port, outstation_count(c))
     if days_split is not None:
         if day is not None:
             raise InputError("give --day or --days-split, not both")
@@ -84,12 +111,15 @@ def run(
         if not 0 <= d <= 363:
             raise InputError(f"--day must be in 0..363, got {d}")
         run_days = [d]
+    report_dir = report or Path("runs") / f"report-{c.name}-{Path(scenario).stem}"
+    if len(run_days) == 1:  # the report is written after the whole day: check it now
+        checks.output_dir("--report", report_dir)
     db.parent.mkdir(parents=True, exist_ok=True)
     store = EventStore.open(db)
-    server = None
-    if hmi:
-        server = _serve_hmi(db, port)
-        err_console.print(f"HMI at http://127.0.0.1:{port}/")
+    stop_hmi: Callable[[], None] | None = None
+    if hmi:  # binds first: a port in use fails here, in one line, before the run starts
+        url, stop_hmi = serve_hmi_thread(db, port)
+        err_console.print(f"HMI at {url}")
     table = Table(
         "hour",
         "state",
@@ -115,10 +145,9 @@ def run(
         if not json_out and len(run_days) == 1:
             err_console.print(" | ".join(r for r in row))
 
-    report_dir = report or Path("runs") / f"report-{c.name}-{Path(scenario).stem}"
     summaries = []
-    for d in run_days:
-        cfg = RunConfig(
+    configs = [
+        RunConfig(
             case=c.name,
             scenario=scenario,
             day=d,
@@ -130,8 +159,20 @@ def run(
             use_detector=detector,
             base_port=live_port,
         )
+        for d in run_days
+    ]
+    scen = get_scenario(c.name, scenario)
+    identities = [run_identity(cfg, scen) for cfg in configs]
+    for k, (d, cfg) in enumerate(zip(run_days, configs, strict=True)):
         one = len(run_days) == 1
-        result = run_day(cfg, store, report_dir=report_dir if one else None, on_hour=on_hour)
+        result = run_day(
+            cfg,
+            store,
+            report_dir=report_dir if one else None,
+            on_hour=on_hour,
+            new_run=new_run and k == 0,
+            later=identities[k + 1 :],
+        )
         summaries.append(result.summary.to_dict())
         if not one and not json_out:
             s = result.summary
@@ -140,8 +181,8 @@ def run(
                 f"commands to unreachable {s.commands_to_unreachable}, "
                 f"false alerts {s.false_alerts}"
             )
-    if server is not None:
-        server.should_exit = True
+    if stop_hmi is not None:
+        stop_hmi()
     summary = summaries[0] if len(summaries) == 1 else mean_summary(summaries)
     if json_out:
         print_json(summary)
@@ -156,17 +197,6 @@ def run(
         f"{summary['detection_delays_hours']} h"
         + (f"; report {report_dir / 'report.html'}" if len(summaries) == 1 else "")
     )
-
-
-def _serve_hmi(db: Path, port: int) -> Any:
-    import uvicorn
-
-    from gridresponder.hmi import create_app
-
-    config = uvicorn.Config(create_app(db), host="127.0.0.1", port=port, log_level="warning")
-    server = uvicorn.Server(config)
-    threading.Thread(target=server.run, daemon=True).start()
-    return server
 
 
 def serve_hmi_thread(db: Path, port: int) -> tuple[str, Callable[[], None]]:
@@ -237,6 +267,12 @@ def testbed(
         typer.Option(help="day of the year 0-363 (default: the first day of the test split)"),
     ] = None,
     seed: Annotated[int, typer.Option(help="the plant's seed")] = 0,
+    new_run: Annotated[
+        bool,
+        typer.Option(
+            "--new-run", help="start afresh even if --db holds an unfinished run (it is aborted)"
+        ),
+    ] = False,
     json_out: Annotated[bool, typer.Option("--json")] = False,
 ) -> None:
     """The live testbed: grid simulator + DNP3 outstations on loopback, attacker, IDS, engine, HMI.
@@ -245,8 +281,23 @@ def testbed(
     printed once (or create one first with ``gridresponder users add``). Ctrl-C (SIGINT) or
     SIGTERM, or the end of --duration, shuts everything down.
     """
+    from gridresponder.cli import checks
+    from gridresponder.cli._common import outstation_count
+
+    checks.seconds("--speed", speed)
+    if duration is not None:
+        checks.seconds("--duration", duration, positive=True)
+    checks.port("--port", port, allow_zero=True)
+    checks.port("--dnp3-port", dnp3_port, allow_zero=True)
+    checks.sqlite_file("--db", db)
+    if day is not None:
+        checks.day("--day", day)
+    checks.seed("--seed", seed)
+    from gridresponder.cases import load_case
     from gridresponder.cases.calendar import TEST_DAYS
     from gridresponder.sim.testbed import TestbedConfig, run_testbed
+
+    checks.port_block("--dnp3-port", dnp3_port, outstation_count(load_case(case)))
 
     cfg = TestbedConfig(
         case=case,
@@ -258,6 +309,7 @@ def testbed(
         base_port=dnp3_port,
         day=TEST_DAYS[0] if day is None else day,
         seed=seed,
+        new_run=new_run,
     )
     stop = threading.Event()
 

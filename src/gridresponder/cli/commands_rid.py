@@ -17,6 +17,7 @@ from typing import Annotated, Any
 import numpy as np
 import typer
 
+from gridresponder.cli import checks
 from gridresponder.cli._common import console, print_json
 from gridresponder.errors import InputError
 
@@ -25,16 +26,18 @@ def load_matrix(path: Path) -> np.ndarray:
     """Load a finite 2-D float Ψ from a ``.npy`` file.
 
     Raises:
-        InputError: missing / unreadable file, not 2-D, not numeric, NaN or inf entries.
+        InputError: missing / unreadable file, not 2-D, empty, not numeric, NaN or inf entries.
     """
     if not path.is_file():
         raise InputError(f"matrix file not found: {path}")
     try:
         arr = np.load(path, allow_pickle=False)
-    except (OSError, ValueError) as exc:
-        raise InputError(f"cannot read {path} as .npy: {exc}") from None
+    except (OSError, ValueError, EOFError) as exc:  # EOFError: an empty or truncated file
+        raise InputError(f"cannot read {path} as .npy: {exc or 'no data'}") from None
     if arr.ndim != 2:
         raise InputError(f"matrix {path} must be 2-D (states x controllers), got shape {arr.shape}")
+    if arr.size == 0:
+        raise InputError(f"matrix {path} is empty (shape {arr.shape}): no states or controllers")
     if not np.issubdtype(arr.dtype, np.number) or np.iscomplexobj(arr):
         raise InputError(f"matrix {path} must be real numeric, got dtype {arr.dtype}")
     arr = arr.astype(np.float64)
@@ -135,6 +138,10 @@ def rid(
         raise InputError(f"unknown --linkage {linkage!r}; expected single, complete or average")
     if not 0.0 <= threshold <= 1.0:
         raise InputError(f"--threshold must be in [0, 1], got {threshold}")
+    if hour is not None:
+        checks.hour("--hour", hour)
+    if matrix is not None:
+        checks.input_file("--matrix", matrix)
     if matrix is not None and case is not None:
         raise InputError("give either --matrix or --case, not both")
     if case is not None:

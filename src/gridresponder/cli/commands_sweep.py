@@ -10,6 +10,7 @@ import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from gridresponder.cli import checks
 from gridresponder.cli._common import console, err_console, print_json
 
 
@@ -30,6 +31,10 @@ def sweep(
     json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
 ) -> None:
     """Train and evaluate every job of a sweep; write results.csv, results.md, summary.png."""
+    checks.input_file("--config", config)
+    checks.output_dir("--out", out)
+    if workers is not None:
+        checks.count("--workers", workers)
     from gridresponder.agents.executors import make_executor
     from gridresponder.agents.sweep import load_sweep, run_sweep
 

@@ -15,11 +15,18 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    # plain help: Rich markup would eat every ``[...]`` of a help text ("sweep TOML ([sweep])")
+    rich_markup_mode=None,
 )
+_registered = False
 
 
 def _register() -> None:
-    """Attach the sub-commands (kept in one place so the order of --help is stable)."""
+    """Attach the sub-commands (kept in one place so the order of --help is stable); once."""
+    global _registered
+    if _registered:
+        return
+    _registered = True
     from gridresponder.cli import (
         commands_agents,
         commands_bench,

@@ -169,6 +169,10 @@ class SimNetwork:
         self.frames_lost = 0
         self.octets_sent = 0
 
+    def reseed(self, rng: np.random.Generator) -> None:
+        """Draw from ``rng`` from now on (links, floods and paths keep their state)."""
+        self._rand = _Rand(rng)
+
     def reset(self, rng: np.random.Generator) -> None:
         """Idle every link, clear floods and reseed."""
         self._rand = _Rand(rng)

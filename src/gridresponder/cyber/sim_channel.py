@@ -288,6 +288,11 @@ class Dnp3Channel(_Transport):
                 st0.outstation.update_device(device, points)
         return self._read_all(dt_s)
 
+    def reseed(self, rng: np.random.Generator) -> None:
+        """The network draws from ``rng`` from now on (nothing else changes)."""
+        self._rng = rng
+        self.network.reseed(rng)
+
     def advance_to(self, t_s: float) -> None:
         """Move the network clock to ``t_s`` (floods start/stop, their SYNs go to the IDS).
 

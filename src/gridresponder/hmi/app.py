@@ -3,24 +3,26 @@
 from __future__ import annotations
 
 import logging
-from collections.abc import AsyncIterator
+import time
+from collections import Counter
+from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
-from importlib import resources
 from pathlib import Path
 from typing import Any
 from urllib.parse import quote
 
-from fastapi import FastAPI, Request
+from fastapi import Depends, FastAPI, Request
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import FileResponse, JSONResponse, RedirectResponse, Response
+from fastapi.responses import JSONResponse, RedirectResponse, Response
 from fastapi.staticfiles import StaticFiles
 from fastapi.templating import Jinja2Templates
 from starlette.exceptions import HTTPException as StarletteHTTPException
-from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from gridresponder.errors import InputError
-from gridresponder.hmi.config import HmiSettings
-from gridresponder.hmi.deps import LoginRequiredError
+from gridresponder.hmi.config import HmiSettings, is_loopback
+from gridresponder.hmi.deps import LoginRequiredError, bounded_path_ids
+from gridresponder.hmi.login_gate import LoginGate
+from gridresponder.hmi.middleware import AllowedHosts, BodyLimit, SecurityHeaders
 from gridresponder.hmi.routes import ROUTERS
 from gridresponder.respond.events import DecisionConflictError, NotFoundError, StoreError
 from gridresponder.respond.store import EventStore
@@ -28,41 +30,6 @@ from gridresponder.respond.store import EventStore
 logger = logging.getLogger(__name__)
 
 _HERE = Path(__file__).parent
-_CSP = (
-    "default-src 'self'; script-src 'self' 'unsafe-eval'; style-src 'self' 'unsafe-inline'; "
-    "img-src 'self' data:; connect-src 'self'; frame-ancestors 'none'; form-action 'self'"
-)
-_HEADERS = [
-    (b"content-security-policy", _CSP.encode()),
-    (b"x-content-type-options", b"nosniff"),
-    (b"x-frame-options", b"DENY"),
-    (b"referrer-policy", b"same-origin"),
-]
-
-
-class SecurityHeaders:
-    """Pure ASGI middleware adding CSP and friends (safe with streaming responses)."""
-
-    def __init__(self, app: ASGIApp) -> None:
-        self.app = app
-
-    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        """Add the headers to every HTTP response."""
-        if scope["type"] != "http":
-            await self.app(scope, receive, send)
-            return
-
-        async def send_with_headers(message: Message) -> None:
-            if message["type"] == "http.response.start":
-                message["headers"] = [*message.get("headers", []), *_HEADERS]
-            await send(message)
-
-        await self.app(scope, receive, send_with_headers)
-
-
-def plotly_js_path() -> Path:
-    """The plotly.min.js bundled with the plotly Python package (served locally, no CDN)."""
-    return Path(str(resources.files("plotly") / "package_data" / "plotly.min.js"))
 
 
 def _one_line(exc: RequestValidationError) -> str:
@@ -118,45 +85,79 @@ def _install_handlers(app: FastAPI) -> None:
         logger.error("event store error: %s", exc)
         return _error(request, 503, f"event store unavailable: {exc}")
 
+    @app.exception_handler(OverflowError)
+    async def _overflow(request: Request, exc: OverflowError) -> Response:
+        # the last net: an integer too large for SQLite is bad input, never a 500
+        logger.warning("integer out of range in %s: %s", request.url.path, exc)
+        return _error(request, 422, "a number in the request is out of range")
 
-def create_app(db_path: str | Path, *, secret: str | None = None, **overrides: Any) -> FastAPI:
+
+def plain_http_warning(settings: HmiSettings) -> str | None:
+    """The warning for serving plain HTTP beyond loopback (None on loopback)."""
+    if is_loopback(settings.bind_host):
+        return None
+    cookies = "Secure cookies are only sent over HTTPS" if settings.cookie_secure else (
+        "session cookies are not Secure and travel in clear text")  # fmt: skip
+    return (
+        f"HMI serves plain HTTP on {settings.bind_host} beyond loopback ({cookies}): "
+        "put a TLS-terminating proxy in front of it"
+    )
+
+
+def create_app(
+    db_path: str | Path,
+    *,
+    secret: str | None = None,
+    clock: Callable[[], float] = time.time,
+    **overrides: Any,
+) -> FastAPI:
     """Build the HMI over the event store at ``db_path``.
 
     Args:
         db_path: the SQLite event store (created if missing).
         secret: key that signs session cookies (default: the store's own random secret,
             so every worker on the same file agrees; rotating it logs everyone out).
-        **overrides: :class:`~gridresponder.hmi.config.HmiSettings` fields.
+        clock: the time for login throttling, UNIX s (injectable for tests).
+        **overrides: :class:`~gridresponder.hmi.config.HmiSettings` fields, e.g.
+            ``allowed_hosts=("hmi.example",)``, ``bind_host``, ``cookie_secure``,
+            ``max_body_bytes``.
 
     Returns:
         The FastAPI app (serve it with uvicorn, or test it with ``TestClient``).
+
+    Raises:
+        InputError: a setting out of range or an invalid allowed host.
+        StoreError: the event store cannot be opened.
     """
     settings = HmiSettings(db_path=Path(db_path), **overrides)
     store = EventStore.open(settings.db_path)
+    warning = plain_http_warning(settings)
+    if warning is not None:
+        logger.warning("%s", warning)
 
     @asynccontextmanager
     async def lifespan(_: FastAPI) -> AsyncIterator[None]:
         yield
         store.close()
 
-    app = FastAPI(title="GridResponder HMI", version="1", lifespan=lifespan, docs_url="/api/docs",
-                  redoc_url=None, openapi_url="/api/openapi.json")  # fmt: skip
+    # the docs are served by routes/docs.py, behind login
+    app = FastAPI(title="GridResponder HMI", version="1", lifespan=lifespan, docs_url=None,
+                  redoc_url=None, openapi_url=None,
+                  dependencies=[Depends(bounded_path_ids)])  # fmt: skip
     app.state.settings = settings
     app.state.store = store
     app.state.secret = secret.encode() if secret else store.secret()
     app.state.templates = Jinja2Templates(directory=str(_HERE / "templates"))
+    app.state.clock = clock
+    app.state.login_gate = LoginGate(settings.login_concurrency, settings.login_queue)
     app.state.streams = 0
+    app.state.streams_by_user = Counter()
     _install_handlers(app)
     for router in ROUTERS:
         app.include_router(router)
-
-    plotly_js = plotly_js_path()
-
-    @app.get("/static/plotly.min.js", include_in_schema=False)
-    def _plotly() -> FileResponse:
-        return FileResponse(plotly_js, media_type="text/javascript",
-                            headers={"cache-control": "public, max-age=86400"})  # fmt: skip
-
     app.mount("/static", StaticFiles(directory=str(_HERE / "static")), name="static")
+    # outermost last: headers on every answer, then the Host check, then the body limit
+    app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
+    app.add_middleware(AllowedHosts, names=settings.host_names())
     app.add_middleware(SecurityHeaders)
     return app

@@ -11,12 +11,19 @@ from __future__ import annotations
 
 import hashlib
 import hmac
+import ipaddress
 from typing import Annotated
 from urllib.parse import parse_qs, urlsplit
 
-from fastapi import Depends, HTTPException, Request
+from fastapi import Depends, HTTPException, Query, Request
 
-from gridresponder.hmi.config import CSRF_FIELD, CSRF_HEADER, SESSION_COOKIE, HmiSettings
+from gridresponder.hmi.config import (
+    CSRF_FIELD,
+    CSRF_HEADER,
+    MAX_ID,
+    SESSION_COOKIE,
+    HmiSettings,
+)
 from gridresponder.respond.events import RunInfo, SessionInfo
 from gridresponder.respond.store import EventStore
 
@@ -121,7 +128,7 @@ async def read_form(request: Request) -> dict[str, str]:
     ctype = request.headers.get("content-type", "").split(";")[0].strip().lower()
     if ctype != "application/x-www-form-urlencoded":
         raise HTTPException(status_code=415, detail="expected an urlencoded form")
-    limit = get_settings(request).max_form_bytes
+    limit = get_settings(request).max_body_bytes
     body = b""
     async for chunk in request.stream():
         body += chunk
@@ -154,10 +161,43 @@ ApiCsrfUser = Annotated[SessionInfo, Depends(api_csrf_user)]
 PageCsrfForm = Annotated[tuple[SessionInfo, dict[str, str]], Depends(page_csrf_form)]
 
 
+#: A ``?run=`` query value: a run id in 1..2^63-1 (422 outside), or absent for the newest.
+RunQuery = Annotated[int | None, Query(ge=1, le=MAX_ID, description="run id (default: newest)")]
+#: A ``?after=`` event cursor: 0..2^63-1 (422 outside).
+CursorQuery = Annotated[int, Query(ge=0, le=MAX_ID, description="only events with a larger id")]
+
+
+def bounded_path_ids(request: Request) -> None:
+    """404 for an integer path value (an id) outside 1..2^63-1, before it reaches SQLite.
+
+    An app-wide dependency: every route's integer path parameters are ids.
+    """
+    for name, raw in request.path_params.items():
+        text = str(raw)
+        if text.lstrip("+-").isdigit() and not 1 <= int(text) <= MAX_ID:
+            raise HTTPException(status_code=404, detail=f"no such {name}: {text}")
+
+
+def client_key(request: Request) -> str:
+    """The client address a login is throttled by (an IPv6 client by its /64 network)."""
+    host = request.client.host if request.client else ""
+    try:
+        addr = ipaddress.ip_address(host)
+    except ValueError:
+        return host or "unknown"
+    if isinstance(addr, ipaddress.IPv6Address):
+        if addr.ipv4_mapped is not None:
+            return str(addr.ipv4_mapped)
+        return str(ipaddress.ip_network(f"{addr}/64", strict=False))
+    return str(addr)
+
+
 def resolve_run(store: EventStore, run: int | None) -> RunInfo | None:
     """The requested run, or the newest one when ``run`` is None (404 if unknown)."""
     if run is None:
         return store.latest_run()
+    if not 1 <= run <= MAX_ID:
+        raise HTTPException(status_code=404, detail=f"no run {run}")
     try:
         return store.run(run)
     except LookupError:

@@ -133,67 +133,6 @@ class RidView(BaseModel):
     extra: dict[str, Any] = {}
 
 
-class EffectOut(BaseModel):
-    """A recommendation's predicted effect (power flow of the command)."""
-
-    bus_numbers: list[int]
-    vm_before: list[float]
-    vm_after: list[float]
-    losses_before_mw: float
-    losses_after_mw: float
-    violations_before: int
-    violations_after: int
-
-
-class CommandOut(BaseModel):
-    """A command sent through DNP3."""
-
-    id: int
-    device: str
-    value: float
-    delivered: bool
-    rtt_ms: float | None
-    ts: float
-
-
-class RecommendationOut(BaseModel):
-    """A recommended command, its predicted effect, why, and the decision on it."""
-
-    id: int
-    run_id: int
-    hour: int
-    device: str
-    value: float
-    description: str
-    effect: EffectOut
-    rid_role: str
-    sensitivity: float
-    held_back: bool
-    held_reason: str
-    status: str
-    operator: str | None
-    decided_at: float | None
-    reason: str
-    commands: list[CommandOut] = []
-    delivered: bool = False
-
-
-class RecommendationsView(BaseModel):
-    """The run's recommendations (pending first, then newest first)."""
-
-    run: RunOut | None
-    items: list[RecommendationOut] = []
-
-
-class DecisionIn(BaseModel):
-    """An operator's decision on a recommendation (a rejection needs a reason)."""
-
-    model_config = ConfigDict(extra="forbid")
-
-    approve: bool
-    reason: str = Field(default="", max_length=2000)
-
-
 class EventOut(BaseModel):
     """One stored event."""
 

@@ -20,19 +20,15 @@ from gridresponder.hmi.models import (
     AssessmentOut,
     AssessmentView,
     BusRow,
-    CommandOut,
     CyberView,
-    EffectOut,
     GridView,
     OutstationRow,
-    RecommendationOut,
-    RecommendationsView,
     RidView,
     RunOut,
     StatusOut,
     VmState,
 )
-from gridresponder.respond.events import Event, Recommendation, RunInfo
+from gridresponder.respond.events import Event, RunInfo
 from gridresponder.respond.store import EventStore
 
 logger = logging.getLogger(__name__)
@@ -222,40 +218,4 @@ def rid_view(store: EventStore, run: RunInfo | None) -> RidView:
     view.groups = [_names(g) for g in groups] if isinstance(groups, list) else []
     keys = ("essential", "critical", "redundant", "groups")
     view.extra = {k: v for k, v in p.items() if k not in keys}
-    return view
-
-
-def recommendation_out(store: EventStore, rec: Recommendation) -> RecommendationOut:
-    """API model of a recommendation with its commands."""
-    e = rec.effect
-    buses = list(e.bus_numbers) or list(range(1, len(e.vm_before) + 1))
-    cmds = [
-        CommandOut(id=c.id, device=c.device, value=c.value, delivered=c.delivered,
-                   rtt_ms=c.rtt_ms, ts=c.ts)
-        for c in store.commands(rec.id)
-    ]  # fmt: skip
-    effect = EffectOut(
-        bus_numbers=buses, vm_before=list(e.vm_before), vm_after=list(e.vm_after),
-        losses_before_mw=e.losses_before_mw, losses_after_mw=e.losses_after_mw,
-        violations_before=e.violations_before, violations_after=e.violations_after,
-    )  # fmt: skip
-    return RecommendationOut(
-        id=rec.id, run_id=rec.run_id, hour=rec.hour, device=rec.device, value=rec.value,
-        description=rec.description, effect=effect, rid_role=rec.why.rid_role,
-        sensitivity=rec.why.sensitivity, held_back=rec.held_back, held_reason=rec.held_reason,
-        status=rec.status, operator=rec.operator, decided_at=rec.decided_at, reason=rec.reason,
-        commands=cmds, delivered=any(c.delivered for c in cmds),
-    )  # fmt: skip
-
-
-def recommendations_view(store: EventStore, run: RunInfo | None) -> RecommendationsView:
-    """The run's recommendations: pending first (in the engine's order), then newest first."""
-    view = RecommendationsView(run=run_out(run))
-    if run is None:
-        return view
-    recs = sorted(
-        store.recommendations(run.id),
-        key=lambda r: (r.status != "pending", r.id if r.status == "pending" else -r.id),
-    )
-    view.items = [recommendation_out(store, r) for r in recs]
     return view

@@ -58,7 +58,10 @@ class Plant:
             network and attacker phenomena, :func:`~gridresponder.plant.attacker.cyber_trace`).
         day: day of the year, 0–363.
         seed: the per-load variation is ``day_profile(..., default_rng(seed))`` (the env's
-            draw); network and noise draw from generators spawned from ``seed``.
+            draw); network and noise draw from generators spawned from ``seed``, the network
+            from a fresh one each hour (so what the master sends in one hour does not change
+            the network's draws in the next: a control centre that restarts mid-hour and
+            reads its devices back leaves the following hours as they would have been).
         noise: measurement noise and deadbands (default :class:`MeasurementNoise`).
         channel: simulated network and master settings.
 
@@ -93,6 +96,7 @@ class Plant:
             for h in range(HOURS)
         )
         net_ss, noise_ss = np.random.SeedSequence(seed).spawn(2)
+        self._net_ss = net_ss
         pmap = build_point_map(self.scada.device_rows())
         self.outstations: tuple[Outstation, ...] = tuple(
             Outstation(om, on_command=self._handler(om.name)) for om in pmap.outstations
@@ -135,6 +139,11 @@ class Plant:
         return self._hour
 
     @property
+    def hour_open(self) -> bool:
+        """An hour was begun and not yet ended."""
+        return self._hour_open
+
+    @property
     def now_s(self) -> float:
         """The plant's (and network's) clock, s since midnight."""
         return self._net.now_s
@@ -158,6 +167,9 @@ class Plant:
         for k, lim in enumerate(self._limits):
             p[k] = project_power_mw(lim, float(self._soc[k]), float(self._cmd_mw[k]))
         self._sp = self._sp.with_(battery_p_mw=p)
+        ss = self._net_ss
+        hour_ss = np.random.SeedSequence(ss.entropy, spawn_key=(*ss.spawn_key, hour))
+        self._net.reseed(np.random.default_rng(hour_ss))
         self._net.advance_to(3600.0 * hour)
         self._solve()
         self._tap.start()

@@ -68,6 +68,29 @@ class LoadStepRule:
     min_mw: float = 10.0
 
 
+def _why_unreachable(cyber: CyberReading, device: str) -> str:
+    if cyber.device_timed_out[device]:
+        return "its outstation did not answer"
+    return f"its outstation answered only after {cyber.device_rtt_ms[device]:.0f} ms"
+
+
+@dataclass(frozen=True, slots=True)
+class RulesMemory:
+    """What the alert rules remember from the hour before (an engine resumes from it).
+
+    Attributes:
+        open_branches: the branches whose breakers reported open.
+        expected: device → the setting it should report (as read or commanded).
+        bus_p_mw: (n_bus,) estimated net injections, batteries netted out (None: none).
+        load_mw: the system demand at that estimate, MW.
+    """
+
+    open_branches: tuple[tuple[str, int], ...] = ()
+    expected: tuple[tuple[str, float], ...] = ()
+    bus_p_mw: tuple[float, ...] | None = None
+    load_mw: float = 0.0
+
+
 class AlertRules:
     """The alert rules of one case, with what they remember from the hour before.
 
@@ -132,12 +155,32 @@ class AlertRules:
             for label in est.flagged
         ]
         out += [
-            alert("master", f"{d} unreachable: its outstation did not answer", 3)
+            alert("master", f"{d} unreachable: {_why_unreachable(cyber, d)}", 3)
             for d in sorted(cyber.unreachable - frozenset(unreachable_before))
         ]
         out += self._scada(grid)
         out += self._load_steps(est, grid, load_mw)
         return out
+
+    def memory(self) -> RulesMemory:
+        """What the rules remember now."""
+        bus_p = None if self._bus_p is None else tuple(float(x) for x in self._bus_p[0])
+        return RulesMemory(
+            tuple(sorted(self._open)),
+            tuple(sorted(self._expected.items())),
+            bus_p,
+            0.0 if self._bus_p is None else float(self._bus_p[1]),
+        )
+
+    def recall(self, memory: RulesMemory) -> None:
+        """Remember ``memory`` (what :meth:`memory` returned, e.g. before a crash)."""
+        self._open = frozenset(memory.open_branches)
+        self._expected = dict(memory.expected)
+        self._bus_p = (
+            None
+            if memory.bus_p_mw is None
+            else (np.asarray(memory.bus_p_mw, dtype=float), float(memory.load_mw))
+        )
 
     def commanded(self, device: str, value: float) -> None:
         """``device`` acknowledged ``value``: the next reading should report it."""

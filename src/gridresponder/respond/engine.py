@@ -20,11 +20,23 @@ grid. Each hour (:meth:`ResponseEngine.step_hour`):
    **Policy**, every hour the estimate converged: the greedy planner on the engine's own model
    (:mod:`gridresponder.respond.plan`), over the reachable devices (RID's acting ones with
    ``use_rid``); it proposes nothing when nothing improves.
-6. **Recommend**: one command per device that changes, each checked by the model; a command
-   predicted to worsen the violations is held back.
-7. **HMI**: recommendations wait for approval (or ``auto_apply``); every event is stored.
-8. **Apply** the approved commands over DNP3 (DIRECT_OPERATE with the master's retries); a
+6. **Plan**: the hour's commands form one plan (one command per device that changes),
+   checked as a whole by the model (:mod:`gridresponder.respond.proposal`); a plan predicted
+   to worsen the band is ``held``, never offered. It supersedes the previous hour's plan if
+   that is still undecided or unsent.
+7. **HMI**: the plan waits for the operator's decision (or ``auto_apply``) up to
+   ``decision_timeout_s``: approve (possibly dropping commands) or reject, with a reason.
+8. **Apply** an approved plan: re-checked (less what was dropped) on the current estimate
+   (a failed re-check is a ``plan`` event; nothing is sent), written to the outbox as
+   intents, sent over DNP3 (DIRECT_OPERATE with the master's retries), outcomes recorded; a
    command that times out marks its device unreachable until a poll answers again.
+
+Exactly once, across crashes: every event the engine writes is keyed ``hour:seq``; the hour's
+poll and what the engine carries from hour to hour are journaled
+(:mod:`gridresponder.respond.carry`). An engine built with an existing ``run_id`` reloads the
+carried state, redoes the unfinished hour from its journaled poll (so its writes find what was
+stored before the crash, and add nothing twice) and reconciles each command intent left
+without an outcome by reading the device back over DNP3 before anything is re-sent.
 
 Retry policy: an unreachable device is never commanded; every hour's poll probes it again, and
 the first poll it answers makes it commandable again. A command can still be lost when the
@@ -34,30 +46,51 @@ DoS began between the hour's poll and the command, or when a flood let that poll
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Protocol
 
 import numpy as np
 import numpy.typing as npt
 
 from gridresponder.assess import StepEvidence, assess_step
 from gridresponder.cases import Case, load_case
+from gridresponder.cases.battery import BatteryLimits, project_power_mw
 from gridresponder.cases.calendar import HOURS
+from gridresponder.cyber.channel import Telemetry
+from gridresponder.cyber.ids import Alert
+from gridresponder.errors import InputError
 from gridresponder.respond.alerts import AlertRules, LoadStepRule, alert, state_alert_claims
+from gridresponder.respond.carry import (
+    EngineCarry,
+    HourRecord,
+    carry_json,
+    carry_of,
+    telemetry_json,
+    telemetry_of,
+)
 from gridresponder.respond.estimation import StateEstimate, StateEstimator
+from gridresponder.respond.events import (
+    CommandRecord,
+    Plan,
+    PredictedEffect,
+    RunIdentity,
+    StoreError,
+)
 from gridresponder.respond.model import GridModel, Prediction
 from gridresponder.respond.payloads import (
     AlertPayload,
-    CommandPayload,
     DevicePayload,
     MeasurementsPayload,
     OutstationPayload,
     assessment_payload,
     finite,
 )
-from gridresponder.respond.plan import GreedyPlanner, Proposal, propose
+from gridresponder.respond.plan import GreedyPlanner
+from gridresponder.respond.proposal import check_plan, draft_plan
 from gridresponder.respond.reading import (
     CyberReading,
     GridReading,
@@ -69,6 +102,8 @@ from gridresponder.respond.reading import (
 from gridresponder.respond.rid_advice import RidAdvice, RidAdvisor
 from gridresponder.respond.store import EventStore
 
+#: The operator name decisions are recorded under when the engine approves its own plans.
+AUTO_OPERATOR = "auto-apply"
 logger = logging.getLogger(__name__)
 
 
@@ -124,37 +159,6 @@ class EngineStoppedError(Exception):
     """The engine was asked to stop before the day was over."""
 
 
-@dataclass(frozen=True, slots=True)
-class HourRecord:
-    """What one hour of the engine did (the CLI's live view and the run's totals)."""
-
-    hour: int
-    status: str
-    disturbance: str
-    alerts: int
-    recommendations: int
-    commands: tuple[str, ...]
-    delivered: tuple[str, ...]
-    unreachable: tuple[str, ...]
-    policy: str
-    decision_ms: float
-    estimate_converged: bool
-    flagged: tuple[str, ...]
-    max_normalized_residual: float
-    median_normalized_residual: float
-
-    def entry(self) -> dict[str, Any]:
-        """The timeline row of the report and the CLI."""
-        return {
-            "hour": self.hour,
-            "status": self.status,
-            "disturbance": self.disturbance,
-            "alerts": self.alerts,
-            "commands": ", ".join(self.delivered) or "-",
-            "recommendations": self.recommendations,
-        }
-
-
 class ResponseEngine:
     """The control centre over one day.
 
@@ -164,6 +168,12 @@ class ResponseEngine:
         wire: the DNP3 master's side of the SCADA network.
         detector: a fitted online detector, or None.
         stop: when set, the engine stops at the next hour (:class:`EngineStoppedError`).
+        identity: what the run is (stored with a new run, to resume it).
+        run_id: an existing run to continue where its journal ends (see the module
+            docstring); None starts a new run.
+
+    Raises:
+        StoreError: ``resume`` names a run whose journal has a gap.
     """
 
     def __init__(
@@ -174,6 +184,8 @@ class ResponseEngine:
         *,
         detector: Detector | None = None,
         stop: threading.Event | None = None,
+        identity: RunIdentity | None = None,
+        run_id: int | None = None,
     ) -> None:
         self.config = config
         self.case: Case = load_case(config.case)
@@ -193,9 +205,32 @@ class ResponseEngine:
             self.model.branch_names,
             LoadStepRule(config.load_step_fraction, config.load_step_min_mw),
         )
-        self.run_id = store.start_run(config.case, config.label)
+        self._limits = {b.name: BatteryLimits.of(b) for b in self.case.batteries}
         self.unreachable: frozenset[str] = frozenset()
         self.hours: list[HourRecord] = []
+        self._hour, self._seq = -1, 0
+        if run_id is None:
+            self.run_id = store.start_run(config.case, config.label, identity)
+        else:
+            self.run_id = run_id
+            self._reload()
+
+    @property
+    def next_hour(self) -> int:
+        """The first hour this engine has not finished."""
+        return len(self.hours)
+
+    def _reload(self) -> None:
+        carries = self.store.journal(self.run_id, "carry")
+        for k, (h, doc) in enumerate(carries):
+            if h != k:
+                raise StoreError(f"run {self.run_id}: its journal has no record of hour {k}")
+            carry = carry_of(doc)
+            self.hours.append(carry.record)
+        if self.hours:
+            self.unreachable = carry.unreachable
+            self.rules.recall(carry.rules)
+            self.rid.restore(carry.rid)
 
     # -- one hour ------------------------------------------------------------------------
     def step_hour(self, h: int) -> HourRecord:
@@ -203,49 +238,53 @@ class ResponseEngine:
 
         Raises:
             EngineStoppedError: ``stop`` was set.
+            InputError: ``h`` is not the engine's next hour.
         """
         if self.stop.is_set():
             raise EngineStoppedError(f"stopped before hour {h}")
+        if h != self.next_hour:
+            raise InputError(f"step_hour({h}): the engine's next hour is {self.next_hour}")
         store, run_id, case = self.store, self.run_id, self.case
+        self._hour, self._seq = h, 0
         t0 = time.perf_counter()
-        telemetry = self.wire.poll()
-        cyber = self.reader.cyber(telemetry, self.wire.drain_alerts())
+        telemetry, ids_alerts = self._read(h)
+        cyber = self.reader.cyber(telemetry, ids_alerts)
         grid = self.reader.grid(telemetry)
         est = self.estimator.estimate(grid.measurements, grid.settings, grid.open_branches)
         self.model.set_operating_point(est, grid.settings)
         now = self.model.predict(grid.settings)
         alerts = self.rules.hour(cyber, grid, est, now.load_mw, self.unreachable)
         self.unreachable = cyber.unreachable
-        n_alerts = self._store_alerts(h, alerts)
+        n_alerts = self._store_alerts(alerts)
         loading, i_ka = self.model.branch_loading(grid.settings)
-        payload = self._measurement_payload(grid, cyber, est, now)
-        store.append_event(run_id, h, "measurements", finite(payload))
+        self._emit("measurements", finite(self._measurement_payload(grid, cyber, est, now)))
         prob = None
         if self.detector is not None and est.converged:
             prob = self.detector.probability(
                 est.vm_pu, est.va_degree, i_ka, cyber.rtt_ms, cyber.timed_out
             )
         assessment = assess_step(self._evidence(h, est, grid, cyber, loading, prob))
-        store.append_event(run_id, h, "assessment", assessment_payload(assessment))
-        proposals: list[Proposal] = []
+        self._emit("assessment", assessment_payload(assessment))
+        plan: Plan | None = None
         policy = "none"
         if not est.converged:
             msg = f"state estimation failed at hour {h}: no recommendation can be checked"
-            n_alerts += self._store_alerts(h, [alert("estimator", msg)])
+            n_alerts += self._store_alerts([alert("estimator", msg)])
+            store.add_plan(run_id, h, (), _NO_EFFECT, offered=False, check=msg)  # supersedes
         else:
             prev = self.hours[-1].disturbance if self.hours else "none"
             if assessment.is_abnormal and assessment.disturbance != prev:
                 reasons = "; ".join(assessment.reasons)
                 msg = f"abnormal state: {assessment.disturbance} ({reasons})"
                 state = alert("state", msg, claims=state_alert_claims(assessment))
-                n_alerts += self._store_alerts(h, [state])
-            advice = self._rid(h, grid) if assessment.is_abnormal else RidAdvice(frozenset())
+                n_alerts += self._store_alerts([state])
+            advice = self._rid(grid) if assessment.is_abnormal else RidAdvice(frozenset())
             free = [n for n in case.devices.names if n not in self.unreachable]
             if self.config.use_rid and advice.acting:
                 free = [n for n in free if n in advice.acting]
             policy = self.planner.name
             changes = self.planner.plan(grid.settings, grid.soc, free)
-            proposals = propose(
+            draft = draft_plan(
                 case,
                 self.model,
                 grid.settings,
@@ -253,16 +292,20 @@ class ResponseEngine:
                 roles=advice.roles,
                 sensitivity=advice.sensitivity,
             )
+            c = draft.check
+            plan = store.add_plan(run_id, h, draft.items, c.effect, offered=c.ok, check=c.msg)
         decision_ms = (time.perf_counter() - t0) * 1e3
-        self._record(h, proposals)
-        self._wait_for_decisions()
-        sent, delivered = self._apply(h)
+        if plan is not None and plan.status == "pending" and self.config.auto_apply:
+            plan = store.decide_plan(plan.id, True, AUTO_OPERATOR)
+        if plan is not None:
+            self._wait_for_decision(plan.id)
+        sent, delivered = self._apply(plan, grid)
         rec = HourRecord(
             hour=h,
             status=assessment.status,
             disturbance=assessment.disturbance,
             alerts=n_alerts,
-            recommendations=len(proposals),
+            recommendations=0 if plan is None else len(store.plan_recommendations(plan.id)),
             commands=sent,
             delivered=delivered,
             unreachable=tuple(sorted(self.unreachable)),
@@ -273,16 +316,31 @@ class ResponseEngine:
             max_normalized_residual=est.max_normalized_residual,
             median_normalized_residual=est.median_normalized_residual,
         )
+        carry = EngineCarry(rec, self.unreachable, self.rules.memory(), self.rid.entries())
+        store.finish_hour(run_id, h, carry_json(carry), last=h == HOURS - 1)
         self.hours.append(rec)
-        store.update_run(run_id, hour=h + 1)
-        if h == HOURS - 1:
-            store.update_run(run_id, status="finished", hour=HOURS)
         return rec
 
+    def _read(self, h: int) -> tuple[dict[str, Telemetry], list[Alert]]:
+        """The hour's poll and IDS alerts: from the journal when resuming, else the wire."""
+        doc = self.store.journal_get(self.run_id, h, "telemetry")
+        if doc is not None:
+            return telemetry_of(doc)
+        telemetry, alerts = dict(self.wire.poll()), self.wire.drain_alerts()
+        self.store.journal_put(self.run_id, h, "telemetry", telemetry_json(telemetry, alerts))
+        return telemetry, alerts
+
+    def _emit(self, kind: str, payload: Mapping[str, object]) -> None:
+        """Write one of the hour's events, keyed so that a resumed hour writes it once."""
+        self.store.append_event(
+            self.run_id, self._hour, kind, payload, key=f"{self._hour}:{self._seq}"
+        )
+        self._seq += 1
+
     # -- pieces ----------------------------------------------------------------------------
-    def _store_alerts(self, h: int, alerts: list[AlertPayload]) -> int:
+    def _store_alerts(self, alerts: list[AlertPayload]) -> int:
         for payload in alerts:
-            self.store.append_event(self.run_id, h, "alert", payload)
+            self._emit("alert", payload)
         return len(alerts)
 
     def _evidence(
@@ -311,10 +369,10 @@ class ResponseEngine:
             detector_probability=prob,
         )
 
-    def _rid(self, h: int, grid: GridReading) -> RidAdvice:
+    def _rid(self, grid: GridReading) -> RidAdvice:
         advice = self.rid.advise(self.model, grid.settings, grid.open_branches, self.unreachable)
         if advice.fresh and advice.report is not None:
-            self.store.append_event(self.run_id, h, "rid", finite(advice.report))
+            self._emit("rid", finite(advice.report))
         return advice
 
     def _measurement_payload(
@@ -350,57 +408,94 @@ class ResponseEngine:
             },
         }
 
-    def _record(self, h: int, proposals: list[Proposal]) -> None:
-        for p in proposals:
-            rid = self.store.add_recommendation(
-                self.run_id,
-                h,
-                p.device,
-                p.value,
-                p.description,
-                p.effect,
-                p.why,
-                held_back=p.held_back,
-                held_reason=p.held_reason,
-            )
-            if self.config.auto_apply and not p.held_back:
-                self.store.decide(rid, True, "auto-apply", "")
-
-    def _wait_for_decisions(self) -> None:
+    def _wait_for_decision(self, plan_id: int) -> None:
         deadline = time.monotonic() + self.config.decision_timeout_s
         while (
-            self.store.pending(self.run_id)
+            self.store.plan(plan_id).status == "pending"
             and time.monotonic() < deadline
             and not self.stop.is_set()
         ):
             time.sleep(0.2)
 
-    def _apply(self, h: int) -> tuple[tuple[str, ...], tuple[str, ...]]:
-        approved = [
-            r
-            for r in self.store.approved_unapplied(self.run_id)
-            if r.device not in self.unreachable
-        ]
-        if not approved:
+    def _apply(
+        self, plan: Plan | None, grid: GridReading
+    ) -> tuple[tuple[str, ...], tuple[str, ...]]:
+        """Send an approved plan exactly once (see the module docstring); (sent, delivered)."""
+        if plan is None:
             return (), ()
-        for r in approved:
-            cmd: CommandPayload = {"rec_id": r.id, "device": r.device, "value": r.value}
-            self.store.append_event(self.run_id, h, "command", cmd)
-        outcomes = self.wire.send({r.device: r.value for r in approved})
-        delivered = []
-        lost = set()
-        for r in approved:
-            o = outcomes.get(r.device)
+        store = self.store
+        plan = store.plan(plan.id)
+        leftover = [c for c in store.open_intents(self.run_id) if c.plan_id == plan.id]
+        if plan.status == "approved" and not leftover:
+            recs = [r for r in store.plan_recommendations(plan.id) if r.status == "approved"]
+            check = check_plan(
+                self.case, self.model, grid.settings, {r.device: r.value for r in recs}
+            )
+            if not store.plan_checked(plan.id, check.ok, check.msg).status == "approved":
+                return (), ()
+            store.command_intents(plan.id, [r.id for r in recs])
+        cmds = [c for c in store.commands(run_id=self.run_id) if c.plan_id == plan.id]
+        fresh = [c for c in cmds if c.state == "intent" and c not in leftover]
+        resend = self._reconcile(leftover)
+        outcomes = (
+            self.wire.send({c.device: c.value for c in fresh + resend}) if fresh or resend else {}
+        )
+        for c in fresh + resend:
+            o = outcomes.get(c.device)
             ok = bool(o is not None and o.delivered)
-            rtt = float(o.rtt_ms) if o is not None else None
-            self.store.mark_applied(r.id, ok, rtt)
-            if ok:
-                delivered.append(r.device)
-                self.rules.commanded(r.device, r.value)
-            elif o is None or o.timed_out:
-                lost.add(r.device)
+            timed_out = o is None or o.timed_out
+            rtt = None if timed_out or o is None else float(o.rtt_ms)
+            store.command_outcome(c.id, "delivered" if ok else "lost", rtt, resent=c in resend)
+        return self._outcomes(plan.id)
+
+    def _reconcile(self, intents: list[CommandRecord]) -> list[CommandRecord]:
+        """Read back the devices of intents left without an outcome; return those to re-send."""
+        if not intents:
+            return []
+        logger.warning(
+            "run %d hour %d: %d command(s) of unknown outcome; reading the devices back",
+            self.run_id,
+            self._hour,
+            len(intents),
+        )
+        grid = self.reader.grid(self.wire.poll())
+        reported = settings_of(self.case, grid.settings)
+        soc = dict(zip((b.name for b in self.case.batteries), grid.soc, strict=True))
+        resend = []
+        for c in intents:
+            if c.device in grid.stale:
+                resend.append(c)
+                continue
+            want = [c.value]
+            if c.device in self._limits:  # the battery's own controller limits it by SoC
+                want.append(project_power_mw(self._limits[c.device], soc[c.device], c.value))
+            if any(abs(reported[c.device] - w) <= 1e-6 for w in want):
+                self.store.command_outcome(c.id, "reconciled", None)
+            else:
+                resend.append(c)
+        return resend
+
+    def _outcomes(self, plan_id: int) -> tuple[tuple[str, ...], tuple[str, ...]]:
+        """The plan's commands as sent: (devices, delivered); lost ones mark unreachable."""
+        cmds = [c for c in self.store.commands(run_id=self.run_id) if c.plan_id == plan_id]
+        lost = set()
+        for c in cmds:
+            if c.delivered:
+                self.rules.commanded(c.device, c.value)
+            elif c.state == "lost" and c.rtt_ms is None:
+                lost.add(c.device)
         self.unreachable = self.unreachable | frozenset(lost)
-        return tuple(r.device for r in approved), tuple(delivered)
+        return tuple(c.device for c in cmds), tuple(c.device for c in cmds if c.delivered)
 
 
-__all__ = ["Detector", "EngineConfig", "EngineStoppedError", "HourRecord", "ResponseEngine"]
+#: The effect recorded with an hour that had no plan to check.
+_NO_EFFECT = PredictedEffect((), (), math.nan, math.nan, 0, 0)
+
+__all__ = [
+    "AUTO_OPERATOR",
+    "Detector",
+    "EngineConfig",
+    "EngineStoppedError",
+    "HourRecord",
+    "ResponseEngine",
+]

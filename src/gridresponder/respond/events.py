@@ -40,13 +40,19 @@ and an ``estimator`` block with ``converged``, ``flagged`` and the normalized re
     {"essential": ["tap1"], "critical": ["cap1"], "redundant": ["battery1"],
      "groups": [["tap1", "cap1"], ...], ...}   # e.g. "rank", "sensitivity"
 
-``recommendation``, ``approval`` and ``delivery`` are written by the store itself, in the same
-transaction as the row they announce (:meth:`EventStore.add_recommendation` →
-``{"rec_id", "device", "value", "status"}``; :meth:`EventStore.decide` →
-``{"rec_id", "approved", "operator", "reason"}``; :meth:`EventStore.mark_applied` →
-``{"rec_id", "command_id", "device", "value", "delivered", "rtt_ms"}``). ``command`` is the
-engine's note that it is sending one (``{"rec_id", "device", "value"}``); ``report`` and
-``error`` are free JSON objects (``error`` should carry ``"msg"``).
+``plan``, ``recommendation``, ``approval``, ``command`` and ``delivery`` are written by the
+store itself, in the same transaction as the row they announce:
+:meth:`~.store_plans.PlansMixin.add_plan` → ``plan`` ``{"plan_id", "status", "devices",
+"msg"}`` and one ``recommendation`` ``{"rec_id", "plan_id", "device", "value", "status"}`` per
+command (and ``plan`` ``{"plan_id", "status": "superseded", "msg"}`` for each earlier plan it
+supersedes); :meth:`~.store_plans.PlansMixin.decide_plan` → ``approval`` ``{"plan_id",
+"approved", "operator", "reason", "dropped"}``; :meth:`~.store_plans.PlansMixin.plan_checked`
+→ ``plan`` ``{"plan_id", "status": "check_failed", "msg"}`` when the engine's re-check before
+sending fails; :meth:`~.store_outbox.OutboxMixin.command_intents` → ``command`` ``{"rec_id",
+"device", "value", "key"}`` (the intent, before the frame is sent);
+:meth:`~.store_outbox.OutboxMixin.command_outcome` → ``delivery`` ``{"rec_id",
+"command_id", "device", "value", "delivered", "state", "rtt_ms"}``. ``report`` and ``error``
+are free JSON objects (``error`` should carry ``"msg"``).
 """
 
 from __future__ import annotations
@@ -61,6 +67,7 @@ EventKind = Literal[
     "alert",
     "assessment",
     "rid",
+    "plan",
     "recommendation",
     "approval",
     "command",
@@ -69,8 +76,17 @@ EventKind = Literal[
     "error",
 ]
 EVENT_KINDS: tuple[str, ...] = get_args(EventKind)
-RecStatus = Literal["pending", "approved", "rejected", "applied", "held"]
+RecStatus = Literal[
+    "pending", "approved", "rejected", "dropped", "superseded", "applied", "failed", "held"
+]
 REC_STATUSES: tuple[str, ...] = get_args(RecStatus)
+PlanStatus = Literal[
+    "pending", "approved", "rejected", "superseded", "applied", "check_failed", "held"
+]
+PLAN_STATUSES: tuple[str, ...] = get_args(PlanStatus)
+#: States of a command in the outbox: written before the send (``intent``), then its outcome.
+CommandState = Literal["intent", "delivered", "lost", "reconciled"]
+COMMAND_STATES: tuple[str, ...] = get_args(CommandState)
 RUN_STATUSES: tuple[str, ...] = ("running", "finished", "failed", "aborted")
 
 
@@ -96,7 +112,8 @@ class RunInfo:
         scenario: scenario name (``normal``, ``dos-battery1``...).
         started: UNIX time the run started.
         status: ``running``, ``finished``, ``failed`` or ``aborted``.
-        current_hour: the hour the engine is at (-1 before the first).
+        current_hour: the first hour not finished yet (0 before the first, 24 when done).
+        identity: what the run is (None for a run started without one).
     """
 
     id: int
@@ -105,6 +122,7 @@ class RunInfo:
     started: float
     status: str
     current_hour: int
+    identity: RunIdentity | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -175,11 +193,14 @@ class Recommendation:
         device: the device to command.
         value: the setpoint (tap position, shunt step, storage Q...).
         description: one human-readable line.
-        effect: the predicted effect.
+        effect: the predicted effect of this command alone.
         why: the RID explanation.
-        held_back: the engine held it back (not offered for approval).
-        held_reason: why it was held back.
-        status: ``pending``, ``approved``, ``rejected``, ``applied`` or ``held``.
+        plan_id: the hour's plan it belongs to.
+        status: its plan's decision as it applies to this command (:data:`REC_STATUSES`):
+            ``pending``; ``approved`` / ``rejected`` with the plan; ``dropped`` by the
+            operator from an approved plan; ``superseded`` with the plan; ``applied`` (its
+            command was delivered) or ``failed`` (not delivered); ``held`` (its plan failed a
+            check and nothing was sent).
         operator: who decided (None while pending).
         decided_at: UNIX time of the decision.
         reason: the operator's reason.
@@ -194,8 +215,7 @@ class Recommendation:
     description: str
     effect: PredictedEffect
     why: Why
-    held_back: bool
-    held_reason: str
+    plan_id: int
     status: str
     operator: str | None
     decided_at: float | None
@@ -204,26 +224,129 @@ class Recommendation:
 
 
 @dataclass(frozen=True, slots=True)
+class PlanItem:
+    """One command of a plan, as the engine hands it to the store.
+
+    Attributes:
+        device: the device to command.
+        value: capacitor 0/1, tap position, or battery set-point in MW.
+        description: one line for the operator.
+        effect: the predicted effect of this command alone.
+        why: the RID explanation.
+    """
+
+    device: str
+    value: float
+    description: str
+    effect: PredictedEffect
+    why: Why
+
+
+@dataclass(frozen=True, slots=True)
+class Plan:
+    """One hour's recommendations as a whole: at most one command per device.
+
+    The engine checks the whole plan by a power flow on its estimated state before offering it
+    (a plan predicted to worsen the band excess is ``held``, never offered), and re-checks
+    what the operator approved (less any dropped commands) on the current state before
+    sending it (a failed re-check is ``check_failed`` and nothing is sent). A new hour's plan
+    supersedes the previous one if that is still undecided or unsent.
+
+    Attributes:
+        id: plan id.
+        run_id: run.
+        hour: hour it was made.
+        status: one of :data:`PLAN_STATUSES`.
+        effect: the predicted effect of the whole plan.
+        check: the last check's verdict, one line ("" before any).
+        operator: who decided (None while pending).
+        decided_at: UNIX time of the decision.
+        reason: the operator's reason (a rejection or a drop needs one).
+        dropped: ids of the recommendations the operator dropped from it.
+        created: UNIX time it was made.
+    """
+
+    id: int
+    run_id: int
+    hour: int
+    status: str
+    effect: PredictedEffect
+    check: str
+    operator: str | None
+    decided_at: float | None
+    reason: str
+    dropped: tuple[int, ...]
+    created: float
+
+
+@dataclass(frozen=True, slots=True)
+class RunIdentity:
+    """What makes a run the run it is (a resumed run must have the same).
+
+    Attributes:
+        case: case name.
+        scenario: the scenario's name (what the operator reads).
+        scenario_sha256: hash of the scenario's content (not of its path).
+        day: day of the year.
+        seed: the plant's seed.
+        config_sha256: hash of the engine's and the run's settings.
+    """
+
+    case: str
+    scenario: str
+    scenario_sha256: str
+    day: int
+    seed: int
+    config_sha256: str
+
+    def differences(self, other: RunIdentity) -> list[str]:
+        """``"field: mine != other's"`` for every field that differs."""
+        return [
+            f"{k}: {getattr(self, k)!r} != {getattr(other, k)!r}"
+            for k in self.__slots__  # type: ignore[attr-defined]
+            if getattr(self, k) != getattr(other, k)
+        ]
+
+
+@dataclass(frozen=True, slots=True)
 class CommandRecord:
-    """A command sent through DNP3 for an approved recommendation.
+    """A command in the outbox: written before it is sent, its outcome after.
 
     Attributes:
         id: command id.
         rec_id: the recommendation.
+        plan_id: its plan.
+        run_id: run.
+        hour: hour it was sent.
         device: device commanded.
         value: setpoint sent.
-        delivered: the outstation confirmed it.
-        rtt_ms: round-trip time of the command (None if it timed out).
-        ts: UNIX time.
+        key: idempotency key (``run:hour:device``); one command per key, ever.
+        state: ``intent`` (written, outcome unknown), ``delivered`` (the outstation
+            confirmed it), ``lost`` (not confirmed), ``reconciled`` (after a crash, the
+            device's read-back state showed it had been applied; not re-sent).
+        rtt_ms: round-trip time of the command (None if it timed out or was reconciled).
+        attempts: how many times its frame was sent (1, or 2 when a crash left the device
+            not at the value and it was re-sent).
+        ts: UNIX time the intent was written.
     """
 
     id: int
     rec_id: int
+    plan_id: int
+    run_id: int
+    hour: int
     device: str
     value: float
-    delivered: bool
+    key: str
+    state: str
     rtt_ms: float | None
+    attempts: int
     ts: float
+
+    @property
+    def delivered(self) -> bool:
+        """The device holds the value (confirmed or reconciled)."""
+        return self.state in ("delivered", "reconciled")
 
 
 @dataclass(frozen=True, slots=True)

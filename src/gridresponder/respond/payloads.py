@@ -93,11 +93,3 @@ class MeasurementsPayload(TypedDict):
     devices: dict[str, DevicePayload]
     cyber: CyberPayload
     estimator: EstimatorPayload
-
-
-class CommandPayload(TypedDict):
-    """A ``command`` event: the engine is about to send an approved recommendation."""
-
-    rec_id: int
-    device: str
-    value: float

@@ -6,10 +6,7 @@ band excess first (aiming a small margin inside the band), then losses, with sma
 and battery-use costs, every candidate predicted by
 :class:`~gridresponder.respond.model.GridModel` at the hour's *estimated* operating point.
 Battery set-points are limited to what the reported SoC allows for one hour.
-
-:func:`propose` turns a plan into recommendations: one command per device that changes, each
-with its predicted effect (alone), held back when it worsens the band excess alone *and* the
-plan does better without it (a command that only helps together with the others is kept).
+Its changes become the hour's plan in :mod:`gridresponder.respond.proposal`.
 """
 
 from __future__ import annotations
@@ -25,8 +22,7 @@ from gridresponder.band import band_excess_pu as excess_between
 from gridresponder.cases import Case
 from gridresponder.cases.battery import BatteryLimits, feasible_range_mw
 from gridresponder.respond.estimation import DeviceSettings
-from gridresponder.respond.events import PredictedEffect, Why
-from gridresponder.respond.model import GridModel, Prediction
+from gridresponder.respond.model import GridModel
 from gridresponder.respond.reading import settings_of, with_settings
 
 #: Battery power levels the planner tries: ``(k / 8 - 1) · p_max_mw`` for k = 0..16.
@@ -172,93 +168,3 @@ class GreedyPlanner:
             if not improved:
                 break
         return {n: v for n, v in best.items() if not math.isclose(v, base[n], abs_tol=1e-9)}
-
-
-@dataclass(frozen=True, slots=True)
-class Proposal:
-    """One recommended command before it is stored.
-
-    Attributes:
-        device: device name.
-        value: capacitor 0/1, tap position, or battery set-point in MW.
-        description: one line for the operator ("Switch Capacitor 1 on").
-        effect: predicted voltages, losses and violations before and after (this command alone).
-        why: the device's RID role and sensitivity.
-        held_back: the model predicts it worsens violations.
-        held_reason: why it was held back ("" when not).
-    """
-
-    device: str
-    value: float
-    description: str
-    effect: PredictedEffect
-    why: Why
-    held_back: bool
-    held_reason: str
-
-
-def describe(case: Case, device: str, value: float) -> str:
-    """One line an operator reads: ``"Switch Capacitor 1 on"``, ``"Set OLTC 1-4 to tap +3"``."""
-    kind = case.devices.kind_of(device)
-    if kind == "capacitor":
-        return f"Switch {device} {'on' if value >= 0.5 else 'off'}"
-    if kind == "oltc":
-        return f"Set {device} to tap {int(value):+d}"
-    verb = "discharge" if value > 0 else "charge"
-    return f"Set {device} to {verb} {abs(value):.1f} MW" if value else f"Set {device} idle"
-
-
-def _effect(case: Case, before: Prediction, after: Prediction) -> PredictedEffect:
-    n = case.n_bus
-    nan = np.full(n, np.nan)
-    vb = before.vm_pu if before.converged else nan
-    va = after.vm_pu if after.converged else nan
-    return PredictedEffect(
-        vm_before=tuple(float(v) for v in vb),
-        vm_after=tuple(float(v) for v in va),
-        losses_before_mw=float(before.losses_mw),
-        losses_after_mw=float(after.losses_mw),
-        violations_before=band_violations(case, vb),
-        violations_after=band_violations(case, va),
-        bus_numbers=tuple(int(b) for b in case.bus_numbers),
-    )
-
-
-def propose(
-    case: Case,
-    model: GridModel,
-    current: DeviceSettings,
-    changes: Mapping[str, float],
-    *,
-    roles: Mapping[str, str],
-    sensitivity: Mapping[str, float],
-) -> list[Proposal]:
-    """The commands of ``changes``, each checked by the model (see the module docstring)."""
-    if not changes:
-        return []
-    before = model.predict(current)
-    full = model.predict(with_settings(case, current, changes))
-    excess_full = band_excess_pu(case, full.vm_pu)
-    excess_before = band_excess_pu(case, before.vm_pu)
-    out: list[Proposal] = []
-    for device, value in changes.items():
-        after = model.predict(with_settings(case, current, {device: value}))
-        effect = _effect(case, before, after)
-        alone_worse = band_excess_pu(case, after.vm_pu) > excess_before + 1e-9
-        without = {d: v for d, v in changes.items() if d != device}
-        vm_without = model.predict(with_settings(case, current, without)).vm_pu
-        harmful = excess_full > band_excess_pu(case, vm_without) + 1e-9
-        worse = alone_worse and (harmful or len(changes) == 1)
-        reason = (
-            "predicted to worsen voltage violations "
-            f"({effect.violations_before} → {effect.violations_after} buses outside the band)"
-            if worse
-            else ""
-        )
-        why = Why(roles.get(device, "not analysed"), float(sensitivity.get(device, 0.0)))
-        out.append(
-            Proposal(
-                device, float(value), describe(case, device, value), effect, why, worse, reason
-            )
-        )
-    return out

@@ -65,6 +65,24 @@ class MeteringAccuracy:
 
 
 @dataclass(frozen=True, slots=True)
+class LinkRule:
+    """When the master treats a device's link as lost although its poll was answered.
+
+    A flood lets an occasional frame through, late: a device whose poll answered more than
+    ``factor`` times slower than the median of the hour's answered polls, and slower than
+    ``min_ms``, is not commanded (its command would most likely be lost) and counts as
+    unreachable.
+
+    Attributes:
+        factor: RTT over the hour's median RTT beyond which a link is degraded.
+        min_ms: the smallest RTT that counts as degraded, ms.
+    """
+
+    factor: float = 4.0
+    min_ms: float = 60.0
+
+
+@dataclass(frozen=True, slots=True)
 class AlertRecord:
     """One IDS alert as the engine stores it."""
 
@@ -81,7 +99,8 @@ class CyberReading:
     Attributes:
         device_rtt_ms: controllable device → RTT of its outstation's last transaction, ms.
         device_timed_out: controllable device → its last poll timed out.
-        unreachable: controllable devices the master could not reach this hour.
+        unreachable: controllable devices the master could not reach this hour (timed out,
+            or answered over a degraded link, :class:`LinkRule`).
         alerts: IDS alerts since the previous hour.
         rtt_ms: largest RTT over the controllable devices, ms.
         timed_out: any controllable device timed out.
@@ -133,9 +152,15 @@ class TelemetryReader:
         accuracy: the metering σ the estimator assumes.
     """
 
-    def __init__(self, case: Case, accuracy: MeteringAccuracy | None = None) -> None:
+    def __init__(
+        self,
+        case: Case,
+        accuracy: MeteringAccuracy | None = None,
+        link: LinkRule | None = None,
+    ) -> None:
         self.case = case
         self.accuracy = accuracy or MeteringAccuracy()
+        self.link = link or LinkRule()
         self.scada = ScadaSpec.of(case)
         self._branches = {r.device: r.element for r in self.scada.of_kind("branch")}
         self._buses = {r.device: int(r.element[1]) for r in self.scada.of_kind("bus")}
@@ -155,10 +180,13 @@ class TelemetryReader:
             AlertRecord(int(a.sid), a.msg, int(a.priority), a.to_fast_alert()) for a in alerts
         )
         finite = [r for r in rtt.values() if math.isfinite(r)]
+        answered = sorted(rtt[n] for n, t in out.items() if not t and math.isfinite(rtt[n]))
+        median = answered[len(answered) // 2] if answered else math.inf
+        slow = max(self.link.min_ms, self.link.factor * median)
         return CyberReading(
             rtt,
             out,
-            frozenset(n for n, t in out.items() if t),
+            frozenset(n for n, t in out.items() if t or rtt[n] > slow),
             records,
             max(finite, default=0.0),
             any(out.values()),
@@ -236,6 +264,7 @@ def with_settings(case: Case, base: DeviceSettings, values: Mapping[str, float])
 __all__ = [
     "AlertRecord",
     "CyberReading",
+    "LinkRule",
     "GridReading",
     "MasterWire",
     "MeteringAccuracy",

@@ -25,6 +25,8 @@ from gridresponder.rid.situation import CaseRidResult, RidSettings, point_of, ri
 
 logger = logging.getLogger(__name__)
 
+#: A situation: the branches reported open and the devices found unreachable.
+SituationKey = tuple[frozenset[tuple[str, int]], frozenset[str]]
 #: Role names in the order a device takes the strongest one.
 _ROLES = ("ineffective", "redundant", "essential", "critical")
 
@@ -76,7 +78,15 @@ class RidAdvisor:
     def __init__(self, case: Case) -> None:
         self.case = case
         self.settings = RidSettings.from_spec(case.spec.rid.for_scenario(""))
-        self._cache: dict[tuple[frozenset[tuple[str, int]], frozenset[str]], RidAdvice] = {}
+        self._cache: dict[SituationKey, RidAdvice] = {}
+
+    def entries(self) -> tuple[tuple[SituationKey, RidAdvice], ...]:
+        """The cached situations and their advice (an engine resumes from them)."""
+        return tuple(self._cache.items())
+
+    def restore(self, entries: Collection[tuple[SituationKey, RidAdvice]]) -> None:
+        """Cache ``entries`` (what :meth:`entries` returned, e.g. before a crash)."""
+        self._cache = {key: advice for key, advice in entries}
 
     def advise(
         self,
@@ -86,7 +96,7 @@ class RidAdvisor:
         unreachable: Collection[str],
     ) -> RidAdvice:
         """RID now, or the cached result for the same topology and reachability."""
-        key = (frozenset(open_branches), frozenset(unreachable))
+        key: SituationKey = (frozenset(open_branches), frozenset(unreachable))
         hit = self._cache.get(key)
         if hit is not None:
             return RidAdvice(hit.acting, hit.roles, hit.sensitivity, hit.report, fresh=False)

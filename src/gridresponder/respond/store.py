@@ -1,23 +1,35 @@
-"""The SQLite event store: runs, events, recommendations, commands, feedback, operators.
+"""The SQLite event store: runs, events, plans, the command outbox, feedback, operators.
 
 One writer (the engine) and concurrent readers (HMI workers) share one file in WAL mode.
 An :class:`EventStore` keeps one connection per thread, so it can be shared by a thread
 pool. Every write is one ``BEGIN IMMEDIATE`` transaction with ``synchronous=FULL``: a
 process killed mid-write (SIGKILL) loses at most the write in progress, never a committed
-approval, command or feedback row.
+approval, command or feedback row. The file is created with mode 0600 (it holds password
+hashes and the session secret).
+
+Exactly once, across crashes: an event the engine writes carries a key (``hour:seq``) and is
+written at most once per run; a plan is unique per run and hour, a recommendation per plan and
+device, a command per ``run:hour:device`` key, and a command is written as an *intent* before
+its frame is sent and gets its outcome after (:mod:`.store_outbox`). The engine's own
+per-hour records (the telemetry it read, the state it carries to the next hour) are kept in a
+journal, first write wins (:meth:`EventStore.journal_put`).
+
+Concepts are split by file: runs, events and the journal here; plans, recommendations,
+decisions and feedback in :mod:`.store_plans`; the outbox in :mod:`.store_outbox`; operators
+and sessions in :mod:`.store_auth`.
 """
 
 from __future__ import annotations
 
 import json
 import logging
-import math
 import secrets
 import sqlite3
 import threading
 import time
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -25,65 +37,62 @@ from gridresponder.errors import InputError
 from gridresponder.respond.events import (
     EVENT_KINDS,
     RUN_STATUSES,
-    CommandRecord,
-    DecisionConflictError,
     Event,
-    FeedbackRow,
     NotFoundError,
-    PredictedEffect,
-    Recommendation,
+    RunIdentity,
     RunInfo,
     StoreError,
-    Why,
 )
-from gridresponder.respond.store_auth import OperatorsMixin
+from gridresponder.respond.store_auth import AUTH_SCHEMA, OperatorsMixin, create_private
+from gridresponder.respond.store_outbox import OutboxMixin
+from gridresponder.respond.store_plans import PlansMixin, dumps
 
 logger = logging.getLogger(__name__)
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 DEFAULT_PATH = "gridresponder.sqlite"
 
 _SCHEMA = """
 CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE runs (id INTEGER PRIMARY KEY, "case" TEXT NOT NULL, scenario TEXT NOT NULL,
-  started REAL NOT NULL, status TEXT NOT NULL, current_hour INTEGER NOT NULL DEFAULT -1);
+  started REAL NOT NULL, status TEXT NOT NULL, current_hour INTEGER NOT NULL DEFAULT -1,
+  identity TEXT);
 CREATE TABLE events (id INTEGER PRIMARY KEY AUTOINCREMENT,
   run_id INTEGER NOT NULL REFERENCES runs(id), hour INTEGER NOT NULL, kind TEXT NOT NULL,
-  payload TEXT NOT NULL, ts REAL NOT NULL);
+  payload TEXT NOT NULL, ts REAL NOT NULL, key TEXT);
 CREATE INDEX events_run_kind ON events(run_id, kind, id);
+CREATE UNIQUE INDEX events_key ON events(run_id, key) WHERE key IS NOT NULL;
+CREATE TABLE plans (id INTEGER PRIMARY KEY AUTOINCREMENT,
+  run_id INTEGER NOT NULL REFERENCES runs(id), hour INTEGER NOT NULL, status TEXT NOT NULL,
+  effect TEXT NOT NULL, "check" TEXT NOT NULL, operator TEXT, decided_at REAL,
+  reason TEXT NOT NULL DEFAULT '', dropped TEXT NOT NULL DEFAULT '[]', created REAL NOT NULL,
+  UNIQUE(run_id, hour));
 CREATE TABLE recommendations (id INTEGER PRIMARY KEY AUTOINCREMENT,
-  run_id INTEGER NOT NULL REFERENCES runs(id), hour INTEGER NOT NULL, device TEXT NOT NULL,
+  run_id INTEGER NOT NULL REFERENCES runs(id), hour INTEGER NOT NULL,
+  plan_id INTEGER NOT NULL REFERENCES plans(id), device TEXT NOT NULL,
   value REAL NOT NULL, description TEXT NOT NULL, effect TEXT NOT NULL, why TEXT NOT NULL,
-  held_back INTEGER NOT NULL, held_reason TEXT NOT NULL, status TEXT NOT NULL,
-  operator TEXT, decided_at REAL, reason TEXT NOT NULL DEFAULT '', created REAL NOT NULL);
+  status TEXT NOT NULL, operator TEXT, decided_at REAL, reason TEXT NOT NULL DEFAULT '',
+  created REAL NOT NULL, UNIQUE(plan_id, device));
 CREATE INDEX recs_run ON recommendations(run_id, status);
 CREATE TABLE commands (id INTEGER PRIMARY KEY AUTOINCREMENT,
-  rec_id INTEGER NOT NULL REFERENCES recommendations(id), device TEXT NOT NULL,
-  value REAL NOT NULL, delivered INTEGER NOT NULL, rtt_ms REAL, ts REAL NOT NULL);
+  rec_id INTEGER NOT NULL UNIQUE REFERENCES recommendations(id),
+  plan_id INTEGER NOT NULL REFERENCES plans(id), run_id INTEGER NOT NULL REFERENCES runs(id),
+  hour INTEGER NOT NULL, device TEXT NOT NULL, value REAL NOT NULL, key TEXT NOT NULL UNIQUE,
+  state TEXT NOT NULL, rtt_ms REAL, attempts INTEGER NOT NULL DEFAULT 1, ts REAL NOT NULL,
+  outcome_ts REAL);
+CREATE INDEX commands_run ON commands(run_id, state);
 CREATE TABLE feedback (id INTEGER PRIMARY KEY AUTOINCREMENT,
   rec_id INTEGER NOT NULL UNIQUE REFERENCES recommendations(id), run_id INTEGER NOT NULL,
   hour INTEGER NOT NULL, state TEXT NOT NULL, action TEXT NOT NULL, reason TEXT NOT NULL,
   operator TEXT NOT NULL, ts REAL NOT NULL);
-CREATE TABLE users (name TEXT PRIMARY KEY, salt BLOB NOT NULL, pw_hash BLOB NOT NULL,
-  created REAL NOT NULL);
-CREATE TABLE sessions (token_hash TEXT PRIMARY KEY, user TEXT NOT NULL REFERENCES users(name),
-  csrf TEXT NOT NULL, expires REAL NOT NULL);
+CREATE TABLE journal (run_id INTEGER NOT NULL REFERENCES runs(id), hour INTEGER NOT NULL,
+  kind TEXT NOT NULL, payload TEXT NOT NULL, PRIMARY KEY(run_id, hour, kind));
 """
 
-_REC_COLS = (
-    "id, run_id, hour, device, value, description, effect, why, held_back, held_reason, "
-    "status, operator, decided_at, reason, created"
-)
+_RUN_COLS = 'id, "case", scenario, started, status, current_hour, identity'
 
 
-def _dumps(obj: Any) -> str:
-    try:
-        return json.dumps(obj, allow_nan=False, separators=(",", ":"))
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"payload is not finite JSON: {exc}") from None
-
-
-class EventStore(OperatorsMixin):
+class EventStore(PlansMixin, OutboxMixin, OperatorsMixin):
     """Persistent store of the engine's runs and the operators' decisions.
 
     Use :meth:`open`; share one instance between threads (each gets its own connection).
@@ -112,6 +121,7 @@ class EventStore(OperatorsMixin):
         conn: sqlite3.Connection | None = getattr(self._local, "conn", None)
         if conn is None:
             try:
+                create_private(self.path)
                 conn = sqlite3.connect(
                     self.path,
                     timeout=self._timeout_s,
@@ -160,13 +170,20 @@ class EventStore(OperatorsMixin):
                 if version == 0:
                     if conn.execute("SELECT count(*) FROM sqlite_master").fetchone()[0]:
                         raise StoreError(f"{self.path} is not a GridResponder event store")
-                    for stmt in _SCHEMA.split(";"):
+                    for stmt in (_SCHEMA + AUTH_SCHEMA).split(";"):
                         if stmt.strip():
                             conn.execute(stmt)
                     conn.execute(f"PRAGMA user_version={SCHEMA_VERSION}")
                     conn.execute("INSERT INTO meta VALUES ('secret', ?)", (secrets.token_hex(32),))
-                elif version > SCHEMA_VERSION:
-                    msg = f"{self.path} has schema v{version}, this build knows v{SCHEMA_VERSION}"
+                elif version != SCHEMA_VERSION:
+                    msg = (
+                        f"{self.path} has schema v{version}, this build knows v{SCHEMA_VERSION}"
+                        + (
+                            ": it was written by an older build; use a new --db file"
+                            if version < SCHEMA_VERSION
+                            else ""
+                        )
+                    )
                     raise StoreError(msg)
         except sqlite3.DatabaseError as exc:
             raise StoreError(f"cannot open event store {self.path}: {exc}") from None
@@ -177,12 +194,14 @@ class EventStore(OperatorsMixin):
         return row is not None and row[0] == "ok"
 
     # -- runs and events ----------------------------------------------------------------
-    def start_run(self, case: str, scenario: str) -> int:
-        """Record the start of a run and return its id."""
+    def start_run(self, case: str, scenario: str, identity: RunIdentity | None = None) -> int:
+        """Record the start of a run (and what it is, to resume it) and return its id."""
+        ident = None if identity is None else dumps(asdict(identity))
         with self._tx() as conn:
             cur = conn.execute(
-                'INSERT INTO runs("case", scenario, started, status) VALUES (?, ?, ?, ?)',
-                (case, scenario, time.time(), "running"),
+                'INSERT INTO runs("case", scenario, started, status, identity) '
+                "VALUES (?, ?, ?, ?, ?)",
+                (case, scenario, time.time(), "running", ident),
             )
         return int(cur.lastrowid or 0)
 
@@ -201,46 +220,83 @@ class EventStore(OperatorsMixin):
             if cur.rowcount == 0:
                 raise NotFoundError(f"no run {run_id}")
 
+    @staticmethod
+    def _run_info(row: sqlite3.Row) -> RunInfo:
+        ident = None if row[6] is None else RunIdentity(**json.loads(row[6]))
+        return RunInfo(row[0], row[1], row[2], row[3], row[4], row[5], ident)
+
     def run(self, run_id: int) -> RunInfo:
         """Return one run."""
-        row = self._one(
-            'SELECT id, "case", scenario, started, status, current_hour FROM runs WHERE id=?',
-            (run_id,),
-        )
+        row = self._one(f"SELECT {_RUN_COLS} FROM runs WHERE id=?", (run_id,))
         if row is None:
             raise NotFoundError(f"no run {run_id}")
-        return RunInfo(*row)
+        return self._run_info(row)
 
     def runs(self) -> list[RunInfo]:
         """Return every run, newest first."""
-        rows = self._conn().execute(
-            'SELECT id, "case", scenario, started, status, current_hour FROM runs ORDER BY id DESC'
-        )
-        return [RunInfo(*r) for r in rows]
+        rows = self._conn().execute(f"SELECT {_RUN_COLS} FROM runs ORDER BY id DESC")
+        return [self._run_info(r) for r in rows]
 
     def latest_run(self) -> RunInfo | None:
         """Return the newest run (None if there is none)."""
         runs = self._conn().execute("SELECT max(id) FROM runs").fetchone()[0]
         return None if runs is None else self.run(int(runs))
 
+    def unfinished_runs(self) -> list[RunInfo]:
+        """The runs still ``running`` (a process that died mid-run leaves one), oldest first."""
+        rows = self._conn().execute(
+            f"SELECT {_RUN_COLS} FROM runs WHERE status='running' ORDER BY id"
+        )
+        return [self._run_info(r) for r in rows]
+
     def _insert_event(
-        self, conn: sqlite3.Connection, run_id: int, hour: int, kind: str, payload: Any
+        self,
+        conn: sqlite3.Connection,
+        run_id: int,
+        hour: int,
+        kind: str,
+        payload: Any,
+        key: str | None = None,
     ) -> int:
+        """Insert an event (or, when ``key`` was written before, return that event's id)."""
         if kind not in EVENT_KINDS:
             raise InputError(f"unknown event kind {kind!r}; expected one of {EVENT_KINDS}")
         if not isinstance(payload, dict):
             raise InputError(f"{kind} payload must be a JSON object, got {type(payload).__name__}")
+        if key is not None:
+            row = conn.execute(
+                "SELECT id FROM events WHERE run_id=? AND key=?", (run_id, key)
+            ).fetchone()
+            if row is not None:
+                return int(row[0])
         cur = conn.execute(
-            "INSERT INTO events(run_id, hour, kind, payload, ts) VALUES (?, ?, ?, ?, ?)",
-            (run_id, int(hour), kind, _dumps(payload), time.time()),
+            "INSERT INTO events(run_id, hour, kind, payload, ts, key) VALUES (?, ?, ?, ?, ?, ?)",
+            (run_id, int(hour), kind, dumps(payload), time.time(), key),
         )
         return int(cur.lastrowid or 0)
 
-    def append_event(self, run_id: int, hour: int, kind: str, payload: Mapping[str, Any]) -> int:
-        """Persist one event and return its id (see :mod:`.events` for the payloads)."""
+    def append_event(
+        self,
+        run_id: int,
+        hour: int,
+        kind: str,
+        payload: Mapping[str, Any],
+        *,
+        key: str | None = None,
+    ) -> int:
+        """Persist one event and return its id (see :mod:`.events` for the payloads).
+
+        Args:
+            run_id: the run.
+            hour: the hour it refers to.
+            kind: one of :data:`~.events.EVENT_KINDS`.
+            payload: the JSON object.
+            key: an idempotency key: an event with the same run and key is written once
+                (a second call returns the first one's id).
+        """
         try:
             with self._tx() as conn:
-                return self._insert_event(conn, run_id, hour, kind, payload)
+                return self._insert_event(conn, run_id, hour, kind, payload, key)
         except sqlite3.IntegrityError:
             raise NotFoundError(f"no run {run_id}") from None
 
@@ -279,198 +335,43 @@ class EventStore(OperatorsMixin):
         """Return the id of the newest event (0 if none)."""
         return int(self._conn().execute("SELECT coalesce(max(id), 0) FROM events").fetchone()[0])
 
-    # -- recommendations, decisions, commands, feedback -----------------------------------
-    def add_recommendation(
-        self,
-        run_id: int,
-        hour: int,
-        device: str,
-        value: float,
-        description: str,
-        effect: PredictedEffect,
-        why: Why,
-        *,
-        held_back: bool = False,
-        held_reason: str = "",
-    ) -> int:
-        """Persist a recommended command (status ``pending``, or ``held``) and return its id."""
-        if not device or not math.isfinite(value):
-            raise InputError(f"recommendation needs a device and a finite value, got {value!r}")
-        status = "held" if held_back else "pending"
-        eff = {k: getattr(effect, k) for k in PredictedEffect.__slots__}  # type: ignore[attr-defined]
-        why_d = {"rid_role": why.rid_role, "sensitivity": why.sensitivity}
-        try:
-            with self._tx() as conn:
-                row: tuple[Any, ...] = (run_id, hour, device, float(value), description)
-                row += (_dumps(eff), _dumps(why_d), int(held_back), held_reason, status)
-                row += (None, None, "")
-                cur = conn.execute(
-                    f"INSERT INTO recommendations({_REC_COLS.split(', ', 1)[1]}) "
-                    "VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?)",
-                    (*row, time.time()),
-                )
-                rec_id = int(cur.lastrowid or 0)
-                payload = dict(rec_id=rec_id, device=device, value=float(value), status=status)
-                self._insert_event(conn, run_id, hour, "recommendation", payload)
-        except sqlite3.IntegrityError:
-            raise NotFoundError(f"no run {run_id}") from None
-        return rec_id
-
-    @staticmethod
-    def _rec(row: sqlite3.Row) -> Recommendation:
-        eff = json.loads(row["effect"])
-        keys = ("vm_before", "vm_after", "bus_numbers")
-        eff.update({k: tuple(eff.get(k, ())) for k in keys})
-        effect = PredictedEffect(**eff)
-        why = Why(**json.loads(row["why"]))
-        vals = [row[k] for k in _REC_COLS.split(", ")]
-        vals[6], vals[7], vals[8] = effect, why, bool(vals[8])
-        return Recommendation(*vals)
-
-    def recommendation(self, rec_id: int) -> Recommendation:
-        """Return one recommendation."""
-        row = self._one(f"SELECT {_REC_COLS} FROM recommendations WHERE id=?", (rec_id,))
-        if row is None:
-            raise NotFoundError(f"no recommendation {rec_id}")
-        return self._rec(row)
-
-    def recommendations(self, run_id: int, status: str | None = None) -> list[Recommendation]:
-        """Return a run's recommendations (optionally of one status), oldest first."""
-        sql, args = f"SELECT {_REC_COLS} FROM recommendations WHERE run_id=?", (run_id,)
-        if status is not None:
-            sql, args = sql + " AND status=?", (run_id, status)  # type: ignore[assignment]
-        return [self._rec(r) for r in self._conn().execute(sql + " ORDER BY id", args)]
-
-    def pending(self, run_id: int) -> list[Recommendation]:
-        """Return the recommendations waiting for an operator."""
-        return self.recommendations(run_id, "pending")
-
-    def approved_unapplied(self, run_id: int) -> list[Recommendation]:
-        """Return the approved recommendations not yet delivered to their device."""
-        return self.recommendations(run_id, "approved")
-
-    def _state_for(self, conn: sqlite3.Connection, run_id: int, hour: int) -> dict[str, Any]:
-        state: dict[str, Any] = {"hour": hour}
-        for kind in ("measurements", "assessment"):
-            row = conn.execute(
-                "SELECT payload FROM events WHERE run_id=? AND kind=? AND hour<=? "
-                "ORDER BY id DESC LIMIT 1",
-                (run_id, kind, hour),
-            ).fetchone()
-            state[kind] = None if row is None else json.loads(row[0])
-        return state
-
-    def decide(
-        self,
-        rec_id: int,
-        approve: bool,
-        operator: str,
-        reason: str = "",
-        state: dict[str, Any] | None = None,
-    ) -> Recommendation:
-        """Record an operator's decision; a rejection also stores a feedback row.
-
-        Idempotent: repeating the identical decision returns the recommendation unchanged.
-
-        Args:
-            rec_id: the recommendation.
-            approve: True to approve, False to reject.
-            operator: who decides.
-            reason: why (required to reject).
-            state: the state vector for the feedback row (default: the run's latest
-                measurements and assessment up to the recommendation's hour).
-
-        Raises:
-            NotFoundError: no such recommendation.
-            DecisionConflictError: already decided differently, or held back.
-            InputError: a rejection without a reason, or no operator.
-        """
-        reason = reason.strip()
-        if not operator:
-            raise InputError("a decision needs an operator")
-        if not approve and not reason:
-            raise InputError("a rejection needs a reason")
-        want = "approved" if approve else "rejected"
+    # -- the engine's journal --------------------------------------------------------------
+    def journal_put(self, run_id: int, hour: int, kind: str, payload: Mapping[str, Any]) -> None:
+        """Keep one of the engine's per-hour records (first write wins; see the module doc)."""
         with self._tx() as conn:
-            row = conn.execute(f"SELECT {_REC_COLS} FROM recommendations WHERE id=?", (rec_id,))
-            row = row.fetchone()
-            if row is None:
-                raise NotFoundError(f"no recommendation {rec_id}")
-            rec = self._rec(row)
-            if rec.status != "pending":
-                done = "approved" if rec.status == "applied" else rec.status
-                if done == want and rec.operator == operator and rec.reason == reason:
-                    return rec
-                msg = f"recommendation {rec_id} is already {rec.status}"
-                raise DecisionConflictError(
-                    msg + (f" ({rec.held_reason})" if rec.held_back else "")
-                )
-            now = time.time()
             conn.execute(
-                "UPDATE recommendations SET status=?, operator=?, decided_at=?, reason=? "
-                "WHERE id=?",
-                (want, operator, now, reason, rec_id),
+                "INSERT OR IGNORE INTO journal VALUES (?, ?, ?, ?)",
+                (run_id, int(hour), kind, dumps(dict(payload))),
             )
-            if not approve:
-                action = {"device": rec.device, "value": rec.value, "description": rec.description}
-                state = self._state_for(conn, rec.run_id, rec.hour) if state is None else state
-                fb = (rec_id, rec.run_id, rec.hour, _dumps(state), _dumps(action), reason)
-                conn.execute(
-                    "INSERT INTO feedback(rec_id, run_id, hour, state, action, reason, operator, "
-                    "ts) VALUES (?,?,?,?,?,?,?,?)",
-                    (*fb, operator, now),
-                )
-            payload = dict(rec_id=rec_id, approved=approve, operator=operator, reason=reason)
-            self._insert_event(conn, rec.run_id, rec.hour, "approval", payload)
-        return self.recommendation(rec_id)
 
-    def mark_applied(self, rec_id: int, delivered: bool, rtt_ms: float | None) -> int:
-        """Record the command sent for an approved recommendation; return the command id.
+    def journal_get(self, run_id: int, hour: int, kind: str) -> dict[str, Any] | None:
+        """The engine's record of ``kind`` for an hour (None if none)."""
+        row = self._one(
+            "SELECT payload FROM journal WHERE run_id=? AND hour=? AND kind=?",
+            (run_id, int(hour), kind),
+        )
+        return None if row is None else dict(json.loads(row[0]))
 
-        A delivered command makes the recommendation ``applied``; an undelivered one leaves
-        it ``approved`` (still in :meth:`approved_unapplied`, to retry).
+    def journal(self, run_id: int, kind: str) -> list[tuple[int, dict[str, Any]]]:
+        """Every ``(hour, record)`` of ``kind`` in a run, by hour."""
+        rows = self._conn().execute(
+            "SELECT hour, payload FROM journal WHERE run_id=? AND kind=? ORDER BY hour",
+            (run_id, kind),
+        )
+        return [(int(r[0]), dict(json.loads(r[1]))) for r in rows]
 
-        Raises:
-            DecisionConflictError: the recommendation is not approved.
+    def finish_hour(self, run_id: int, hour: int, carry: Mapping[str, Any], *, last: bool) -> None:
+        """The engine's end of an hour, in one transaction: its carried state and the run's hour.
+
+        The run becomes ``finished`` after the ``last`` hour.
         """
         with self._tx() as conn:
-            row = conn.execute(
-                "SELECT run_id, hour, device, value, status FROM recommendations WHERE id=?",
-                (rec_id,),
-            ).fetchone()
-            if row is None:
-                raise NotFoundError(f"no recommendation {rec_id}")
-            if row["status"] != "approved":
-                raise DecisionConflictError(f"recommendation {rec_id} is {row['status']}")
-            cur = conn.execute(
-                "INSERT INTO commands(rec_id, device, value, delivered, rtt_ms, ts) "
-                "VALUES (?,?,?,?,?,?)",
-                (rec_id, row["device"], row["value"], int(delivered), rtt_ms, time.time()),
+            conn.execute(
+                "INSERT OR IGNORE INTO journal VALUES (?, ?, 'carry', ?)",
+                (run_id, int(hour), dumps(dict(carry))),
             )
-            cmd_id = int(cur.lastrowid or 0)
-            if delivered:
-                conn.execute("UPDATE recommendations SET status='applied' WHERE id=?", (rec_id,))
-            payload = dict(rec_id=rec_id, command_id=cmd_id, device=row["device"])
-            payload.update(value=row["value"], delivered=delivered, rtt_ms=rtt_ms)
-            self._insert_event(conn, row["run_id"], row["hour"], "delivery", payload)
-        return cmd_id
-
-    def commands(self, rec_id: int | None = None) -> list[CommandRecord]:
-        """Return the commands sent (for one recommendation, or all), oldest first."""
-        sql = "SELECT id, rec_id, device, value, delivered, rtt_ms, ts FROM commands"
-        rows = self._conn().execute(
-            sql + (" WHERE rec_id=? ORDER BY id" if rec_id is not None else " ORDER BY id"),
-            (rec_id,) if rec_id is not None else (),
-        )
-        return [CommandRecord(r[0], r[1], r[2], r[3], bool(r[4]), r[5], r[6]) for r in rows]
-
-    def feedback_rows(self) -> list[FeedbackRow]:
-        """Return every rejection with its state and action (training data)."""
-        rows = self._conn().execute(
-            "SELECT id, rec_id, run_id, hour, state, action, reason, operator, ts FROM feedback "
-            "ORDER BY id"
-        )
-        return [
-            FeedbackRow(r[0], r[1], r[2], r[3], json.loads(r[4]), json.loads(r[5]), *r[6:])
-            for r in rows
-        ]
+            status = "finished" if last else None
+            conn.execute(
+                "UPDATE runs SET current_hour=?, status=coalesce(?, status) WHERE id=?",
+                (hour + 1, status, run_id),
+            )

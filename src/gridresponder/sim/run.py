@@ -7,14 +7,24 @@ loopback), and runs the hours in order: the plant moves to the hour, the engine 
 decides and commands, the hour's physics completes. A second plant with the same day and
 scenario and no control gives the "without engine" figures. The summary is computed from the
 plant's log, never from what the engine believes (:mod:`gridresponder.sim.score`).
+
+Crashes: a run is stored with its identity (:func:`run_identity`: case, scenario content
+hash, day, seed, settings hash). A process killed mid-run leaves its run ``running``; the
+next :func:`run_day` with the same identity resumes it: the plant is rebuilt from its field
+journal (:mod:`gridresponder.sim.field`) and the engine continues where its own journal ends,
+sending each command exactly once. An unfinished run with another identity is an error naming
+the differences, unless ``new_run`` (then it is marked ``aborted`` and a new run starts).
 """
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
+import json
 import logging
 import threading
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Collection
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +33,7 @@ import numpy.typing as npt
 from gridresponder.cases import Case, load_case
 from gridresponder.cases.calendar import HOURS, TEST_DAYS, split_of
 from gridresponder.cases.scenarios import Scenario, get_scenario, resolve
+from gridresponder.errors import InputError
 from gridresponder.plant import Plant
 from gridresponder.respond.engine import (
     EngineConfig,
@@ -30,8 +41,17 @@ from gridresponder.respond.engine import (
     HourRecord,
     ResponseEngine,
 )
+from gridresponder.respond.events import RunIdentity
 from gridresponder.respond.reading import MasterWire
 from gridresponder.respond.store import EventStore
+from gridresponder.sim.field import (
+    FieldJournal,
+    HourDriver,
+    JournaledHours,
+    JournaledWire,
+    journal_path,
+    replay,
+)
 from gridresponder.sim.report import write_report
 from gridresponder.sim.score import (
     DaySummary,
@@ -78,12 +98,22 @@ class RunConfig:
 
 @dataclass(frozen=True, slots=True)
 class DayResult:
-    """A scored day: the summary, the true voltages with and without the engine, the timeline."""
+    """A scored day.
+
+    Attributes:
+        summary: the day's figures.
+        vm_with: (24, n_bus) true voltages with the engine, p.u.
+        vm_without: (24, n_bus) true voltages without it, p.u.
+        hours: the engine's hour records.
+        frames: every command frame the master sent, as the plant saw it:
+            ``(hour, device, value, reached)``.
+    """
 
     summary: DaySummary
     vm_with: npt.NDArray[np.float64]
     vm_without: npt.NDArray[np.float64]
     hours: tuple[HourRecord, ...]
+    frames: tuple[tuple[int, str, float, bool], ...] = ()
 
 
 def no_control_day(case: Case, scenario: Scenario, day: int, seed: int) -> Plant:
@@ -102,6 +132,54 @@ def _vm_table(case: Case, plant: Plant) -> npt.NDArray[np.float64]:
     return vm
 
 
+def run_identity(cfg: RunConfig, scenario: Scenario) -> RunIdentity:
+    """What makes the run of ``cfg`` the run it is (``base_port`` aside: ports may change)."""
+    settings = {k: v for k, v in asdict(cfg).items() if k not in ("case", "scenario", "day")}
+    settings.pop("seed")
+    settings.pop("base_port")
+    blob = json.dumps(settings, sort_keys=True).encode()
+    return RunIdentity(
+        case=cfg.case,
+        scenario=scenario.name,
+        scenario_sha256=hashlib.sha256(repr(scenario).encode()).hexdigest(),
+        day=cfg.day,
+        seed=cfg.seed,
+        config_sha256=hashlib.sha256(blob).hexdigest(),
+    )
+
+
+def _run_to_resume(
+    store: EventStore, identity: RunIdentity, *, new_run: bool, later: Collection[RunIdentity]
+) -> int | None:
+    """The unfinished run of ``identity`` to resume (None: start one); see the module doc.
+
+    Raises:
+        InputError: an unfinished run of another identity (not one of ``later``'s) and not
+            ``new_run``; or the run to resume has lost its field journal.
+    """
+    unfinished = store.unfinished_runs()
+    if new_run:
+        for r in unfinished:
+            store.update_run(r.id, status="aborted")
+            logger.warning("run %d left unfinished: marked aborted (a new run was asked for)", r.id)
+        return None
+    for r in unfinished:
+        if r.identity == identity:
+            path = journal_path(store.path, r.id)
+            if not path.is_file():
+                msg = f"run {r.id} cannot be resumed: its field journal {path} is missing"
+                raise InputError(msg + "; pass --new-run to start afresh")
+            return r.id
+    for r in unfinished:
+        if r.identity not in later:
+            diff = "; ".join(identity.differences(r.identity)) if r.identity else "no identity"
+            raise InputError(
+                f"{store.path} holds unfinished run {r.id} of another identity ({diff}): "
+                "rerun it with its own options to resume it, or pass --new-run"
+            )
+    return None
+
+
 def run_day(
     cfg: RunConfig,
     store: EventStore,
@@ -109,20 +187,34 @@ def run_day(
     report_dir: Path | None = None,
     on_hour: Callable[[HourRecord], None] | None = None,
     stop: threading.Event | None = None,
+    new_run: bool = False,
+    later: Collection[RunIdentity] = (),
 ) -> DayResult:
-    """Run and score one day (see the module docstring).
+    """Run (or resume) and score one day (see the module docstring).
 
     A day that does not finish leaves its run ``aborted`` (``stop`` was set) or ``failed`` in
-    the store; the simulated plant does not survive the process, so a new run starts afresh
-    (resuming a run exactly once, across crashes, is the operator-loop issue's).
+    the store; a process that is killed leaves it ``running``, to be resumed.
+
+    Args:
+        cfg: the run.
+        store: the event store.
+        report_dir: write the HTML report there.
+        on_hour: called with each hour's record.
+        stop: set it to stop before the next hour.
+        new_run: abort any unfinished run of the store and start a new one.
+        later: identities the caller will run after this one (their unfinished runs are left
+            for then, not an error).
 
     Raises:
-        InputError: unknown case or scenario, a bad scenario file, a day outside 0–363.
+        InputError: unknown case or scenario, a bad scenario file, a day outside 0–363, an
+            unfinished run of another identity (see :func:`_run_to_resume`).
         EngineStoppedError: ``stop`` was set before the day was over.
     """
     case = load_case(cfg.case)
     scenario = get_scenario(case.name, cfg.scenario)
     resolve(scenario, case)  # validate against the case before any long work
+    identity = run_identity(cfg, scenario)
+    resume = _run_to_resume(store, identity, new_run=new_run, later=later)
     if split_of(cfg.day) == "train":
         logger.warning("day %d is a training day: its figures say little about new days", cfg.day)
     detector = None
@@ -132,14 +224,21 @@ def run_day(
         detector = fit_case_detector(case.name, seed=cfg.seed)
     plant = Plant(case, scenario, day=cfg.day, seed=cfg.seed)
     live = None
-    wire: MasterWire
+    base: MasterWire
+    driver: HourDriver = plant
     if cfg.live:
         from gridresponder.plant.live import LivePlant
 
         live = LivePlant(plant, base_port=cfg.base_port)
-        wire = live.master_wire()
+        base, driver = live.master_wire(), live
     else:
-        wire = plant.wire()
+        base = plant.wire()
+    run_id = store.start_run(case.name, scenario.name, identity) if resume is None else resume
+    path = journal_path(store.path, run_id)
+    if resume is not None:
+        replay(FieldJournal.read(path), driver, base)
+    journal = FieldJournal(path)
+    hours = JournaledHours(driver, journal)
     engine = ResponseEngine(
         EngineConfig(
             case=case.name,
@@ -149,15 +248,21 @@ def run_day(
             use_rid=cfg.use_rid,
         ),
         store,
-        wire,
+        JournaledWire(base, journal),
         detector=detector,
         stop=stop,
+        run_id=run_id,
     )
+    if resume is not None:
+        logger.warning("resuming run %d at hour %d", run_id, engine.next_hour)
     try:
-        for h in range(HOURS):
-            plant.begin_hour(h)
+        if plant.hour_open and plant.hour < engine.next_hour:
+            hours.end_hour()  # the engine finished the hour; the crash came before the plant did
+        for h in range(engine.next_hour, HOURS):
+            if not (plant.hour_open and plant.hour == h):
+                hours.begin_hour(h)
             rec = engine.step_hour(h)
-            plant.end_hour()
+            hours.end_hour()
             if on_hour is not None:
                 on_hour(rec)
     except EngineStoppedError:
@@ -167,17 +272,31 @@ def run_day(
         store.update_run(engine.run_id, status="failed")
         raise
     finally:
+        journal.close()
         if live is not None:
             live.close()
+    with contextlib.suppress(FileNotFoundError):
+        path.unlink()  # a finished run is never resumed
+    return _score(cfg, case, scenario, store, engine, plant, report_dir)
+
+
+def _score(
+    cfg: RunConfig,
+    case: Case,
+    scenario: Scenario,
+    store: EventStore,
+    engine: ResponseEngine,
+    plant: Plant,
+    report_dir: Path | None,
+) -> DayResult:
+    """The day's summary from the plant's log and the store (written as a ``report`` event)."""
     twin = no_control_day(case, scenario, cfg.day, cfg.seed)
     vm_with, vm_without = _vm_table(case, plant), _vm_table(case, twin)
     alerts = store.events(engine.run_id, "alert")
     delays = detection_delays(case, scenario, plant.log, alerts)
     false, band = false_and_band_alerts(plant.log, alerts)
     recs = store.recommendations(engine.run_id)
-    cmds = store.commands()
-    ids = {r.id for r in recs}
-    mine = [c for c in cmds if c.rec_id in ids]
+    mine = store.commands(run_id=engine.run_id)
     summary = DaySummary(
         run_id=engine.run_id,
         case=case.name,
@@ -196,14 +315,18 @@ def run_day(
         false_alerts=false,
         band_alerts=band,
         recommendations=len(recs),
-        held_back=sum(int(r.held_back) for r in recs),
+        held_back=sum(int(r.status == "held") for r in recs),
         rejected=sum(int(r.status == "rejected") for r in recs),
         policy_used=policy_counts(engine.hours),
         estimator=estimator_figures(engine.hours),
         decision_ms_median=float(np.median([r.decision_ms for r in engine.hours])),
     )
     store.append_event(
-        engine.run_id, HOURS - 1, "report", {"msg": "day summary", **summary.to_dict()}
+        engine.run_id,
+        HOURS - 1,
+        "report",
+        {"msg": "day summary", **summary.to_dict()},
+        key="report",
     )
     if report_dir is not None:
         timeline = [r.entry() for r in engine.hours]
@@ -216,4 +339,7 @@ def run_day(
             case.spec.band,
             timeline,
         )
-    return DayResult(summary, vm_with, vm_without, tuple(engine.hours))
+    frames = tuple(
+        (c.hour, c.device, c.value, c.reached) for c in plant.log.commands if c.source == "master"
+    )
+    return DayResult(summary, vm_with, vm_without, tuple(engine.hours), frames)

@@ -43,6 +43,8 @@ class TestbedConfig:
         base_port: first DNP3 outstation port (0: free ports).
         day: day of the year.
         seed: simulator seed.
+        new_run: abort an unfinished run of the store and start afresh (else one of the same
+            settings is resumed, and one of other settings is an error).
     """
 
     __test__ = False
@@ -56,6 +58,7 @@ class TestbedConfig:
     base_port: int = DEFAULT_BASE_PORT
     day: int = TEST_DAYS[0]
     seed: int = 0
+    new_run: bool = False
 
 
 def ensure_operator(store: Any) -> str | None:
@@ -131,7 +134,7 @@ def run_testbed(
                 decision_timeout_s=cfg.speed_s_per_hour,
                 base_port=cfg.base_port,
             )
-            result = run_day(run, store, on_hour=paced, stop=stop)
+            result = run_day(run, store, on_hour=paced, stop=stop, new_run=cfg.new_run)
             out["finished"], out["summary"] = True, result.summary.to_dict()
         except EngineStoppedError:
             log.info("testbed: stopped after %d hours", out["hours_done"])

@@ -9,10 +9,11 @@ from gridresponder.hmi.routes import (
     assessment,
     auth,
     cyber,
+    docs,
     events,
     grid,
     overview,
-    recommendations,
+    plans,
     rid,
 )
 
@@ -24,6 +25,7 @@ ROUTERS: tuple[APIRouter, ...] = (
     alerts.router,
     assessment.router,
     rid.router,
-    recommendations.router,
+    plans.router,
     events.router,
+    docs.router,
 )

@@ -7,7 +7,7 @@ from typing import Annotated
 from fastapi import APIRouter, Query, Request
 from fastapi.responses import HTMLResponse
 
-from gridresponder.hmi.deps import ApiUser, PageUser, StoreDep, resolve_run
+from gridresponder.hmi.deps import ApiUser, PageUser, RunQuery, StoreDep, resolve_run
 from gridresponder.hmi.models import AlertsView
 from gridresponder.hmi.pages import render_page
 from gridresponder.hmi.views import alerts_view
@@ -19,7 +19,7 @@ router = APIRouter(tags=["alerts"])
 def api_alerts(
     store: StoreDep,
     _: ApiUser,
-    run: int | None = None,
+    run: RunQuery = None,
     limit: Annotated[int, Query(ge=1, le=5000)] = 500,
 ) -> AlertsView:
     """The run's alerts, newest first."""
@@ -28,7 +28,7 @@ def api_alerts(
 
 @router.get("/alerts", response_class=HTMLResponse)
 def alerts_page(
-    request: Request, store: StoreDep, session: PageUser, run: int | None = None
+    request: Request, store: StoreDep, session: PageUser, run: RunQuery = None
 ) -> HTMLResponse:
     """The alerts page."""
     info = resolve_run(store, run)

@@ -5,8 +5,8 @@ from __future__ import annotations
 from fastapi import APIRouter, Request
 from fastapi.responses import HTMLResponse
 
-from gridresponder.hmi.charts import rtt_figure
-from gridresponder.hmi.deps import ApiUser, PageUser, SettingsDep, StoreDep, resolve_run
+from gridresponder.hmi.charts import rtt_svg
+from gridresponder.hmi.deps import ApiUser, PageUser, RunQuery, SettingsDep, StoreDep, resolve_run
 from gridresponder.hmi.models import CyberView
 from gridresponder.hmi.pages import render_page
 from gridresponder.hmi.views import cyber_view
@@ -16,7 +16,7 @@ router = APIRouter(tags=["cyber"])
 
 @router.get("/api/cyber", response_model=CyberView)
 def api_cyber(
-    store: StoreDep, settings: SettingsDep, _: ApiUser, run: int | None = None
+    store: StoreDep, settings: SettingsDep, _: ApiUser, run: RunQuery = None
 ) -> CyberView:
     """The SCADA network's latest state and RTT history."""
     return cyber_view(store, resolve_run(store, run), settings)
@@ -28,10 +28,10 @@ def cyber_page(
     store: StoreDep,
     settings: SettingsDep,
     session: PageUser,
-    run: int | None = None,
+    run: RunQuery = None,
 ) -> HTMLResponse:
     """The cyber page."""
     info = resolve_run(store, run)
     view = cyber_view(store, info, settings)
-    ctx = {"view": view, "figure": rtt_figure(view) if view.rtt_history else None}
+    ctx = {"view": view, "chart": rtt_svg(view) if view.rtt_history else None}
     return render_page(request, "cyber.html", session, info, ctx)

@@ -5,8 +5,8 @@ from __future__ import annotations
 from fastapi import APIRouter, Request
 from fastapi.responses import HTMLResponse
 
-from gridresponder.hmi.charts import heatmap_figure
-from gridresponder.hmi.deps import ApiUser, PageUser, SettingsDep, StoreDep, resolve_run
+from gridresponder.hmi.charts import heatmap_svg
+from gridresponder.hmi.deps import ApiUser, PageUser, RunQuery, SettingsDep, StoreDep, resolve_run
 from gridresponder.hmi.models import GridView
 from gridresponder.hmi.pages import render_page
 from gridresponder.hmi.views import grid_view
@@ -15,9 +15,7 @@ router = APIRouter(tags=["grid"])
 
 
 @router.get("/api/grid", response_model=GridView)
-def api_grid(
-    store: StoreDep, settings: SettingsDep, _: ApiUser, run: int | None = None
-) -> GridView:
+def api_grid(store: StoreDep, settings: SettingsDep, _: ApiUser, run: RunQuery = None) -> GridView:
     """Bus voltages of every hour so far and the latest hour's list."""
     return grid_view(store, resolve_run(store, run), settings)
 
@@ -28,10 +26,10 @@ def grid_page(
     store: StoreDep,
     settings: SettingsDep,
     session: PageUser,
-    run: int | None = None,
+    run: RunQuery = None,
 ) -> HTMLResponse:
     """The grid page."""
     info = resolve_run(store, run)
     view = grid_view(store, info, settings)
-    ctx = {"view": view, "figure": heatmap_figure(view) if view.hours else None}
+    ctx = {"view": view, "chart": heatmap_svg(view) if view.hours else None}
     return render_page(request, "grid.html", session, info, ctx)

@@ -1,16 +1,7 @@
-// GridResponder HMI: charts and live updates (server-sent events). No external resources.
+// GridResponder HMI: live updates (server-sent events). The charts are server-side SVG,
+// so nothing here needs eval. No external resources.
 (function () {
   "use strict";
-
-  function drawCharts(root) {
-    if (!window.Plotly) return;
-    root.querySelectorAll("[data-figure]").forEach(function (el) {
-      var src = document.getElementById(el.dataset.figure);
-      if (!src) return;
-      var fig = JSON.parse(src.textContent);
-      window.Plotly.react(el, fig.data, fig.layout, { displaylogo: false, responsive: true });
-    });
-  }
 
   // Keep what the operator is typing across a live refresh.
   function saveInputs() {
@@ -48,7 +39,6 @@
           if (fresh && old) old.innerHTML = fresh.innerHTML;
         });
         restoreInputs(saved);
-        drawCharts(document);
         markLive(true);
       })
       .catch(function () { /* next event retries */ })
@@ -89,6 +79,5 @@
     }
   });
 
-  drawCharts(document);
   connect();
 })();
