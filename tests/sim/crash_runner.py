@@ -22,6 +22,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from gridresponder.cases import load_case
 from gridresponder.respond.store import EventStore
 from gridresponder.sim.run import RunConfig, run_day
 
@@ -98,6 +99,7 @@ def main() -> None:
         live=live == "1",
         auto_apply=auto == "1",
     )
+    load_case(case)  # built once here, inherited by every child
     for kill in [*kills, None] if finish else kills:
         pid = os.fork()
         if pid == 0:

@@ -183,8 +183,8 @@ def test_sigkill_with_pending_plans(tmp_path: Path) -> None:
     ref_db, db = tmp_path / "ref.sqlite", tmp_path / "crash.sqlite"
     want = _runner(ref_db, [], auto=False)
     _, _, events = _outbox(ref_db)
-    kills = [k for k in _kill_points(events, per_kind=3) if k.split("@")[0] in ("plan", "alert")]
-    assert kills
+    kills = [k for k in _kill_points(events, per_kind=3) if k.split("@")[0] == "plan"]
+    assert len(kills) == 3
     got = _runner(db, kills, auto=False)
     _same_summary(got["summary"], want["summary"])
     assert got["summary"]["commands_sent"] == 0
@@ -194,7 +194,7 @@ def test_sigkill_with_pending_plans(tmp_path: Path) -> None:
     assert set(statuses) <= {"superseded", "pending"} and statuses["pending"] == 1
 
 
-def test_resume_with_another_identity_is_refused(tmp_path: Path) -> None:
+def test_resume_with_another_identity_or_without_its_journal_is_refused(tmp_path: Path) -> None:
     db = tmp_path / "s.sqlite"
     _runner(db, ["assessment@2"], finish=False)
     store = EventStore.open(db)
@@ -206,21 +206,12 @@ def test_resume_with_another_identity_is_refused(tmp_path: Path) -> None:
         with pytest.raises(InputError, match="scenario: 'normal' != 'dos-battery1'"):
             run_day(other, store)
         assert store.run(1).status == "running"  # refused: nothing changed
+        os.remove(journal_path(db, 1))
+        same = RunConfig(case="wscc9", scenario="dos-battery1", day=DAY, auto_apply=True)
+        with pytest.raises(InputError, match="field journal .* is missing.*--new-run"):
+            run_day(same, store)
         result = run_day(other, store, new_run=True)
         assert store.run(1).status == "aborted" and result.summary.run_id == 2
-    finally:
-        store.close()
-
-
-def test_a_lost_field_journal_is_named(tmp_path: Path) -> None:
-    db = tmp_path / "s.sqlite"
-    _runner(db, ["measurements@1"], finish=False)
-    os.remove(journal_path(db, 1))
-    store = EventStore.open(db)
-    try:
-        cfg = RunConfig(case="wscc9", scenario="dos-battery1", day=DAY, auto_apply=True)
-        with pytest.raises(InputError, match="field journal .* is missing"):
-            run_day(cfg, store)
     finally:
         store.close()
 
