@@ -22,7 +22,6 @@ import secrets
 import sqlite3
 import stat
 import time
-from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -30,6 +29,7 @@ from typing import Any, Literal
 from gridresponder.errors import InputError
 from gridresponder.respond.events import NotFoundError, SessionInfo
 from gridresponder.respond.passwords import check_password
+from gridresponder.respond.store_base import StoreBase
 
 logger = logging.getLogger(__name__)
 
@@ -165,17 +165,8 @@ class UserRow:
     locked_until: float | None
 
 
-class OperatorsMixin:
+class OperatorsMixin(StoreBase):
     """Users, sessions and login throttling; needs the store's ``_conn``, ``_tx``, ``_one``."""
-
-    def _conn(self) -> sqlite3.Connection:  # provided by EventStore
-        raise NotImplementedError
-
-    def _tx(self) -> AbstractContextManager[sqlite3.Connection]:  # provided by EventStore
-        raise NotImplementedError
-
-    def _one(self, sql: str, args: tuple[Any, ...] = ()) -> sqlite3.Row | None:
-        raise NotImplementedError
 
     # -- accounts -------------------------------------------------------------------------
     def add_user(self, name: str, password: str) -> None:

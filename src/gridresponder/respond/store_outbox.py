@@ -15,11 +15,11 @@ from __future__ import annotations
 import sqlite3
 import time
 from collections.abc import Sequence
-from contextlib import AbstractContextManager
 from typing import Any, Literal, cast
 
 from gridresponder.errors import InputError
 from gridresponder.respond.events import CommandRecord, DecisionConflictError, NotFoundError
+from gridresponder.respond.store_base import StoreBase
 
 _CMD_COLS = "id, rec_id, plan_id, run_id, hour, device, value, key, state, rtt_ms, attempts, ts"
 
@@ -31,25 +31,8 @@ def command_key(run_id: int, hour: int, device: str) -> str:
     return f"{run_id}:{hour}:{device}"
 
 
-class OutboxMixin:
+class OutboxMixin(StoreBase):
     """The outbox; needs the store's ``_conn``, ``_tx`` and ``_insert_event``."""
-
-    def _conn(self) -> sqlite3.Connection:  # provided by EventStore
-        raise NotImplementedError
-
-    def _tx(self) -> AbstractContextManager[sqlite3.Connection]:  # provided by EventStore
-        raise NotImplementedError
-
-    def _insert_event(
-        self,
-        conn: sqlite3.Connection,
-        run_id: int,
-        hour: int,
-        kind: str,
-        payload: Any,
-        key: str | None = None,
-    ) -> int:
-        raise NotImplementedError
 
     @staticmethod
     def _cmd(row: sqlite3.Row) -> CommandRecord:

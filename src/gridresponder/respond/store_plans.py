@@ -17,7 +17,6 @@ import math
 import sqlite3
 import time
 from collections.abc import Collection, Sequence
-from contextlib import AbstractContextManager
 from dataclasses import asdict
 from typing import Any
 
@@ -32,6 +31,7 @@ from gridresponder.respond.events import (
     Recommendation,
     Why,
 )
+from gridresponder.respond.store_base import StoreBase
 
 _REC_COLS = (
     "id, run_id, hour, device, value, description, effect, why, plan_id, status, operator, "
@@ -72,28 +72,8 @@ def _effect_json(effect: PredictedEffect) -> str:
     return dumps(d)
 
 
-class PlansMixin:
+class PlansMixin(StoreBase):
     """Plans and decisions; needs the store's ``_conn``, ``_tx``, ``_one``, ``_insert_event``."""
-
-    def _conn(self) -> sqlite3.Connection:  # provided by EventStore
-        raise NotImplementedError
-
-    def _tx(self) -> AbstractContextManager[sqlite3.Connection]:  # provided by EventStore
-        raise NotImplementedError
-
-    def _one(self, sql: str, args: tuple[Any, ...] = ()) -> sqlite3.Row | None:
-        raise NotImplementedError
-
-    def _insert_event(
-        self,
-        conn: sqlite3.Connection,
-        run_id: int,
-        hour: int,
-        kind: str,
-        payload: Any,
-        key: str | None = None,
-    ) -> int:
-        raise NotImplementedError
 
     # -- reading --------------------------------------------------------------------------
     @staticmethod
