@@ -585,9 +585,17 @@ def test_run_hmi_on_a_taken_port_fails_before_the_run():
         taken.bind(("127.0.0.1", 0))
         taken.listen()
         port = taken.getsockname()[1]
-        res = invoke(["run", "--hmi", f"--port={port}", f"--db={root / 'x.sqlite'}"])
+        res = invoke(
+            ["run", "--hmi", "--auto-apply", f"--port={port}", f"--db={root / 'x.sqlite'}"]
+        )
     assert_refused(res, f"127.0.0.1:{port}")
     assert "HMI at" not in res.stderr
+
+
+def test_run_hmi_without_auto_apply_needs_a_decision_timeout():
+    with workspace() as root:
+        res = invoke(["run", "--hmi", "--port=0", f"--db={root / 'x.sqlite'}"])
+    assert_refused(res, "--decision-timeout > 0")
 
 
 # ---- the checks themselves --------------------------------------------------------------------

@@ -212,4 +212,20 @@ def test_keyed_events_journal_and_identity(store: EventStore) -> None:
     assert store.run(run).status == "finished" and store.unfinished_runs() == []
     assert store.journal(run, "carry") == [(0, {"h": 0}), (23, {"h": 23})]
     other = RunIdentity("wscc9", "dos-battery1", "ab" * 32, 200, 7, "cd" * 32)
-    assert ident.differences(other) == ["day: 49 != 200", "seed: 0 != 7"]
+    assert ident.differences(other) == ["day: 49 given, 200 stored", "seed: 0 given, 7 stored"]
+
+
+def test_plans_close_when_the_run_ends(store: EventStore) -> None:
+    run = store.start_run("wscc9", "dos-battery1")
+    plan = store.add_plan(run, 23, [item("tap1", 2.0)], EFFECT, offered=True, check="ok")
+    assert plan is not None
+    store.finish_hour(run, 23, {}, last=True)
+    assert store.plan(plan.id).status == "superseded" and store.current_plan(run) is None
+    with pytest.raises(DecisionConflictError, match="superseded"):
+        store.decide_plan(plan.id, True, "alice")
+    other = store.start_run("wscc9", "normal")
+    p2 = store.add_plan(other, 0, [item("tap1", 1.0)], EFFECT, offered=True, check="ok")
+    assert p2 is not None
+    store.update_run(other, status="aborted")
+    msgs = [e.payload["msg"] for e in store.events(other, "plan")]
+    assert msgs[-1] == "the run was aborted before it was sent"

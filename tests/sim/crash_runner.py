@@ -4,9 +4,10 @@ Used by ``test_crash_resume.py`` as ``python crash_runner.py DB CASE SCENARIO DA
 [KILL ...]``. For each KILL in turn a child process (forked once the imports are done, so
 that each costs only its own work) runs or resumes the day on the store DB and dies by
 SIGKILL right after the transaction that wrote its event: KILL is ``kind@hour`` (the first
-event of ``kind`` in ``hour``) or ``#n`` (the transaction that brought the run's stored events
-to at least ``n``). A last child runs the day to its end; the summary and the master's command
-frames (as the plant saw them) are printed as JSON on the last line of stdout (not when the
+event of ``kind`` in ``hour``), ``#n`` (the transaction that brought the run's stored events
+to at least ``n``) or ``finish`` (the engine finished the last hour; the day is not scored).
+A last child runs the day to its end; the summary and the master's command frames (as the
+plant saw them) are printed as JSON on the last line of stdout (not when the
 last argument is ``--stop``: the store is left as the last kill left it). The exit code
 is 1, with a line on stderr, when a child that should have been killed was not.
 """
@@ -63,6 +64,16 @@ def arm(spec: str) -> None:
             written.append((kind, int(hour)))
         return out
 
+    if spec == "finish":  # right after the last hour is finished, before the day is scored
+        orig_finish = EventStore.finish_hour
+
+        def finish(self: EventStore, run_id: int, hour: int, carry: Any, *, last: bool) -> None:
+            orig_finish(self, run_id, hour, carry, last=last)
+            if last:
+                os.kill(os.getpid(), signal.SIGKILL)
+
+        EventStore.finish_hour = finish  # type: ignore[method-assign]
+        return
     EventStore._tx = tx  # type: ignore[method-assign]
     EventStore._insert_event = insert  # type: ignore[method-assign]
 

@@ -23,7 +23,7 @@ import pytest
 from gridresponder.cases.calendar import TEST_DAYS
 from gridresponder.errors import InputError
 from gridresponder.respond.store import EventStore
-from gridresponder.sim.field import journal_path
+from gridresponder.sim.field import FieldJournal, journal_path
 from gridresponder.sim.run import RunConfig, run_day
 
 RUNNER = Path(__file__).with_name("crash_runner.py")
@@ -47,10 +47,17 @@ TIMING = ("run_id", "decision_ms_median")
 
 
 def _runner(
-    db: Path, kills: list[str], *, live: bool = False, auto: bool = True, finish: bool = True
+    db: Path,
+    kills: list[str],
+    *,
+    live: bool = False,
+    auto: bool = True,
+    finish: bool = True,
+    case: str = "wscc9",
+    scenario: str = "dos-battery1",
 ) -> Any:
     """Kill a run of the day after each of ``kills`` in turn, then finish it; its output."""
-    args = [sys.executable, str(RUNNER), str(db), "wscc9", "dos-battery1", str(DAY)]
+    args = [sys.executable, str(RUNNER), str(db), case, scenario, str(DAY)]
     args += ["1" if live else "0", "1" if auto else "0", *kills] + ([] if finish else ["--stop"])
     proc = subprocess.run(args, capture_output=True, text=True, timeout=1800, check=False)
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -173,9 +180,62 @@ def test_sigkill_after_the_report(reference: tuple[Any, Path], tmp_path: Path) -
         reports = store.events(run.id, "report")
         assert run.status == "finished" and len(reports) == 1
         _same_summary(reports[0].payload, reference[0]["summary"])
-        assert not journal_path(db, run.id).exists()
+        assert journal_path(db, run.id).exists()  # killed before it was removed...
+        cfg = RunConfig(case="wscc9", scenario="dos-battery1", day=DAY, auto_apply=True)
+        run_day(cfg, store)  # ...the next run removes it, and starts afresh
+        assert not journal_path(db, run.id).exists() and len(store.runs()) == 2
     finally:
         store.close()
+
+
+def test_sigkill_between_the_last_hour_and_the_report(
+    reference: tuple[Any, Path], tmp_path: Path
+) -> None:
+    """The day was over but not scored: the same command scores it, nothing is run again."""
+    db = tmp_path / "unscored.sqlite"
+    out = _runner(db, ["finish"])
+    _assert_same_day(out, db, reference)
+    store = EventStore.open(db)
+    try:
+        assert [r.id for r in store.runs()] == [1] and len(store.events(1, "report")) == 1
+    finally:
+        store.close()
+
+
+def test_a_field_journal_that_does_not_reach_the_engine_is_refused(tmp_path: Path) -> None:
+    db = tmp_path / "s.sqlite"
+    _runner(db, ["measurements@3"], finish=False)
+    journal_path(db, 1).write_text("")  # emptied: the plant would restart at midnight
+    store = EventStore.open(db)
+    try:
+        cfg = RunConfig(case="wscc9", scenario="dos-battery1", day=DAY, auto_apply=True)
+        with pytest.raises(InputError, match="holds 0 ended hours, the engine finished 3"):
+            run_day(cfg, store)
+    finally:
+        store.close()
+
+
+def test_ieee24_battery_read_back_through_float32_is_not_resent(tmp_path: Path) -> None:
+    """Battery set-points come back as 32-bit floats: a sent one is reconciled, not re-sent."""
+    ref_db = tmp_path / "ref.sqlite"
+    ref = _runner(ref_db, [], case="ieee24", scenario="uc1")
+    store = EventStore.open(ref_db)
+    cmds = store.commands(run_id=1)
+    store.close()
+    by_hour: dict[int, list[str]] = {}
+    for c in cmds:
+        by_hour.setdefault(c.hour, []).append(c.device)
+    hours = [h for h, d in by_hour.items() if any(x.startswith("Battery") for x in d[1:])]
+    assert hours  # a plan whose battery command follows another one
+    db = tmp_path / "crash.sqlite"
+    out = _runner(db, [f"delivery@{h}" for h in hours[:2]], case="ieee24", scenario="uc1")
+    assert _frames(out) == _frames(ref)
+    _same_summary(out["summary"], ref["summary"])
+    store = EventStore.open(db)
+    got = store.commands(run_id=1)
+    store.close()
+    batteries = [c for c in got if c.hour in hours[:2] and c.device.startswith("Battery")]
+    assert batteries and all(c.state == "reconciled" and c.attempts == 1 for c in batteries)
 
 
 def test_sigkill_with_pending_plans(tmp_path: Path) -> None:
@@ -191,7 +251,7 @@ def test_sigkill_with_pending_plans(tmp_path: Path) -> None:
     store = EventStore.open(db)
     statuses = Counter(p.status for p in store.plans(store.runs()[0].id))
     store.close()
-    assert set(statuses) <= {"superseded", "pending"} and statuses["pending"] == 1
+    assert set(statuses) == {"superseded"}  # the last one too: the run ended before it was sent
 
 
 def test_resume_with_another_identity_or_without_its_journal_is_refused(tmp_path: Path) -> None:
@@ -200,10 +260,13 @@ def test_resume_with_another_identity_or_without_its_journal_is_refused(tmp_path
     store = EventStore.open(db)
     try:
         cfg = RunConfig(case="wscc9", scenario="dos-battery1", day=200, seed=7, auto_apply=True)
-        with pytest.raises(InputError, match=r"unfinished run 1 .*day: 200 != 49; seed: 7 != 0"):
+        with pytest.raises(
+            InputError,
+            match=r"unfinished run 1 .*day: 200 given, 49 stored; seed: 7 given, 0 stored",
+        ):
             run_day(cfg, store)
         other = RunConfig(case="wscc9", scenario="normal", day=DAY, auto_apply=True)
-        with pytest.raises(InputError, match="scenario: 'normal' != 'dos-battery1'"):
+        with pytest.raises(InputError, match="scenario: 'normal' given, 'dos-battery1' stored"):
             run_day(other, store)
         assert store.run(1).status == "running"  # refused: nothing changed
         os.remove(journal_path(db, 1))
@@ -214,6 +277,17 @@ def test_resume_with_another_identity_or_without_its_journal_is_refused(tmp_path
         assert store.run(1).status == "aborted" and result.summary.run_id == 2
     finally:
         store.close()
+
+
+def test_one_process_per_run(tmp_path: Path) -> None:
+    path = tmp_path / "run1.field.jsonl"
+    first = FieldJournal(path)
+    try:
+        with pytest.raises(InputError, match="another process is running this run"):
+            FieldJournal(path)
+    finally:
+        first.close()
+    FieldJournal(path).close()  # free again once the holder is gone
 
 
 @pytest.mark.slow

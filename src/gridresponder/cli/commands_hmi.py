@@ -266,7 +266,9 @@ def hmi(
 
     shown = f"[{host}]" if ":" in host else host
     console.print(f"GridResponder HMI on http://{shown}:{port} (event store {db})", markup=False)
-    uvicorn.Server(uvicorn.Config(app, host=host, port=port, log_level="info")).run(sockets=[sock])
+    # proxy_headers off: a client must not pick its own address (login throttling) by header
+    config = uvicorn.Config(app, host=host, port=port, log_level="info", proxy_headers=False)
+    uvicorn.Server(config).run(sockets=[sock])
 
 
 def register(app: typer.Typer) -> None:

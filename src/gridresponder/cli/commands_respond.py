@@ -79,6 +79,7 @@ def run(
     """
     from gridresponder.cli import checks
     from gridresponder.cli._common import outstation_count
+    from gridresponder.errors import InputError
 
     if day is not None:
         checks.day("--day", day)
@@ -90,10 +91,14 @@ def run(
     checks.port("--port", port, allow_zero=True)
     checks.seconds("--decision-timeout", decision_timeout)
     checks.port("--live-port", live_port, allow_zero=True)
+    if hmi and not auto_apply and decision_timeout <= 0:
+        raise InputError(
+            "--hmi without --auto-apply needs --decision-timeout > 0 "
+            "(seconds the engine waits each hour for the operator's decision)"
+        )
     from gridresponder.cases import load_case
     from gridresponder.cases.calendar import TEST_DAYS, spread_days
     from gridresponder.cases.scenarios import get_scenario, resolve
-    from gridresponder.errors import InputError
     from gridresponder.respond.store import EventStore
     from gridresponder.sim.run import RunConfig, run_day, run_identity
     from gridresponder.sim.summary_stats import mean_summary
@@ -225,6 +230,7 @@ def serve_hmi_thread(db: Path, port: int) -> tuple[str, Callable[[], None]]:
         port=sock.getsockname()[1],
         log_level="warning",
         timeout_graceful_shutdown=2,
+        proxy_headers=False,  # a client must not pick its own address by header
     )
     server = uvicorn.Server(config)
     thread = threading.Thread(

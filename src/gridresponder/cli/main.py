@@ -63,9 +63,16 @@ def main() -> None:
         sys.exit(2)
     except typer.Exit as exc:
         sys.exit(exc.exit_code)
-    except typer.Abort:
-        typer.echo("aborted", err=True)
+    except (typer.Abort, KeyboardInterrupt):
+        typer.echo("interrupted", err=True)
         sys.exit(130)
+    except OSError as exc:  # a path the checks could not foresee (too long, /proc, a link...)
+        where = f": {exc.filename}" if exc.filename else ""
+        typer.echo(f"error: {exc.strerror or exc}{where}", err=True)
+        sys.exit(2)
+    except UnicodeError as exc:
+        typer.echo(f"error: input is not valid text: {exc}", err=True)
+        sys.exit(2)
     except Exception as exc:
         # usage errors (typer vendors its own click: match the interface, not the class)
         format_message = getattr(exc, "format_message", None)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, StrictBool
 
 from gridresponder.hmi.config import MAX_ID
 from gridresponder.hmi.models import RunOut
@@ -129,7 +129,7 @@ class PlanDecisionIn(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    approve: bool
+    approve: StrictBool
     reason: str = Field(default="", max_length=MAX_REASON)
     drop: list[RecId] = Field(
         default=[], max_length=MAX_DROP, description="ids of commands to leave out of an approval"

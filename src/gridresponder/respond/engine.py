@@ -469,7 +469,7 @@ class ResponseEngine:
             want = [c.value]
             if c.device in self._limits:  # the battery's own controller limits it by SoC
                 want.append(project_power_mw(self._limits[c.device], soc[c.device], c.value))
-            if any(abs(reported[c.device] - w) <= 1e-6 for w in want):
+            if any(_same_setting(reported[c.device], w) for w in want):
                 self.store.command_outcome(c.id, "reconciled", None)
             else:
                 resend.append(c)
@@ -488,6 +488,18 @@ class ResponseEngine:
         return tuple(c.device for c in cmds), tuple(c.device for c in cmds if c.delivered)
 
 
+def _same_setting(reported: float, value: float) -> bool:
+    """Whether a read-back setting is ``value``.
+
+    DNP3 carries analogs as 32-bit floats (about 7 digits), and a battery set-point is
+    settled to 0.1 kW (:data:`_READBACK_TOL_MW`).
+    """
+    return abs(reported - value) <= max(_READBACK_TOL_MW, 1e-6 * abs(value))
+
+
+#: A battery set-point read back within this of the commanded one holds it, MW (far below
+#: any step the planner takes; above what a 32-bit float or a full battery's 0 can blur).
+_READBACK_TOL_MW = 1e-4
 #: The effect recorded with an hour that had no plan to check.
 _NO_EFFECT = PredictedEffect((), (), math.nan, math.nan, 0, 0)
 

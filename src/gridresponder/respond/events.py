@@ -57,6 +57,7 @@ are free JSON objects (``error`` should carry ``"msg"``).
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
 from typing import Any, Literal, get_args
 
@@ -290,6 +291,7 @@ class RunIdentity:
         day: day of the year.
         seed: the plant's seed.
         config_sha256: hash of the engine's and the run's settings.
+        settings: those settings as a JSON object (to name the ones that differ).
     """
 
     case: str
@@ -298,14 +300,27 @@ class RunIdentity:
     day: int
     seed: int
     config_sha256: str
+    settings: str = "{}"
 
-    def differences(self, other: RunIdentity) -> list[str]:
-        """``"field: mine != other's"`` for every field that differs."""
-        return [
-            f"{k}: {getattr(self, k)!r} != {getattr(other, k)!r}"
-            for k in self.__slots__  # type: ignore[attr-defined]
-            if getattr(self, k) != getattr(other, k)
-        ]
+    def differences(self, stored: RunIdentity) -> list[str]:
+        """``"field: given, stored"`` for every field of ``self`` that differs from ``stored``."""
+        out = []
+        for k in ("case", "scenario", "scenario_sha256", "day", "seed"):
+            mine, theirs = getattr(self, k), getattr(stored, k)
+            if mine != theirs:
+                what = "content" if k == "scenario_sha256" else k
+                shown = ("changed", "") if k == "scenario_sha256" else (repr(mine), repr(theirs))
+                out.append(
+                    f"scenario {what} differs" if k == "scenario_sha256"
+                    else f"{what}: {shown[0]} given, {shown[1]} stored"
+                )  # fmt: skip
+        if self.config_sha256 != stored.config_sha256:
+            a, b = json.loads(self.settings), json.loads(stored.settings)
+            keys = sorted(k for k in {*a, *b} if a.get(k) != b.get(k))
+            out += [f"{k}: {a.get(k)!r} given, {b.get(k)!r} stored" for k in keys] or [
+                "settings differ"
+            ]
+        return out
 
 
 @dataclass(frozen=True, slots=True)

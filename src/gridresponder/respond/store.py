@@ -219,6 +219,8 @@ class EventStore(PlansMixin, OutboxMixin, OperatorsMixin):
             )
             if cur.rowcount == 0:
                 raise NotFoundError(f"no run {run_id}")
+            if status is not None and status != "running":
+                self._close_plans(conn, run_id, f"the run was {status} before it was sent")
 
     @staticmethod
     def _run_info(row: sqlite3.Row) -> RunInfo:
@@ -375,3 +377,5 @@ class EventStore(PlansMixin, OutboxMixin, OperatorsMixin):
                 "UPDATE runs SET current_hour=?, status=coalesce(?, status) WHERE id=?",
                 (hour + 1, status, run_id),
             )
+            if last:
+                self._close_plans(conn, run_id, "the run ended before it was sent")

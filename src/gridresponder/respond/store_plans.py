@@ -227,9 +227,15 @@ class PlansMixin(StoreBase):
         self._insert_event(conn, run_id, hour, "recommendation", payload)
 
     def _supersede(self, conn: sqlite3.Connection, run_id: int, hour: int) -> None:
+        self._close_plans(conn, run_id, f"superseded by hour {hour}'s plan (never sent)", hour)
+
+    def _close_plans(
+        self, conn: sqlite3.Connection, run_id: int, msg: str, before_hour: int | None = None
+    ) -> None:
+        """Supersede the run's open plans (of hours before ``before_hour``, or all)."""
         open_ = conn.execute(
             "SELECT id, hour FROM plans WHERE run_id=? AND hour<? AND status IN (?, ?)",
-            (run_id, hour, *_OPEN_PLAN),
+            (run_id, 10**9 if before_hour is None else before_hour, *_OPEN_PLAN),
         ).fetchall()
         for plan_id, old_hour in open_:
             conn.execute("UPDATE plans SET status='superseded' WHERE id=?", (plan_id,))
@@ -238,7 +244,6 @@ class PlansMixin(StoreBase):
                 "AND status IN ('pending', 'approved')",
                 (plan_id,),
             )
-            msg = f"superseded by hour {hour}'s plan (never sent)"
             payload = dict(plan_id=plan_id, status="superseded", msg=msg)
             self._insert_event(conn, run_id, old_hour, "plan", payload)
 
@@ -333,6 +338,10 @@ class PlansMixin(StoreBase):
             if plan.status != "pending":
                 self._refuse(conn, plan, want, operator, reason, dropped)
                 return plan
+            run = conn.execute("SELECT status FROM runs WHERE id=?", (plan.run_id,)).fetchone()
+            if run["status"] != "running":
+                msg = f"run {plan.run_id} is {run['status']}: its plans are no longer sent"
+                raise DecisionConflictError(msg)
             recs = conn.execute(
                 "SELECT id, device, value, description FROM recommendations WHERE plan_id=?",
                 (plan_id,),

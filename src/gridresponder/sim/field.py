@@ -14,6 +14,7 @@ This is simulation plumbing of the orchestration layer; the control centre never
 
 from __future__ import annotations
 
+import fcntl
 import json
 import logging
 import os
@@ -49,13 +50,26 @@ def journal_path(store_path: Path, run_id: int) -> Path:
 class FieldJournal:
     """An append-only JSON-lines file of plant operations, flushed and synced per line.
 
+    Opening it takes an exclusive lock on it for as long as the process keeps it open, so
+    that two processes never drive one run.
+
     Args:
         path: the file (created, or appended to).
+
+    Raises:
+        InputError: another process holds the journal.
     """
 
     def __init__(self, path: Path) -> None:
         self.path = path
         fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o600)
+        try:  # one process per run: the lock goes with the process, however it ends
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            raise InputError(
+                f"another process is running this run now (its field journal {path} is locked)"
+            ) from None
         self._file: IO[str] = os.fdopen(fd, "a", encoding="utf-8")
 
     def record(self, op: Mapping[str, Any]) -> None:

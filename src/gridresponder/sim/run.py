@@ -26,6 +26,7 @@ import threading
 from collections.abc import Callable, Collection
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -137,14 +138,15 @@ def run_identity(cfg: RunConfig, scenario: Scenario) -> RunIdentity:
     settings = {k: v for k, v in asdict(cfg).items() if k not in ("case", "scenario", "day")}
     settings.pop("seed")
     settings.pop("base_port")
-    blob = json.dumps(settings, sort_keys=True).encode()
+    blob = json.dumps(settings, sort_keys=True)
     return RunIdentity(
         case=cfg.case,
         scenario=scenario.name,
         scenario_sha256=hashlib.sha256(repr(scenario).encode()).hexdigest(),
         day=cfg.day,
         seed=cfg.seed,
-        config_sha256=hashlib.sha256(blob).hexdigest(),
+        config_sha256=hashlib.sha256(blob.encode()).hexdigest(),
+        settings=blob,
     )
 
 
@@ -161,9 +163,20 @@ def _run_to_resume(
     if new_run:
         for r in unfinished:
             store.update_run(r.id, status="aborted")
+            with contextlib.suppress(FileNotFoundError):
+                journal_path(store.path, r.id).unlink()
             logger.warning("run %d left unfinished: marked aborted (a new run was asked for)", r.id)
         return None
-    for r in unfinished:
+    unscored = []
+    for r in store.runs():
+        if r.status != "finished":
+            continue
+        if store.latest(r.id, "report") is not None:  # done: a journal left by a crash goes
+            with contextlib.suppress(FileNotFoundError):
+                journal_path(store.path, r.id).unlink()
+        elif r.identity == identity:
+            unscored.append(r)
+    for r in [*unfinished, *unscored]:
         if r.identity == identity:
             path = journal_path(store.path, r.id)
             if not path.is_file():
@@ -225,24 +238,51 @@ def run_day(
     plant = Plant(case, scenario, day=cfg.day, seed=cfg.seed)
     live = None
     base: MasterWire
-    driver: HourDriver = plant
     if cfg.live:
         from gridresponder.plant.live import LivePlant
 
         live = LivePlant(plant, base_port=cfg.base_port)
-        base, driver = live.master_wire(), live
+        base = live.master_wire()
     else:
         base = plant.wire()
     run_id = store.start_run(case.name, scenario.name, identity) if resume is None else resume
     path = journal_path(store.path, run_id)
-    if resume is not None:
-        replay(FieldJournal.read(path), driver, base)
-    journal = FieldJournal(path)
+    journal = FieldJournal(path)  # locked: one process per run
+    try:
+        engine = _drive(cfg, store, run_id, resume is not None, plant, live, base, journal,
+                        detector, stop, on_hour)  # fmt: skip
+    finally:
+        journal.close()
+        if live is not None:
+            live.close()
+    out = _score(cfg, case, scenario, store, engine, plant, report_dir)
+    with contextlib.suppress(FileNotFoundError):
+        path.unlink()  # scored: never resumed
+    return out
+
+
+def _drive(
+    cfg: RunConfig,
+    store: EventStore,
+    run_id: int,
+    resuming: bool,
+    plant: Plant,
+    live: Any,
+    base: MasterWire,
+    journal: FieldJournal,
+    detector: Any,
+    stop: threading.Event | None,
+    on_hour: Callable[[HourRecord], None] | None,
+) -> ResponseEngine:
+    """Replay the field (when resuming), then run the engine's remaining hours."""
+    driver: HourDriver = live if live is not None else plant
+    if resuming:
+        replay(FieldJournal.read(journal.path), driver, base)
     hours = JournaledHours(driver, journal)
     engine = ResponseEngine(
         EngineConfig(
-            case=case.name,
-            label=scenario.name,
+            case=cfg.case,
+            label=store.run(run_id).scenario,
             auto_apply=cfg.auto_apply,
             decision_timeout_s=cfg.decision_timeout_s,
             use_rid=cfg.use_rid,
@@ -253,31 +293,36 @@ def run_day(
         stop=stop,
         run_id=run_id,
     )
-    if resume is not None:
-        logger.warning("resuming run %d at hour %d", run_id, engine.next_hour)
+    done = engine.next_hour
+    if resuming:
+        ended = len(plant.log.hours)  # the plant ends an hour only after the engine did
+        if not (ended == done or (ended == done - 1 and plant.hour_open)):
+            raise InputError(
+                f"run {run_id} cannot be resumed: its field journal {journal.path} holds "
+                f"{ended} ended hours, the engine finished {done}; pass --new-run to start afresh"
+            )
+        logger.warning("resuming run %d at hour %d", run_id, done)
     try:
-        if plant.hour_open and plant.hour < engine.next_hour:
+        if plant.hour_open and plant.hour < done:
             hours.end_hour()  # the engine finished the hour; the crash came before the plant did
-        for h in range(engine.next_hour, HOURS):
+        for h in range(done, HOURS):
             if not (plant.hour_open and plant.hour == h):
                 hours.begin_hour(h)
             rec = engine.step_hour(h)
             hours.end_hour()
             if on_hour is not None:
                 on_hour(rec)
-    except EngineStoppedError:
-        store.update_run(engine.run_id, status="aborted")
+    except (EngineStoppedError, KeyboardInterrupt):
+        logger.warning(
+            "run %d stopped at hour %d: the same command resumes it", run_id, engine.next_hour
+        )
         raise
     except BaseException:
-        store.update_run(engine.run_id, status="failed")
+        store.update_run(run_id, status="failed")
+        with contextlib.suppress(FileNotFoundError):
+            journal.path.unlink()
         raise
-    finally:
-        journal.close()
-        if live is not None:
-            live.close()
-    with contextlib.suppress(FileNotFoundError):
-        path.unlink()  # a finished run is never resumed
-    return _score(cfg, case, scenario, store, engine, plant, report_dir)
+    return engine
 
 
 def _score(
