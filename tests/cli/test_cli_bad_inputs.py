@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import io
+import json
 import logging
 import math
 import re
@@ -22,6 +23,7 @@ import string
 import subprocess
 import sys
 import tempfile
+import time
 import traceback
 import warnings
 from collections.abc import Callable, Iterator
@@ -590,6 +592,24 @@ def test_run_hmi_on_a_taken_port_fails_before_the_run():
         )
     assert_refused(res, f"127.0.0.1:{port}")
     assert "HMI at" not in res.stderr
+
+
+def test_ctrl_c_is_exit_130_and_the_run_resumes(tmp_path):
+    db = tmp_path / "s.sqlite"
+    cmd = [sys.executable, "-m", "gridresponder.cli.main", "run", "--auto-apply", f"--db={db}",
+           f"--report={tmp_path / 'r'}", "--json"]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    store_path = db.with_name(db.name + ".run1.field.jsonl")
+    deadline = time.monotonic() + 120
+    while not (store_path.exists() and store_path.read_text().count('"op":"end"') >= 3):
+        assert time.monotonic() < deadline and proc.poll() is None
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130 and err.strip().splitlines()[-1] == "interrupted"
+    again = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False)
+    assert again.returncode == 0 and "resuming run 1 at hour" in again.stderr
+    assert json.loads(again.stdout)["run_id"] == 1
 
 
 def test_run_hmi_without_auto_apply_needs_a_decision_timeout():

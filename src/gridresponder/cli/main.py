@@ -57,7 +57,11 @@ def main() -> None:
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     _register()
     try:
-        app(standalone_mode=False)
+        code = app(standalone_mode=False)
+        if code == 130:  # click turns Ctrl-C into its exit code when not standalone
+            typer.echo("interrupted", err=True)
+        if isinstance(code, int) and code:
+            sys.exit(code)
     except GridResponderError as exc:
         typer.echo(f"error: {exc}", err=True)
         sys.exit(2)
