@@ -91,8 +91,12 @@ def check_plan(
     counts = f"{effect.violations_before} → {effect.violations_after} buses outside the band"
     if not after.converged:
         return PlanCheck(False, effect, "the power flow with this plan does not converge")
-    if band_excess_pu(case, after.vm_pu) > band_excess_pu(case, before.vm_pu) + _EXCESS_TOL_PU:
-        return PlanCheck(False, effect, f"predicted to worsen the voltage band ({counts})")
+    ex_before, ex_after = band_excess_pu(case, before.vm_pu), band_excess_pu(case, after.vm_pu)
+    if ex_after > ex_before + _EXCESS_TOL_PU:
+        excess = f"summed excess {ex_before:.4f} → {ex_after:.4f} pu"
+        return PlanCheck(
+            False, effect, f"predicted to worsen the voltage band ({counts}, {excess})"
+        )
     losses = f"losses {effect.losses_before_mw:.2f} → {effect.losses_after_mw:.2f} MW"
     return PlanCheck(True, effect, f"check passed: {counts}, {losses}")
 
