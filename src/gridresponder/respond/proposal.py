@@ -11,7 +11,7 @@ before anything is sent.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -131,9 +131,4 @@ def draft_plan(
     return DraftPlan(tuple(items), check)
 
 
-def commands_of(items: Sequence[PlanItem]) -> dict[str, float]:
-    """Device → value of a plan's commands."""
-    return {i.device: i.value for i in items}
-
-
-__all__ = ["DraftPlan", "PlanCheck", "check_plan", "commands_of", "describe", "draft_plan"]
+__all__ = ["DraftPlan", "PlanCheck", "check_plan", "describe", "draft_plan"]
