@@ -1,5 +1,6 @@
 """SoC dynamics and projection, by hand."""
 
+import numpy as np
 import pytest
 
 from gridresponder.cases.battery import BatteryLimits, feasible_range_mw, next_soc, project_power_mw
@@ -39,7 +40,18 @@ def test_battery_bank_matches_the_scalar_functions():
     from gridresponder.cases.battery import BatteryBank
 
     bank = BatteryBank([LIM, LIM, LIM])
-    soc, cmd = [0.2, 0.85, 0.5], [8.0, -10.0, 4.0]
+    rng = np.random.default_rng(0)
+    soc = np.vstack([[0.2, 0.85, 0.5], rng.uniform(0.0, 1.0, (200, 3))])  # (N, n_bat)
+    cmd = np.vstack([[8.0, -10.0, 4.0], rng.uniform(-15.0, 15.0, (200, 3))])
     p = bank.project(soc, cmd)
-    assert p == [project_power_mw(LIM, s, c) for s, c in zip(soc, cmd, strict=True)]
-    assert bank.advance(soc, p) == [next_soc(LIM, s, x) for s, x in zip(soc, p, strict=True)]
+    ref = [
+        [project_power_mw(LIM, s, c) for s, c in zip(a, b, strict=True)]
+        for a, b in zip(soc, cmd, strict=True)
+    ]
+    np.testing.assert_allclose(p, ref, rtol=0, atol=1e-12)
+    nxt = [
+        [next_soc(LIM, s, x) for s, x in zip(a, b, strict=True)]
+        for a, b in zip(soc, p, strict=True)
+    ]
+    np.testing.assert_allclose(bank.advance(soc, p), nxt, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(bank.project(soc[0], cmd[0]), ref[0], rtol=0, atol=1e-12)  # one grid

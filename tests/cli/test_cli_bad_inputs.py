@@ -198,6 +198,7 @@ KIND_OF: dict[str, str] = {
     "--repeats": "count",
     "--live-polls": "count",
     "--reference-steps": "count",
+    "--n-envs": "count",
     "--rows": "rows",
     "--limit": "count",
     # floats

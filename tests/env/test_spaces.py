@@ -161,9 +161,9 @@ def test_build_matches_env_observations(monkeypatch, scenario, comms):
     truth = env.device_state()
     cap, tap, soc = truth.cap_on, truth.tap_pos, list(env.soc_now())
     for _ in range(24):
-        if comms == "ideal":  # the control centre holds the truth
-            assert seen[-1] == (cap, tap, soc)
-        cap_s, tap_s, soc_s = seen[-1]
+        # the ideal channel is array work on the batch (no read_telemetry): the control
+        # centre holds the truth; the DNP3 channel's view is what read_telemetry returned
+        cap_s, tap_s, soc_s = (cap, tap, soc) if comms == "ideal" else seen[-1]
         vm = env.last_vm()
         link = env.link
         extra = (link.reachable, link.rtt_ms, link.age_s) if lay.comms else (None, None, None)

@@ -1,6 +1,5 @@
 """VoltVarEnv: both env checkers, determinism, episode end, DoS, injections, UC1."""
 
-import dataclasses
 import warnings
 
 import gymnasium as gym
@@ -16,7 +15,8 @@ from gridresponder.cases.scenarios import get_scenario, resolve
 from gridresponder.env.day import TEST_DAYS, TRAIN_DAYS, day_arrays
 from gridresponder.env.voltvar import VoltVarEnv
 from gridresponder.errors import InputError
-from gridresponder.grid.operating import DayConditions
+from gridresponder.grid import PowerFlow
+from gridresponder.grid.operating import DayConditions, DayInjections
 
 CASES = [("wscc9", s) for s in ("normal", "dos-battery1", "line-outage", "load-loss")] + [
     ("ieee24", s) for s in ("normal", "uc1", "uc2", "line-outage", "load-loss")
@@ -85,7 +85,7 @@ def test_held_out_day_through_options_and_day_conditions_match():
     assert info["day"] == 4 and info["scenario"] == "load-loss"
     prof = day_profile(case.spec.profile, 4, len(case.net.load), np.random.default_rng(5))
     res = resolve(get_scenario("wscc9", "load-loss"), case)
-    arr, ref = day_arrays(case, prof, res), DayConditions(case, prof, res)
+    arr, ref = day_arrays(4, DayInjections.of(case, prof, res), res), DayConditions(case, prof, res)
     for h in range(24):
         assert arr.load_p_mw[h] == ref[h].load_p_mw.tolist()
         assert arr.load_q_mvar[h] == ref[h].load_q_mvar.tolist()
@@ -96,7 +96,7 @@ def test_diverged_power_flow_terminates_with_the_documented_penalty(monkeypatch)
     env = VoltVarEnv("wscc9")
     env.reset(seed=0)
     env.step(env.hold_action())
-    monkeypatch.setattr(env._pf, "solve_lean", lambda *a, **k: (None, float("nan")))
+    monkeypatch.setattr(PowerFlow, "newton_raw", lambda self: None)  # every solve diverges
     obs, r, term, trunc, info = env.step(env.hold_action())
     assert term and not trunc and not info["converged"]
     assert info["f_diverge"] == pytest.approx(0.25 * 9 * 23)  # 23 hours left, this one included
@@ -127,15 +127,22 @@ def test_dos_battery_holds_its_setpoint_and_its_telemetry_goes_stale():
     assert obs[sl["reachable"]][-1] == 0.0 and obs[sl["age"]][-1] > 0.0
 
 
-def test_injection_forces_the_device(monkeypatch):
-    env = VoltVarEnv("wscc9")
+def test_injection_forces_the_device(tmp_path):
+    path = tmp_path / "inject.toml"
+    path.write_text(
+        'name = "inject"\ndescription = "forced at hour 0"\n'
+        '[[event]]\nkind = "setpoint_injection"\ndevice = "Capacitor 1"\nvalue = 1.0\n'
+        "start_hour = 0\nend_hour = 1\n"
+        '[[event]]\nkind = "setpoint_injection"\ndevice = "OLTC 1-4"\nvalue = 5.4\n'
+        "start_hour = 0\nend_hour = 1\n",
+        encoding="utf-8",
+    )
+    env = VoltVarEnv("wscc9", str(path))
     env.reset(seed=0)
-    day = env._day
-    inj = tuple({"Capacitor 1": 1.0, "OLTC 1-4": 5.0} if h == 0 else {} for h in range(24))
-    env._day = dataclasses.replace(day, injections=inj)
     *_, info = env.step(env.hold_action())
-    assert info["cap_on"][0] == 1 and info["tap_pos"][0] == 5
-    assert info["injected"] == {"Capacitor 1": 1.0, "OLTC 1-4": 5.0}
+    assert info["cap_on"][0] == 1 and info["tap_pos"][0] == 5  # 5.4 rounds to a tap position
+    assert info["injected"] == {"Capacitor 1": 1.0, "OLTC 1-4": 5.4}
+    assert info["switches"] == 1 + 5
 
 
 def test_uc1_removes_transformer_24_3_after_hour_6():

@@ -32,6 +32,8 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 from tqdm import tqdm
 
+from gridresponder.env.vector import EpisodeSummary
+
 TERMS = ("f_volt", "f_ctrl", "f_ctrl_cap", "f_ctrl_reg", "f_ctrl_dis", "f_ctrl_soc", "f_power",
          "f_diverge")  # fmt: skip
 
@@ -115,10 +117,38 @@ class EpisodeRecorder(VecEnvWrapper):
         obs, rewards, dones, infos = self.venv.step_wait()
         self.timesteps += self.num_envs
         for i, info in enumerate(infos):
+            if "summary" in info:  # a batched env summed the episode itself
+                self._record(info["summary"])
+                continue
+            if not info:  # a batched env's step inside an episode
+                continue
             self._add(i, info)
             if dones[i]:
                 self._finish(i, info)
         return obs, rewards, dones, infos
+
+    def _record(self, s: EpisodeSummary) -> None:
+        t = s.terms
+        self.records.append(
+            EpisodeRecord(
+                timesteps=self.timesteps,
+                env_index=s.env_index,
+                day=s.day,
+                length_h=s.length_h,
+                reward=s.reward,
+                f_ctrl=t["f_ctrl_cap"] + t["f_ctrl_reg"] + t["f_ctrl_dis"] + t["f_ctrl_soc"],
+                **{k: t[k] for k in TERMS if k != "f_ctrl"},
+                violations=s.violations,
+                violation_hours=s.violation_hours,
+                max_dev_pu=s.max_dev_pu,
+                losses_mwh=s.losses_mwh,
+                loss_ratio=s.losses_mwh / s.total_mwh if s.total_mwh > 0 else math.nan,
+                switches=s.switches,
+                diverged=s.diverged,
+            )
+        )
+        if s.mean_vm_pu is not None:
+            self.voltages.append((self.timesteps, s.mean_vm_pu))
 
     def _add(self, i: int, info: dict[str, Any]) -> None:
         a = self._acc[i]

@@ -23,8 +23,8 @@ from gridresponder.cases.calendar import N_DAYS, TEST_DAYS, TRAIN_DAYS
 from gridresponder.errors import InputError
 
 ALGOS = ("ppo", "a2c", "maskable-ppo")
-VEC_ENVS = ("dummy", "subproc")
-COMMS = ("auto", "ideal", "dos", "dnp3", "plant")
+VEC_ENVS = ("auto", "batched", "dummy", "subproc")
+COMMS = ("auto", "ideal", "dos", "dnp3", "dnp3-fast", "plant")
 
 
 @dataclass(frozen=True)
@@ -55,8 +55,11 @@ class TrainConfig:
     """env steps (hours) of training, summed over envs; rounded up to a whole rollout"""
     n_envs: int = 8
     """parallel env copies"""
-    vec_env: str = "dummy"
-    """``dummy`` (one process; fastest for this env on 2 cores) or ``subproc``"""
+    vec_env: str = "auto"
+    """``auto`` (``batched`` wherever it applies, else ``dummy``; the choice is logged and in
+    ``model.json``), ``batched`` (one :class:`~gridresponder.env.vector.VoltVarVecEnv`: the
+    fastest; ideal or DoS channel, no RID, no env wrapper), ``dummy`` (SB3's loop over single
+    envs, one process: any channel, RID, env wrappers) or ``subproc``"""
     n_steps: int = 64
     """PPO: steps per env per rollout (rollout = ``n_steps * n_envs``)"""
     batch_size: int = 256

@@ -1,6 +1,9 @@
 """Training envs: the VoltVarEnv (optionally RID-reduced) as SB3 sees it.
 
-Each env copy is ``VoltVarEnv → [RidReduction] → [TapDelta] → TrainingView → Monitor``:
+By default (``vec_env = "batched"``) the training env is one
+:class:`~gridresponder.env.vector.VoltVarVecEnv` seen through its SB3 face with the same
+relative tap coding and reward scale (:func:`batched_vec_env`). Otherwise each env copy is
+``VoltVarEnv → [RidReduction] → [TapDelta] → TrainingView → Monitor``:
 
 * :class:`~gridresponder.agents.reduction.RidReduction` when the config asks for RID;
 * :class:`TapDelta` (OLTC actions as relative steps) when ``tap_delta_steps > 0``; its
@@ -26,7 +29,9 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
 from gridresponder.agents.config import TrainConfig
 from gridresponder.agents.reduction import RidReduction, monitored_buses_of
+from gridresponder.env.vector import VoltVarVecEnv
 from gridresponder.env.voltvar import VoltVarEnv
+from gridresponder.errors import InputError
 from gridresponder.policy.transforms import ReducedSpace, TapDeltaCoding
 
 logger = logging.getLogger(__name__)
@@ -37,6 +42,8 @@ __all__ = [
     "TapDelta",
     "TrainingView",
     "agent_view",
+    "batched_vec_env",
+    "vec_env_kind",
     "env_factory",
     "make_vec_env",
     "rid_spec_for",
@@ -95,8 +102,8 @@ class TrainingView(gym.Wrapper[_Obs, _Act, _Obs, _Act]):
     def step(self, action: _Act) -> tuple[_Obs, SupportsFloat, bool, bool, dict[str, Any]]:
         """Step; the reward is scaled and ``info["vm_pu"]`` holds the solved bus voltages."""
         obs, reward, terminated, truncated, info = self.env.step(action)
-        vm = getattr(self._base, "_vm", None)  # the env's solved voltages (None: diverged)
-        info["vm_pu"] = None if vm is None else np.asarray(vm, dtype=np.float32)
+        vm = self._base.solved_vm_pu  # the env's solved voltages (None: diverged)
+        info["vm_pu"] = None if vm is None else vm.astype(np.float32)
         return obs, float(reward) * self.reward_scale, terminated, truncated, info
 
 
@@ -137,11 +144,69 @@ def _build_env(
 def make_vec_env(
     cfg: TrainConfig, rid: ReducedSpace | None, wrap: EnvWrapper | None = None
 ) -> VecEnv:
-    """``cfg.n_envs`` copies on the training days, env ``i`` seeded ``cfg.seed + i``."""
+    """``cfg.n_envs`` copies on the training days, env ``i`` seeded ``cfg.seed + i``.
+
+    ``vec_env = "batched"`` is one :class:`~gridresponder.env.vector.VoltVarVecEnv`
+    (:func:`batched_vec_env`); ``"dummy"`` and ``"subproc"`` are SB3's vector envs over
+    single-env copies (needed for RID reduction, an env wrapper or the DNP3 and plant channels).
+
+    Raises:
+        InputError: ``"batched"`` with RID, a wrapper, or a channel it does not carry.
+    """
+    kind = vec_env_kind(cfg, rid, wrap)
+    if kind == "batched":
+        if rid is not None or wrap is not None or cfg.comms not in BATCHED_COMMS:
+            msg = ("config: vec_env 'batched' steps the ideal or DoS channel without RID or env "
+                   "wrappers; use vec_env 'dummy' for rid, fine-tuning wrappers or comms "
+                   f"{cfg.comms!r}")  # fmt: skip
+            raise InputError(msg)
+        return batched_vec_env(cfg)
     fns = [env_factory(cfg, rid, cfg.train_days, wrap) for _ in range(cfg.n_envs)]
-    vec: VecEnv = DummyVecEnv(fns) if cfg.vec_env == "dummy" else SubprocVecEnv(fns)
+    vec: VecEnv = DummyVecEnv(fns) if kind == "dummy" else SubprocVecEnv(fns)
     vec.seed(cfg.seed)
     return vec
+
+
+#: Channels :class:`~gridresponder.env.vector.VoltVarVecEnv` carries.
+BATCHED_COMMS = ("auto", "ideal", "dos")
+
+
+def vec_env_kind(cfg: TrainConfig, rid: ReducedSpace | None, wrap: EnvWrapper | None = None) -> str:
+    """The vector env ``cfg.vec_env`` asks for: ``"auto"`` is ``"batched"`` where it applies.
+
+    ``batched`` applies without RID, without an env wrapper, and on the ideal or DoS channel;
+    otherwise ``"auto"`` is ``"dummy"``.
+    """
+    if cfg.vec_env != "auto":
+        return cfg.vec_env
+    fits = rid is None and wrap is None and cfg.comms in BATCHED_COMMS
+    kind = "batched" if fits else "dummy"
+    logger.info("vec_env auto: %s", kind)
+    return kind
+
+
+def batched_vec_env(cfg: TrainConfig) -> VecEnv:
+    """The training env as one batched env: the agent's view of ``cfg.n_envs`` grids.
+
+    Same MDP as :func:`make_vec_env`'s copies (env ``i`` seeded ``cfg.seed + i``, the same
+    relative tap coding, reward × ``reward_scale``); the episode statistics come from the
+    env's own :class:`~gridresponder.env.vector.EpisodeSummary` instead of per-step infos.
+    """
+    venv = VoltVarVecEnv(cfg.case, cfg.scenario, cfg.n_envs, days=cfg.train_days,
+                         comms=cfg.comms, seed=cfg.seed)  # fmt: skip
+    coding = None
+    if cfg.tap_delta_steps > 0 or cfg.toggle_caps:
+        coding = TapDeltaCoding.of(venv.layout, list(range(venv.layout.size)),
+                                   cfg.tap_delta_steps, cfg.toggle_caps)  # fmt: skip
+    if coding is None:
+        return venv.as_sb3(reward_scale=cfg.reward_scale)
+    c = coding
+    return venv.as_sb3(
+        reward_scale=cfg.reward_scale,
+        action_map=lambda a, v: c.absolute_batch(a, v.hold_actions()),
+        action_space=gym.spaces.MultiDiscrete(c.nvec),
+        mask_map=lambda masks: [c.mask(m) for m in masks],
+    )
 
 
 class TapDelta(gym.ActionWrapper[_Obs, _Act, _Act]):

@@ -193,7 +193,7 @@ def matching(
     ``action`` is the env's absolute action for the current hour; the state is the env's
     solved voltages (the ones the policy observed) and the current hour.
     """
-    vm = getattr(env, "_vm", None)
+    vm = env.solved_vm_pu
     if vm is None:
         return 0, 0
     near = [r for r in rejections if in_neighbourhood(r, vm, env.hour, s)]

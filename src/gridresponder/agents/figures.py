@@ -65,8 +65,7 @@ def rollout_day(env: VoltVarEnv, policy: Policy, day: int, seed: int = 0) -> Day
     done = False
     while not done:
         obs, r, term, trunc, info = env.step(policy.act(obs, env))
-        vm = getattr(env, "_vm", None)  # the solved voltages of this hour (None: diverged)
-        vms.append(np.full(env.case.n_bus, np.nan) if vm is None else np.asarray(vm, float))
+        vms.append(env.last_vm())  # the solved voltages of this hour (NaN: diverged)
         caps.append(np.asarray(info["cap_on"], float))
         bats.append(np.asarray(info["battery_p_mw"], float) / np.maximum(pmax, 1e-9))
         taps.append(np.asarray(info["tap_pos"], float))

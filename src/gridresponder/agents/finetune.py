@@ -122,6 +122,8 @@ def finetune(
         raise InputError("no rejections to learn from (the feedback table is empty?)")
     values: dict[str, Any] = dict(base.meta.get("config", {}))
     values["total_steps"] = int(total_steps)
+    if values.get("vec_env") == "batched":
+        values["vec_env"] = "auto"  # the feedback penalty wraps single env copies: dummy
     if seed is not None:
         values["seed"] = int(seed)
     cfg = make_config(values)

@@ -42,7 +42,13 @@ from gridresponder.agents.callbacks import (
     truncate_csv,
 )
 from gridresponder.agents.config import TrainConfig, load_config
-from gridresponder.agents.envs import EnvWrapper, ReducedSpace, make_vec_env, rid_spec_for
+from gridresponder.agents.envs import (
+    EnvWrapper,
+    ReducedSpace,
+    make_vec_env,
+    rid_spec_for,
+    vec_env_kind,
+)
 from gridresponder.cases import load_case
 from gridresponder.errors import InputError
 from gridresponder.policy.loaded import algo_class
@@ -235,6 +241,7 @@ def train(
         "scenario": cfg.scenario,
         "comms": cfg.comms,
         "rid": rid.to_dict() if rid is not None else None,
+        "vec_env_used": vec_env_kind(cfg, rid, env_wrapper),
         "num_timesteps": n,
         "wall_time_s": round(wall_s, 2),
         "steps_per_s": round(n / wall_s, 1) if wall_s > 0 else None,

@@ -20,13 +20,16 @@ reported in the step's ``info`` so an agent's infeasible commands are visible, n
 The one battery model: the plant integrates its batteries with it, the env's own model
 projects commands with it, and the control centre's planner limits its set-points with it.
 
-Pure functions on Python floats: a case has one to four batteries, where numpy costs more
-than it saves.
+The functions work on Python floats (the plant and the planner, one battery at a time);
+:class:`BatteryBank` is the same arithmetic on arrays, for one grid or a batch of them.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
 
 from gridresponder.cases.augment import Battery
 
@@ -108,10 +111,11 @@ def next_soc(lim: BatteryLimits, soc: float, p_mw: float, dt_h: float = 1.0) -> 
 
 
 class BatteryBank:
-    """Every battery of a case at once (the env's hot path).
+    """Every battery of a case at once, for one grid or N (the env's hot path).
 
-    :func:`project_power_mw` and :func:`next_soc` as loops over precomputed constants: same
-    arithmetic, no per-battery function calls.
+    :func:`project_power_mw` and :func:`next_soc` as array arithmetic over precomputed
+    constants: same formulas, shapes ``(..., n_bat)`` (one grid: ``(n_bat,)``; N grids:
+    ``(N, n_bat)``).
 
     Args:
         limits: one :class:`BatteryLimits` per battery.
@@ -121,33 +125,27 @@ class BatteryBank:
     def __init__(self, limits: list[BatteryLimits], dt_h: float = 1.0) -> None:
         self.limits = limits
         self.dt_h = dt_h
-        # per battery: (soc_min, soc_max, e*eta/dt, e/(eta*dt), p_max, eta*e, e, eta)
-        self._k = [
-            (
-                b.soc_min,
-                b.soc_max,
-                b.e_max_mwh * b.efficiency / dt_h,
-                b.e_max_mwh / (b.efficiency * dt_h),
-                b.p_max_mw,
-                b.efficiency,
-                b.e_max_mwh,
-            )
-            for b in limits
-        ]
+        col = lambda f: np.array([f(b) for b in limits], dtype=np.float64)  # noqa: E731
+        self.soc_min, self.soc_max = col(lambda b: b.soc_min), col(lambda b: b.soc_max)
+        self.p_max_mw = col(lambda b: b.p_max_mw)
+        self.soc_init = col(lambda b: b.soc_init)
+        eta, e = col(lambda b: b.efficiency), col(lambda b: b.e_max_mwh)
+        self._k_dis = e * eta / dt_h  # MW per unit of SoC above soc_min (feasible_range_mw)
+        self._k_chg = e / (eta * dt_h)  # MW per unit of SoC below soc_max
+        self._dsoc_dis = dt_h / (eta * e)  # SoC per MW discharged for dt_h (next_soc)
+        self._dsoc_chg = eta * dt_h / e  # SoC per MW charged
 
-    def project(self, soc: list[float], p_cmd_mw: list[float]) -> list[float]:
-        """(n_bat,) delivered power for each command (see :func:`project_power_mw`)."""
-        out = []
-        for (s_lo, s_hi, kd, kc, pm, _, _), s, p in zip(self._k, soc, p_cmd_mw, strict=True):
-            hi = min(max(0.0, (s - s_lo) * kd), pm)
-            lo = max(-max(0.0, (s_hi - s) * kc), -pm)
-            out.append(min(max(p, lo), hi))
-        return out
+    def project(
+        self, soc: npt.NDArray[np.float64], p_cmd_mw: npt.NDArray[np.float64]
+    ) -> npt.NDArray[np.float64]:
+        """(..., n_bat) delivered power for each command, MW (see :func:`project_power_mw`)."""
+        hi = np.clip((soc - self.soc_min) * self._k_dis, 0.0, self.p_max_mw)
+        lo = np.clip((soc - self.soc_max) * self._k_chg, -self.p_max_mw, 0.0)
+        return np.minimum(np.maximum(p_cmd_mw, lo), hi)
 
-    def advance(self, soc: list[float], p_mw: list[float]) -> list[float]:
-        """(n_bat,) SoC after delivering ``p_mw`` for one step (see :func:`next_soc`)."""
-        dt, out = self.dt_h, []
-        for (s_lo, s_hi, _, _, _, eta, e), s, p in zip(self._k, soc, p_mw, strict=True):
-            s_new = s - p * dt / (eta * e) if p >= 0.0 else s - eta * p * dt / e
-            out.append(min(max(s_new, s_lo), s_hi))
-        return out
+    def advance(
+        self, soc: npt.NDArray[np.float64], p_mw: npt.NDArray[np.float64]
+    ) -> npt.NDArray[np.float64]:
+        """(..., n_bat) SoC after delivering ``p_mw`` for one step (see :func:`next_soc`)."""
+        new = soc - p_mw * np.where(p_mw >= 0.0, self._dsoc_dis, self._dsoc_chg)
+        return np.clip(new, self.soc_min, self.soc_max)

@@ -15,7 +15,6 @@ re-exported here: ``ObservationLayout``, ``observation_vector``, ``rtt_feature``
 from __future__ import annotations
 
 import math
-import operator
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import NamedTuple
@@ -99,6 +98,9 @@ class ActionLayout:
     battery_p_max_mw: tuple[float, ...] = field(init=False, compare=False)
     names: tuple[str, ...] = field(init=False, compare=False)
     _nvec: tuple[int, ...] = field(init=False, repr=False, compare=False)
+    _table: npt.NDArray[np.float64] = field(init=False, repr=False, compare=False)
+    _cols: npt.NDArray[np.int64] = field(init=False, repr=False, compare=False)
+    _nvec_arr: npt.NDArray[np.int64] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         d = self.devices
@@ -111,6 +113,18 @@ class ActionLayout:
         put(self, "names", d.names)
         taps = [hi - lo + 1 for lo, hi in zip(self.tap_min, self.tap_max, strict=True)]
         put(self, "_nvec", (2,) * self.n_cap + tuple(taps) + (N_BATTERY_LEVELS,) * self.n_bat)
+        # settings_batch's lookup: row k holds device k's setting for each discrete choice
+        width = max(self._nvec, default=1)
+        table = np.zeros((self.size, width))
+        table[: self.n_cap, :2] = [0.0, 1.0]
+        for k, (lo, n) in enumerate(zip(self.tap_min, taps, strict=True)):
+            table[self.n_cap + k, :n] = lo + np.arange(n)
+        levels = np.arange(N_BATTERY_LEVELS) / _MID - 1.0
+        for k, pm in enumerate(self.battery_p_max_mw):
+            table[self.n_cap + self.n_oltc + k, :N_BATTERY_LEVELS] = levels * pm
+        put(self, "_table", table)
+        put(self, "_cols", np.arange(self.size))
+        put(self, "_nvec_arr", np.array(self._nvec, dtype=np.int64))
 
     @classmethod
     def of(cls, case: Case, continuous: bool = False) -> ActionLayout:
@@ -144,47 +158,82 @@ class ActionLayout:
         return spaces.MultiDiscrete(self.nvec)
 
     def decode(self, action: npt.ArrayLike) -> Decoded:
-        """Device setpoints of an action.
-
-        MultiDiscrete: capacitor ``k`` in {0, 1} is the status; OLTC ``k`` is
-        ``tap_min + k``; battery level ``k`` in 0..32 is ``k / 16 - 1`` of the rating.
-        Box(-1, 1): a capacitor is on iff ``x > 0``; a tap is
-        ``tap_min + round((x + 1) / 2 * (positions - 1))``; a battery is ``x`` of its rating
-        (values outside [-1, 1] are clipped).
+        """Device setpoints of an action (:meth:`decode_batch` of one row, as lists).
 
         Raises:
             InputError: wrong length, non-finite or out-of-range discrete entries.
         """
-        a = action.ravel().tolist() if isinstance(action, np.ndarray) else np.ravel(action).tolist()
-        if len(a) != self.size:
-            msg = f"action has {len(a)} entries, the env has {self.size} devices"
+        a = np.asarray(action)
+        if a.ndim != 1 and a.size != self.size:
+            msg = f"action has {a.size} entries, the env has {self.size} devices"
+            raise InputError(msg)
+        cap, tap, frac = self.decode_batch(a.reshape(1, -1))
+        return Decoded(cap[0].tolist(), tap[0].tolist(), frac[0].tolist())
+
+    def decode_batch(
+        self, actions: npt.ArrayLike
+    ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.float64]]:
+        """Device setpoints of (m, size) actions: ``(cap_on, tap_pos, battery_frac)``.
+
+        MultiDiscrete: capacitor ``k`` in {0, 1} is the status; OLTC ``k`` is
+        ``tap_min + k``; battery level ``k`` in 0..32 is ``k / 16 - 1`` of the rating.
+        Box(-1, 1): a capacitor is on iff ``x > 0``; a tap is
+        ``tap_min + round((x + 1) / 2 * (positions - 1))`` (half to even); a battery is ``x``
+        of its rating (values outside [-1, 1] are clipped).
+
+        Returns:
+            (m, n_cap) 0/1, (m, n_oltc) tap positions, (m, n_bat) fractions of the rating.
+
+        Raises:
+            InputError: a row of the wrong length, non-finite or out-of-range discrete
+                entries (the message names the first bad row).
+        """
+        a = np.asarray(actions)
+        if a.ndim != 2 or a.shape[1] != self.size:
+            n = a.shape[-1] if a.ndim else 0
+            msg = f"action has {n} entries, the env has {self.size} devices"
             raise InputError(msg)
         nc, no = self.n_cap, self.n_oltc
+        lo = np.array(self.tap_min, dtype=np.int64)
         if self.continuous:
-            if not all(math.isfinite(x) for x in a):
-                msg = f"action has non-finite entries: {a}"
-                raise InputError(msg)
-            x = [min(max(float(v), -1.0), 1.0) for v in a]
-            caps = [1 if v > 0.0 else 0 for v in x[:nc]]
-            taps = [
-                lo + round((v + 1.0) / 2.0 * (hi - lo))
-                for v, lo, hi in zip(x[nc : nc + no], self.tap_min, self.tap_max, strict=True)
-            ]
-            return Decoded(caps, taps, x[nc + no :])
-        is_int = isinstance(action, np.ndarray) and action.dtype.kind in "iu"
-        ints = a if is_int else list(map(int, a))
-        if (
-            (not is_int and ints != a)
-            or min(ints, default=0) < 0
-            or not all(map(operator.lt, ints, self._nvec))
-        ):
-            msg = f"action {a} outside MultiDiscrete({self.nvec.tolist()})"
+            x = a.astype(np.float64)
+            if not np.isfinite(x).all():
+                bad = int(np.flatnonzero(~np.isfinite(x).all(axis=1))[0])
+                raise InputError(f"action has non-finite entries: {x[bad].tolist()}")
+            x = np.clip(x, -1.0, 1.0)
+            span = np.array(self.tap_max, dtype=np.int64) - lo
+            taps = lo + np.round((x[:, nc : nc + no] + 1.0) / 2.0 * span).astype(np.int64)
+            return (x[:, :nc] > 0.0).astype(np.int64), taps, x[:, nc + no :]
+        if a.dtype.kind in "iu":
+            ints = a.astype(np.int64, copy=False)
+        else:
+            ints = a.astype(np.int64) if a.dtype.kind in "fb" else np.asarray(a, dtype=object)
+            if ints.dtype == object or not np.array_equal(ints, a):
+                bad = a.tolist()[0] if len(a) == 1 else a.tolist()
+                raise InputError(f"action {bad} outside MultiDiscrete({self.nvec.tolist()})")
+        inside = (ints >= 0) & (ints < self.nvec)
+        if not inside.all():
+            bad = int(np.flatnonzero(~inside.all(axis=1))[0])
+            msg = f"action {a[bad].tolist()} outside MultiDiscrete({self.nvec.tolist()})"
             raise InputError(msg)
-        return Decoded(
-            ints[:nc],
-            list(map(operator.add, ints[nc : nc + no], self.tap_min)),
-            [k / _MID - 1.0 for k in ints[nc + no :]],
-        )
+        return ints[:, :nc], ints[:, nc : nc + no] + lo, ints[:, nc + no :] / _MID - 1.0
+
+    def settings_batch(self, actions: npt.ArrayLike) -> npt.NDArray[np.float64]:
+        """(m, size) settings of (m, size) actions: capacitor 0/1, tap position, battery MW.
+
+        :meth:`decode_batch` with the battery fractions times their ratings (the currency
+        of :meth:`to_settings`), validated the same way.
+
+        Raises:
+            InputError: as :meth:`decode_batch`.
+        """
+        a = np.asarray(actions)
+        if not self.continuous and a.dtype.kind in "iu" and a.ndim == 2 and a.shape[1] == self.size:
+            if not ((a >= 0) & (a < self._nvec_arr)).all():
+                self.decode_batch(a)  # raises, naming the first bad row
+            return self._table[self._cols, a]
+        cap, tap, frac = self.decode_batch(a)
+        return np.hstack([cap, tap, frac * np.array(self.battery_p_max_mw)])
 
     def encode(
         self, cap_on: list[int], tap_pos: list[int], battery_frac: list[float]

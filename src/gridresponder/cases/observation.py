@@ -180,7 +180,7 @@ def observation_vector(
     hour_frac: float,
     comms: tuple[Sequence[float], Sequence[float], Sequence[float]] | None,
 ) -> npt.NDArray[np.float32]:
-    """The observation's arithmetic, unchecked (the env's hot path).
+    """The observation's arithmetic for one grid, unchecked (:func:`observation_batch`).
 
     :meth:`ObservationLayout.build` checks its arguments and calls this.
 
@@ -197,27 +197,70 @@ def observation_vector(
     Returns:
         The (size,) float32 observation.
     """
-    if vm_pu is None:
-        vals = [VM_OBS_MIN_PU] * n_bus
-    else:
-        vals = vm_pu.tolist()
-        if min(vals) < VM_OBS_MIN_PU or max(vals) > VM_OBS_MAX_PU:
-            vals = [min(max(v, VM_OBS_MIN_PU), VM_OBS_MAX_PU) for v in vals]
-    vals += cap  # 0/1 ints: np.array casts them
-    taps = [2.0 * (t - lo) / span - 1.0 for t, (lo, span) in zip(tap, tap_norm, strict=True)]
-    if taps and (min(taps) < -1.0 or max(taps) > 1.0):  # clip only what needs it
-        taps = [min(max(x, -1.0), 1.0) for x in taps]
-    vals += taps
-    if soc and (min(soc) < 0.0 or max(soc) > 1.0):
-        soc = [min(max(x, 0.0), 1.0) for x in soc]
-    vals += soc
-    vals.append(hour_frac)
+    n_dev = len(cap) + len(tap) + len(soc)
+    out = np.empty((1, n_bus + n_dev + 1 + (3 * n_dev if comms is not None else 0)), np.float32)
+    vm = np.full((1, n_bus), np.nan) if vm_pu is None else np.asarray(vm_pu, np.float64)[None]
+    norm = np.array(tap_norm, dtype=np.float64).reshape(-1, 2)
+    row = None
     if comms is not None:
-        reachable, rtt_ms, age_s = comms
-        vals += reachable
-        vals += [rtt_feature(r) for r in rtt_ms]
-        vals += [age_feature(a) for a in age_s]
-    return np.array(vals, dtype=np.float32)
+        reach, rtt, age = (np.asarray(c, np.float64)[None] for c in comms)
+        row = (reach, rtt, age)
+    observation_batch(out, vm, np.array([vm_pu is not None]), np.array([cap]),
+                      np.array([tap]), norm[:, 0], norm[:, 1], np.array([soc], np.float64),
+                      np.array([hour_frac]), row)  # fmt: skip
+    return out[0]
+
+
+def observation_batch(
+    out: npt.NDArray[np.float32],
+    vm_pu: npt.NDArray[np.float64],
+    converged: npt.NDArray[np.bool_],
+    cap: npt.NDArray[np.int64],
+    tap: npt.NDArray[np.int64],
+    tap_min: npt.NDArray[np.float64],
+    tap_span: npt.NDArray[np.float64],
+    soc: npt.NDArray[np.float64],
+    hour_frac: npt.NDArray[np.float64],
+    comms: tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]] | None,
+) -> None:
+    """Write m observations into ``out`` (the one implementation of the block table above).
+
+    Args:
+        out: (m, size) float32, written in place.
+        vm_pu: (m, n_bus) voltages, p.u.; rows that did not converge read 0.8 everywhere.
+        converged: (m,) the row's voltages are valid.
+        cap: (m, n_cap) capacitor status seen.
+        tap: (m, n_oltc) tap positions seen.
+        tap_min: (n_oltc,) lowest tap position of each OLTC.
+        tap_span: (n_oltc,) ``tap_max - tap_min`` of each OLTC.
+        soc: (m, n_bat) SoC seen.
+        hour_frac: (m,) hour the next action controls / 24.
+        comms: ``(reachable, rtt_ms, age_s)``, each (m, n_dev), when observed, else None.
+    """
+    n_bus, nc, no, nb = vm_pu.shape[1], cap.shape[1], tap.shape[1], soc.shape[1]
+    k = n_bus
+    np.clip(vm_pu, VM_OBS_MIN_PU, VM_OBS_MAX_PU, out=out[:, :k], casting="same_kind")
+    if not converged.all():
+        out[~converged, :k] = VM_OBS_MIN_PU
+    out[:, k : k + nc] = cap
+    k += nc
+    out[:, k : k + no] = np.clip(2.0 * (tap - tap_min) / tap_span - 1.0, -1.0, 1.0)
+    k += no
+    out[:, k : k + nb] = np.clip(soc, 0.0, 1.0)
+    k += nb
+    out[:, k] = hour_frac
+    k += 1
+    if comms is None:
+        return
+    reachable, rtt_ms, age_s = comms
+    n_dev = nc + no + nb
+    out[:, k : k + n_dev] = reachable
+    k += n_dev
+    out[:, k : k + n_dev] = np.clip(np.log1p(np.maximum(rtt_ms, 0.0)) / _LOG_RTT_MAX, 0.0, 1.0)
+    k += n_dev
+    with np.errstate(invalid="ignore"):
+        age = np.log1p(np.maximum(age_s, 0.0) / 3600.0) / _LOG_AGE_MAX
+    out[:, k : k + n_dev] = np.where(np.isfinite(age_s), np.clip(age, 0.0, 1.0), 1.0)
 
 
 def rtt_feature(rtt_ms: float) -> float:

@@ -104,22 +104,66 @@ def bench_env(
     case: Annotated[str, typer.Option(help="case name")] = "ieee24",
     steps: Annotated[int, typer.Option(help="random-action steps through the env")] = 20_000,
     reference_steps: Annotated[int, typer.Option(help="steps through the pandapower env")] = 48,
+    n_envs: Annotated[int, typer.Option(help="grids of the batched env")] = 64,
     seed: Annotated[int, typer.Option()] = 0,
     json_out: Annotated[bool, typer.Option("--json")] = False,
 ) -> None:
-    """Env steps per second (ideal channel) against the same env solving with pandapower."""
+    """Env steps per second (ideal channel, random actions): single, batched, pandapower."""
     checks.count("--steps", steps)
     checks.count("--reference-steps", reference_steps)
+    checks.count("--n-envs", n_envs)
     checks.seed("--seed", seed)
     from gridresponder.env.bench import bench_env as run
 
-    out = run(case, steps, seed, n_reference_steps=reference_steps)
+    out = run(case, steps, seed, n_reference_steps=reference_steps, n_envs=n_envs)
     if json_out:
         print_json(out)
         return
     console.print(
-        f"{case}: {out['steps_per_s']:.0f} steps/s; pandapower reference "
+        f"{case}: single {out['steps_per_s']:.0f} steps/s; batched ({n_envs} grids) "
+        f"{out['batched_steps_per_s']:.0f} steps/s, {out['batched_newton_us_per_step']:.0f} µs "
+        f"of each step in Newton-Raphson; pandapower reference "
         f"{out['reference_steps_per_s']:.1f} steps/s; ratio ×{out['ratio']:.0f}"
+    )
+
+
+@bench_app.command("train")
+def bench_train(
+    case: Annotated[str, typer.Option(help="case name")] = "wscc9",
+    scenario: Annotated[str, typer.Option(help="scenario name or file")] = "dos-battery1",
+    steps: Annotated[int, typer.Option(help="env steps of training")] = 60_000,
+    config: Annotated[
+        str | None, typer.Option(help="training config TOML (defaults: TrainConfig's)")
+    ] = None,
+    vec_env: Annotated[str | None, typer.Option(help="batched, dummy or subproc")] = None,
+    n_envs: Annotated[int | None, typer.Option(help="env copies")] = None,
+    seed: Annotated[int, typer.Option()] = 0,
+    json_out: Annotated[bool, typer.Option("--json")] = False,
+) -> None:
+    """PPO training throughput (env steps/s of wall time, end to end) and the learner alone."""
+    checks.count("--steps", steps)
+    checks.seed("--seed", seed)
+    if n_envs is not None:
+        checks.count("--n-envs", n_envs)
+    from gridresponder.agents.bench import bench_train as run
+    from gridresponder.agents.config import load_config
+
+    overrides: dict[str, object] = {"case": case, "scenario": scenario, "total_steps": steps,
+                                    "seed": seed}  # fmt: skip
+    if vec_env is not None:
+        overrides["vec_env"] = vec_env
+    if n_envs is not None:
+        overrides["n_envs"] = n_envs
+    cfg = load_config(config, **overrides)
+    out = run(cfg)
+    if json_out:
+        print_json(out)
+        return
+    console.print(
+        f"PPO {case}/{scenario} ({out['vec_env']}, {out['n_envs']} envs, {out['n_steps']} steps "
+        f"× {out['n_epochs']} epochs, batch {out['batch_size']}): {out['steps_per_s']:.0f} "
+        f"steps/s; the learner alone {out['learner_steps_per_s']:.0f} steps/s "
+        f"(load average {out['load_average']:.1f})"
     )
 
 

@@ -12,11 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gridresponder.cases import Case
 from gridresponder.cases.calendar import HOURS as HOURS  # re-exported: env.day.HOURS
 from gridresponder.cases.calendar import TEST_DAYS as TEST_DAYS  # re-exported: env.day
 from gridresponder.cases.calendar import TRAIN_DAYS, days_of, spread_days
-from gridresponder.cases.profiles import N_DAYS, DayProfile
+from gridresponder.cases.profiles import N_DAYS
 from gridresponder.cases.scenarios import ResolvedScenario
 from gridresponder.errors import InputError
 from gridresponder.grid import Setpoints
@@ -51,11 +50,10 @@ class DayArrays:
     injections: tuple[dict[str, float], ...]
 
 
-def day_arrays(case: Case, profile: DayProfile, scenario: ResolvedScenario) -> DayArrays:
+def day_arrays(day: int, d: DayInjections, scenario: ResolvedScenario) -> DayArrays:
     """The day's :class:`DayInjections` as plain lists (what the step's hot path reads)."""
-    d = DayInjections.of(case, profile, scenario)
     return DayArrays(
-        profile.day,
+        day,
         d.load_p_mw.tolist(),
         d.load_q_mvar.tolist(),
         d.gen_p_mw.tolist(),

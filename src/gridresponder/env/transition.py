@@ -13,10 +13,11 @@ import numpy.typing as npt
 from gridresponder.cases.calendar import HOURS
 from gridresponder.env import reward as rw
 from gridresponder.env.comms import CommsLink
-from gridresponder.env.spaces import Decoded, observation_vector
+from gridresponder.env.spaces import observation_vector
 from gridresponder.plant import HourTruth
 
 if TYPE_CHECKING:
+    from gridresponder.env.batch import BatchStep, DeviceColumns
     from gridresponder.env.voltvar import VoltVarEnv
 
 
@@ -49,21 +50,51 @@ class Transition(NamedTuple):
     delivered: list[bool]
 
 
+def row_transition(step: BatchStep, k: int, cols: DeviceColumns) -> Transition:
+    """Row ``k`` of a :class:`~gridresponder.env.batch.BatchStep` as a :class:`Transition`."""
+    ok = bool(step.converged[k])
+    setting = step.setting[k]
+    return Transition(
+        setting[cols.cap].astype(np.int64).tolist(),
+        setting[cols.tap].astype(np.int64).tolist(),
+        setting[cols.bat].tolist(),
+        step.battery_p_mw[k].tolist(),
+        step.soc[k].tolist(),
+        step.vm_pu[k].copy() if ok else None,
+        float(step.losses_mw[k]),
+        float(step.load_mw[k]),
+        float(step.total_mw[k]),
+        rw.RewardTerms(*step.terms[k].tolist()),
+        step.delivered[k].tolist(),
+    )
+
+
 def step_info(
-    env: VoltVarEnv, t: Transition, dec: Decoded, prev_cap: list[int], prev_tap: list[int], h: int
+    env: VoltVarEnv,
+    t: Transition,
+    battery_cmd_mw: list[float],
+    prev: npt.NDArray[np.float64],
+    h: int,
 ) -> dict[str, Any]:
-    """The ``info`` dict of one step (keys documented in :class:`VoltVarEnv`)."""
+    """The ``info`` dict of one step (keys documented in :class:`VoltVarEnv`).
+
+    Args:
+        env: the env.
+        t: the step's transition.
+        battery_cmd_mw: (n_bat,) the battery set-points the action asked for, MW.
+        prev: (n_dev,) the true settings before the step (capacitors, taps, batteries).
+        h: the hour stepped.
+    """
     day = env.current_day
     assert day is not None
     terms, vm = t.terms, t.vm_pu
     if vm is None:
         viol, dev = env.case.n_bus, math.nan
     else:
-        vl = vm.tolist()
         band = env.band
         lo, hi = band.lo_pu, band.hi_pu  # the limits widened by the band's tolerance
-        v_lo, v_hi = min(vl), max(vl)
-        viol = sum(1 for v in vl if v < lo or v > hi) if (v_lo < lo or v_hi > hi) else 0
+        v_lo, v_hi = float(vm.min()), float(vm.max())
+        viol = int(((vm < lo) | (vm > hi)).sum()) if (v_lo < lo or v_hi > hi) else 0
         dev = max(v_hi - 1.0, 1.0 - v_lo)
     names = env.device_names
     delivered: tuple[str, ...]
@@ -73,7 +104,8 @@ def step_info(
     else:
         delivered = tuple(n for n, ok in zip(names, t.delivered, strict=True) if ok)
         failed = tuple(n for n, ok in zip(names, t.delivered, strict=True) if not ok)
-    cmd = [f * pm for f, pm in zip(dec.battery_frac, env.battery_p_max_mw, strict=True)]
+    nsw = len(t.cap_on) + len(t.tap_pos)
+    switches = sum(map(abs, map(operator.sub, t.cap_on + t.tap_pos, prev[:nsw].tolist())))
     down, inj = day.unreachable[h], day.injections[h]
     return {
         "hour": h,
@@ -94,15 +126,14 @@ def step_info(
         "loss_ratio": t.losses_mw / t.total_mw if t.total_mw > 0 else math.nan,
         "violations": viol,
         "max_dev_pu": dev,
-        "switches": sum(map(operator.ne, t.cap_on, prev_cap))
-        + sum(map(abs, map(operator.sub, t.tap_pos, prev_tap))),
+        "switches": int(switches),
         "delivered": delivered,
         "failed": failed,
         "unreachable": tuple(sorted(down)) if down else (),
         "injected": dict(inj) if inj else {},
         "cap_on": t.cap_on,
         "tap_pos": t.tap_pos,
-        "battery_cmd_mw": cmd,
+        "battery_cmd_mw": battery_cmd_mw,
         "battery_p_mw": t.battery_p_mw,
         "battery_projected": [
             abs(a - b) > 1e-9 for a, b in zip(t.battery_p_mw, t.battery_set_mw, strict=True)

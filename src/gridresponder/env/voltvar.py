@@ -11,12 +11,13 @@ import numpy.typing as npt
 
 from gridresponder.band import VoltageBand
 from gridresponder.cases import Case, load_case
-from gridresponder.cases.battery import BatteryBank, BatteryLimits
 from gridresponder.cases.calendar import HOURS
+from gridresponder.cases.observation import observation_batch
 from gridresponder.cases.profiles import day_profile
 from gridresponder.cases.scenarios import DeviceUnreachable, ResolvedScenario, get_scenario, resolve
-from gridresponder.cyber.channel import CommChannel, IdealChannel
+from gridresponder.cyber.channel import CommChannel, DosChannel, IdealChannel
 from gridresponder.env import reward as rw
+from gridresponder.env.batch import BatchStep, DosTelemetry, GridBatch
 from gridresponder.env.comms import PLANT_COMMS, CommsLink, make_channel
 from gridresponder.env.day import DayArrays, check_days, day_arrays, setpoints_of
 from gridresponder.env.plant_link import PlantLink, PlantView
@@ -32,11 +33,13 @@ from gridresponder.env.transition import (
     Transition,
     build_observation,
     read_telemetry,
+    row_transition,
     step_info,
     truth_transition,
 )
 from gridresponder.errors import InputError
-from gridresponder.grid import PowerFlow
+from gridresponder.grid import PowerFlow, Setpoints
+from gridresponder.grid.operating import InjectionBase
 
 _DT_S = 3600.0
 
@@ -121,6 +124,17 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
       as applied. :meth:`simulate`, :meth:`grid_result` and :meth:`measure` keep using the
       env's own model (the plant's loads, no noise) at those true setpoints.
 
+    ## One grid or N
+    Outside the plant mode the hour's physics (commands held or delivered, injections,
+    battery projection, the power flow, SoC and reward terms) is
+    :class:`~gridresponder.env.batch.GridBatch`'s, on a batch of one grid;
+    :class:`~gridresponder.env.vector.VoltVarVecEnv` runs the same code on N grids (and
+    ``gymnasium.make_vec("gridresponder/VoltVar-v0", num_envs=N,
+    vectorization_mode="vector_entry_point")`` builds it). Env ``i`` of a vector env seeded
+    ``s`` follows this env's trajectory reset with seed ``s + i``, bit for bit. Loads,
+    dispatch and battery power reach lightsim2grid as float32 (its array setters' type);
+    losses come from the power balance of the solved grid.
+
     ## Episode End
     1. Termination: the power flow diverged (voltage collapse, islanding).
     2. Truncation: the day is over (24 steps).
@@ -199,22 +213,32 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
         self._discrete_layout = ActionLayout.of(self.case, continuous=False)
         self.action_space = self.layout.space()
         self.observation_space: gym.spaces.Box = self.obs_layout.space()  # type: ignore[assignment]
-        self._pf = PowerFlow(c, validate=False)
-        self._lims = [BatteryLimits.of(b) for b in c.batteries]
-        self._bank = BatteryBank(self._lims)
+        self._core = GridBatch(c, 1, self.weights, solver)
+        self._injections = InjectionBase.of(c)
+        self._row = np.zeros(1, dtype=np.int64)
         self._pmax = [b.p_max_mw for b in c.batteries]
-        self._soc0 = [b.soc_init for b in c.batteries]
         self._band = c.spec.band
-        self._vmin, self._vmax = self._band.vm_min_pu, self._band.vm_max_pu
         self._dev_index = {n: k for k, n in enumerate(c.devices.names)}
         self._nc, self._no = len(c.capacitors), len(c.oltcs)
         self._tap_norm = [
             (lo, hi - lo) for lo, hi in zip(self.layout.tap_min, self.layout.tap_max, strict=True)
         ]
-        self._q0 = [0.0] * len(c.batteries)
         self._names = c.devices.names
+        # the ideal and DoS channels are array work on the batch (DosChannel's semantics)
+        self._tel: DosTelemetry | None = None
+        self._dos = False
+        ch = self.link.channel if isinstance(self.link, CommsLink) else None
+        if type(ch) is IdealChannel:
+            self._tel = DosTelemetry(self._core, ch.rtt_ms, ch.rtt_ms)
+        elif type(ch) is DosChannel:
+            self._tel, self._dos = DosTelemetry(self._core, ch.rtt_ms, ch.timeout_ms), True
+        self._obs_buf = np.zeros((1, self.obs_layout.size), dtype=np.float32)
+        self._tap_span = np.array([span for _, span in self._tap_norm], dtype=np.float64)
+        self._all_delivered = np.ones(len(self._names), dtype=bool)
+        self._pf_full: PowerFlow | None = None
         self._day: DayArrays | None = None
         self._hour = 0
+        self._done = False
         self._renderer: Any = None
 
     # -- episode -------------------------------------------------------------------------
@@ -248,111 +272,49 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
             plant_seed = int(rng.integers(2**32))
             rng = np.random.default_rng(plant_seed)  # the plant's own draw of the day
         profile = day_profile(self.case.spec.profile, day, len(self.case.net.load), rng)
-        self._day = day_arrays(self.case, profile, resolved)
+        inj = self._injections.day(profile, resolved)
+        self._day = day_arrays(profile.day, inj, resolved)
+        self._core.days.fill(0, day, inj, resolved)
+        self._core.start(self._row)
         self._hour = 0
-        self._cap = [0] * self._nc
-        self._tap = [min(max(0, lo), lo + span) for lo, span in self._tap_norm]
-        self._bat_set = [0.0] * len(self._lims)
-        self._bat_p = [0.0] * len(self._lims)
-        self._soc = list(self._soc0)
         self._done = False
-        self._pf.reset_warm_start()
-        vm, losses, load = self._solve(self._tap, self._cap, self._bat_p, 0)
-        self._vm = vm
+        core = self._core
         if isinstance(link, PlantLink):
-            self._end_cap, self._end_tap = list(self._cap), list(self._tap)
-            self._acked_mw = [0.0] * len(self._lims)
+            self._end_cap, self._end_tap = core.cap_on(0), core.tap_pos(0)
+            self._acked_mw = [0.0] * len(self._pmax)
             self._view = link.start(resolved.scenario, day, plant_seed)
             self._mirror(link.applied())
+        elif self._tel is not None:
+            self._tel.reset(self._row)
+            self._tel.poll(self._row, core.days.unreachable[0, :1] & self._dos, 0.0)
         else:
             link.reset(self.np_random, self._day.unreachable[0])
-            self._observe(self._cap, self._tap, self._soc, self._bat_p, 0.0)
+            self._observe(0.0)
         info = {
             "hour": 0,
             "day": day,
             "scenario": self.scenario_name,
-            "converged": vm is not None,
-            "losses_mw": losses,
-            "load_mw": load,
+            "converged": bool(core.converged[0]),
+            "losses_mw": float(core.losses_mw[0]),
+            "load_mw": float(core.load_mw[0]),
         }
         return self._obs(), info
 
-    def _solve(
-        self, tap: list[int], cap: list[int], bat_p: list[float], h: int
-    ) -> tuple[npt.NDArray[np.float64] | None, float, float]:
-        d = self._day
-        assert d is not None
-        if self.solver == "lightsim2grid":
-            vm, losses = self._pf.solve_lean(
-                tap,
-                cap,
-                bat_p,
-                self._q0,
-                d.load_p_mw[h],
-                d.load_q_mvar[h],
-                d.gen_p_mw[h],
-                d.outages[h],
-                d.sgen_p_mw[h] or None,
-            )
-            return vm, losses, self._pf.load_mw()
-        from gridresponder.grid.reference import solve_reference
-
-        sp = setpoints_of(d, h, tap, cap, bat_p)
-        r = solve_reference(self.case, sp)
-        return (r.vm_pu if r.converged else None), r.losses_mw, r.load_mw
-
     # -- one hour ------------------------------------------------------------------------
-    def _transition(self, dec: Decoded, delivered: list[bool]) -> Transition:
-        assert self._day is not None
-        h, nc, no = self._hour, self._nc, self._no
-        bset = [f * pm for f, pm in zip(dec.battery_frac, self._pmax, strict=True)]
-        if all(delivered):
-            cap, tap = list(dec.cap_on), list(dec.tap_pos)
-        else:  # an undelivered command leaves the device holding its setpoint
-            held = [not ok for ok in delivered]
-            cap = [b if f else a for a, b, f in zip(dec.cap_on, self._cap, held, strict=False)]
-            tap = [
-                b if f else a for a, b, f in zip(dec.tap_pos, self._tap, held[nc:], strict=False)
-            ]
-            bset = [
-                b if f else a for a, b, f in zip(bset, self._bat_set, held[nc + no :], strict=False)
-            ]
-        inj = self._day.injections[h]
-        if inj:
-            devs = self.case.devices
-            for name, value in inj.items():
-                kind, i = devs.kind_of(name), devs.index_of(name)
-                if kind == "capacitor":
-                    cap[i] = 1 if value >= 0.5 else 0
-                elif kind == "oltc":
-                    lo, span = self._tap_norm[i]
-                    tap[i] = min(max(round(value), lo), lo + span)
-                else:
-                    pm = self._pmax[i]
-                    bset[i] = min(max(float(value), -pm), pm)
-        p = self._bank.project(self._soc, bset)
-        vm, losses, load = self._solve(tap, cap, p, h)
-        soc = self._bank.advance(self._soc, p)
-        w = self.weights
-        soc_c = soc if w.soc_at == "next" else self._soc
-        c_cap, c_reg, c_dis, c_soc = rw.f_ctrl(
-            w, self._cap, cap, self._tap, tap, p, self._pmax, soc_c, self._soc0
-        )
-        total = load + losses + sum(-x for x in p if x < 0.0)
-        if vm is None:
-            terms = rw.RewardTerms(
-                0.0, c_cap, c_reg, c_dis, c_soc, 0.0, rw.f_diverge(w, self.case.n_bus, HOURS - h)
-            )
-        else:
-            terms = rw.RewardTerms(
-                self._band.excess_pu(vm.tolist()),
-                c_cap,
-                c_reg,
-                c_dis,
-                c_soc,
-                rw.f_power(w, losses, total),
-            )
-        return Transition(cap, tap, bset, p, soc, vm, losses, load, total, terms, delivered)
+    def _commands(self, action: npt.NDArray[Any]) -> npt.NDArray[np.float64]:
+        """(1, n_dev) the settings an action asks for."""
+        return self.layout.settings_batch(np.asarray(action).reshape(1, -1))
+
+    def _decoded(self, command: npt.NDArray[np.float64]) -> Decoded:
+        cols = self._core.cols
+        c = command[0]
+        return Decoded(c[cols.cap].astype(np.int64).tolist(), c[cols.tap].astype(np.int64).tolist(),
+                       (c[cols.bat] / cols.p_max_mw).tolist())  # fmt: skip
+
+    def _transition(
+        self, command: npt.NDArray[np.float64], delivered: npt.NDArray[np.bool_]
+    ) -> BatchStep:
+        return self._core.transition(None, command, delivered.reshape(1, -1))
 
     def step(
         self, action: npt.NDArray[Any]
@@ -365,40 +327,38 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
         if self._day is None or self._done:
             msg = "call reset() before step() (the episode has ended or not started)"
             raise InputError(msg)
-        dec = self.layout.decode(action)
+        cmd = self._commands(action)
         h = self._hour
         link = self.link
         if isinstance(link, PlantLink):
-            return self._step_plant(link, dec, h)
-        link.set_attacked(self._day.unreachable[h])
-        if link.fast:
-            delivered = link.send([])
+            return self._step_plant(link, self._decoded(cmd), h)
+        core = self._core
+        attacked = core.days.unreachable[0, h]
+        if self._tel is not None:
+            delivered = ~attacked if self._dos else self._all_delivered
         else:
-            cmds = [float(x) for x in dec.cap_on] + [float(x) for x in dec.tap_pos]
-            cmds += [f * pm for f, pm in zip(dec.battery_frac, self._pmax, strict=True)]
-            delivered = link.send(cmds)
-        t = self._transition(dec, delivered)
-        prev_cap, prev_tap = self._cap, self._tap
-        self._cap, self._tap, self._bat_set, self._bat_p, self._soc = (
-            t.cap_on,
-            t.tap_pos,
-            t.battery_set_mw,
-            t.battery_p_mw,
-            t.soc,
-        )
-        self._vm = t.vm_pu
+            link.set_attacked(self._day.unreachable[h])
+            delivered = np.array(link.send(cmd[0].tolist()), dtype=bool)
+        prev = core.setting[0].copy()
+        t = self._transition(cmd, delivered)
+        core.commit(None, t)
         self._hour = h + 1
-        self._observe(t.cap_on, t.tap_pos, t.soc, t.battery_p_mw, _DT_S)
-        terminated = t.vm_pu is None
+        if self._tel is not None:
+            self._tel.poll(None, attacked[None] & self._dos, _DT_S)
+        else:
+            self._observe(_DT_S)
+        terminated = not bool(t.converged[0])
         truncated = not terminated and self._hour >= HOURS
         self._done = terminated or truncated
-        info = step_info(self, t, dec, prev_cap, prev_tap, h)
-        return self._obs(), t.terms.reward, terminated, truncated, info
+        info = step_info(self, row_transition(t, 0, core.cols), cmd[0, core.cols.bat].tolist(),
+                         prev, h)  # fmt: skip
+        return self._obs(), float(t.reward[0]), terminated, truncated, info
 
     def _step_plant(
         self, link: PlantLink, dec: Decoded, h: int
     ) -> tuple[npt.NDArray[np.float32], SupportsFloat, bool, bool, dict[str, Any]]:
         """One hour on the plant (the class docstring's plant mode)."""
+        core = self._core
         bset = [f * pm for f, pm in zip(dec.battery_frac, self._pmax, strict=True)]
         settings = dict(zip(self._names, [*map(float, dec.cap_on), *map(float, dec.tap_pos),
                                           *bset], strict=True))  # fmt: skip
@@ -410,13 +370,15 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
         self._mirror(link.applied())
         truth = link.end_hour()
         prev_cap, prev_tap = self._end_cap, self._end_tap
-        t = truth_transition(self, truth, prev_cap, prev_tap, self._soc, list(self._bat_set),
-                             delivered, h)  # fmt: skip
-        # copies: the mirror changes in place when the next hour's attacker frames land
-        self._cap, self._tap, self._bat_p = list(t.cap_on), list(t.tap_pos), t.battery_p_mw
-        self._soc = t.soc
+        t = truth_transition(self, truth, prev_cap, prev_tap, core.soc[0].tolist(),
+                             core.battery_set_mw(0), delivered, h)  # fmt: skip
+        cols = core.cols
+        core.setting[0, cols.cap], core.setting[0, cols.tap] = t.cap_on, t.tap_pos
+        core.battery_p_mw[0], core.soc[0] = t.battery_p_mw, t.soc
+        core.vm_pu[0] = np.nan if t.vm_pu is None else t.vm_pu
+        core.converged[0] = t.vm_pu is not None
+        core.hour[0] = h + 1
         self._end_cap, self._end_tap = t.cap_on, t.tap_pos
-        self._vm = t.vm_pu
         self._hour = h + 1
         link.begin_hour(self._hour)
         self._mirror(link.applied())
@@ -424,28 +386,30 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
         terminated = t.vm_pu is None
         truncated = not terminated and self._hour >= HOURS
         self._done = terminated or truncated
-        info = step_info(self, t, dec, prev_cap, prev_tap, h)
+        prev = np.array([*prev_cap, *prev_tap, *t.battery_set_mw], dtype=np.float64)
+        info = step_info(self, t, bset, prev, h)
         return self._obs(), t.terms.reward, terminated, truncated, info
 
     def _mirror(self, applied: list[tuple[str, float]]) -> None:
         """Mirror the commands the plant applied onto the env's copy of the true setpoints."""
-        devs = self.case.devices
+        devs, setting = self.case.devices, self._core.setting
         for name, value in applied:
-            kind, i = devs.kind_of(name), devs.index_of(name)
+            kind, k = devs.kind_of(name), self._dev_index[name]
             if kind == "capacitor":
-                self._cap[i] = 1 if value >= 0.5 else 0
+                setting[0, k] = 1.0 if value >= 0.5 else 0.0
             elif kind == "oltc":
-                self._tap[i] = round(value)
+                setting[0, k] = round(value)
             else:
-                self._bat_set[i] = float(value)
+                setting[0, k] = float(value)
 
     # -- observation ---------------------------------------------------------------------
-    def _observe(
-        self, cap: list[int], tap: list[int], soc: list[float], p: list[float], dt_s: float
-    ) -> None:
-        """Read device telemetry through the channel into the control centre's view."""
+    def _observe(self, dt_s: float) -> None:
+        """Read device telemetry through a general channel into the control centre's view."""
         assert isinstance(self.link, CommsLink)
-        self._seen = read_telemetry(self.link, cap, tap, soc, p, dt_s, self._soc0)
+        c = self._core
+        soc, p_mw = c.soc[0].tolist(), c.battery_p_mw[0].tolist()
+        self._seen = read_telemetry(self.link, c.cap_on(0), c.tap_pos(0), soc, p_mw, dt_s,
+                                    c.bank.soc_init.tolist())  # fmt: skip
 
     def _obs(self) -> npt.NDArray[np.float32]:
         link = self.link
@@ -454,17 +418,19 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
             comms = (v.reachable, v.rtt_ms, v.age_s) if self.obs_layout.comms else None
             return observation_vector(v.vm_pu, self.case.n_bus, v.cap_on, v.tap_pos,
                                       self._tap_norm, v.soc, self._hour / HOURS, comms)  # fmt: skip
+        c = self._core
+        if self._tel is not None:
+            tel, cols, out = self._tel, c.cols, self._obs_buf
+            comms_t = (tel.reachable, tel.rtt_ms, tel.age_s) if self.obs_layout.comms else None
+            observation_batch(out, c.vm_pu, c.converged, tel.setting[:, cols.cap],
+                              tel.setting[:, cols.tap], cols.tap_min, self._tap_span, tel.soc,
+                              c.hour / HOURS, comms_t)  # fmt: skip
+            return out[0].copy()
+        vm = c.vm_pu[0] if c.converged[0] else None
         cap, tap, soc = self._seen
-        return build_observation(
-            self._vm,
-            self.case.n_bus,
-            cap,
-            tap,
-            self._tap_norm,
-            soc,
-            self._hour / HOURS,
-            link if self.obs_layout.comms else None,
-        )
+        comms_link = link if self.obs_layout.comms else None
+        return build_observation(vm, self.case.n_bus, cap, tap, self._tap_norm, soc,
+                                 self._hour / HOURS, comms_link)  # fmt: skip
 
     # -- for agents and baselines --------------------------------------------------------
     @property
@@ -502,10 +468,9 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
 
     def device_state(self) -> Decoded:
         """The true current setpoints (capacitors, taps, battery setpoint fractions)."""
+        c = self._core
         return Decoded(
-            list(self._cap),
-            list(self._tap),
-            [s / pm for s, pm in zip(self._bat_set, self._pmax, strict=True)],
+            c.cap_on(0), c.tap_pos(0), (c.setting[0, c.cols.bat] / c.cols.p_max_mw).tolist()
         )
 
     def hold_action(self) -> npt.NDArray[Any]:
@@ -549,14 +514,24 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
         if self._day is None or self._done:
             msg = "call reset() before simulate()"
             raise InputError(msg)
-        down = self._day.unreachable[self._hour]
-        return self._transition(self.layout.decode(action), [n not in down for n in self._names])
+        down = self._core.days.unreachable[0, self._hour]
+        return row_transition(self._transition(self._commands(action), ~down), 0, self._core.cols)
+
+    def _setpoints(self, hour: int) -> Setpoints:
+        """The :class:`Setpoints` of ``hour`` at the current true device states."""
+        assert self._day is not None
+        c = self._core
+        return setpoints_of(self._day, hour, c.tap_pos(0), c.cap_on(0), c.battery_p_mw[0].tolist())
+
+    def _full_flow(self) -> PowerFlow:
+        """A power flow of its own for full results (the batch's models track what it pushed)."""
+        if self._pf_full is None:
+            self._pf_full = PowerFlow(self.case, validate=False)
+        return self._pf_full
 
     def grid_result(self) -> Any:
         """The full :class:`~gridresponder.grid.PowerFlowResult` of the current hour (re-solved)."""
-        assert self._day is not None
-        sp = setpoints_of(self._day, max(self._hour - 1, 0), self._tap, self._cap, self._bat_p)
-        return self._pf.solve(sp)
+        return self._full_flow().solve(self._setpoints(max(self._hour - 1, 0)))
 
     # -- for the response engine ---------------------------------------------------------
     def measure(self) -> Any:
@@ -566,9 +541,7 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
         branch currents and loading): what the SCADA system measures before this hour's
         commands.
         """
-        assert self._day is not None
-        h = min(self._hour, HOURS - 1)
-        return self._pf.solve(setpoints_of(self._day, h, self._tap, self._cap, self._bat_p))
+        return self._full_flow().solve(self._setpoints(min(self._hour, HOURS - 1)))
 
     def continue_after_divergence(self) -> None:
         """Keep the day going after a diverged hour (terminated for training, not for operation).
@@ -583,7 +556,7 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
         """Names of the elements out of service in the hour the next action controls."""
         if self._day is None or self._hour >= HOURS:
             return ()
-        names = self._pf.branch_names(self.case)
+        names = PowerFlow.branch_names(self.case)
         net = self.case.net
         out = []
         for element, idx in sorted(self._day.outages[self._hour]):
@@ -595,13 +568,17 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
 
     def soc_now(self) -> tuple[float, ...]:
         """Battery states of charge now (fractions), in device order."""
-        return tuple(self._soc)
+        return tuple(self._core.soc[0].tolist())
 
     def last_vm(self) -> npt.NDArray[np.float64]:
         """(n_bus,) voltages of the last solve, p.u. (NaN after a diverged one)."""
-        if self._vm is None:
-            return np.full(self.case.n_bus, np.nan)
-        return np.asarray(self._vm, dtype=float).copy()
+        return self._core.vm_pu[0].copy()
+
+    @property
+    def solved_vm_pu(self) -> npt.NDArray[np.float64] | None:
+        """(n_bus,) voltages of the last solve, p.u., or None when it diverged (a view)."""
+        c = self._core
+        return c.vm_pu[0] if c.converged[0] else None
 
     def render(self) -> npt.NDArray[np.uint8] | None:  # type: ignore[override]
         """An RGB image of the bus-voltage profile against the limits, with device states."""
@@ -611,7 +588,9 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
 
         if self._renderer is None:
             self._renderer = VoltageRenderer(self.case)
-        return self._renderer.draw(self._vm, self._cap, self._tap, self._soc, self._hour)
+        c = self._core
+        return self._renderer.draw(self.solved_vm_pu, c.cap_on(0), c.tap_pos(0), c.soc[0].tolist(),
+                                   self._hour)  # fmt: skip
 
     def close(self) -> None:
         """Release the renderer's figure."""

@@ -69,19 +69,45 @@ class DayInjections:
 
     @classmethod
     def of(cls, case: Case, profile: DayProfile, scenario: ResolvedScenario) -> DayInjections:
+        """The day's injections (:meth:`InjectionBase.day`'s formula)."""
+        return InjectionBase.of(case).day(profile, scenario)
+
+
+@dataclass(frozen=True, slots=True)
+class InjectionBase:
+    """A case's base injections, read once from its network (for resets in a hot loop).
+
+    Attributes:
+        load_p_mw, load_q_mvar: (n_load,) base demand.
+        gen_p_mw: (n_gen,) base dispatch of ``net.gen``.
+        sgen_p_mw: (n_sgen,) base output of ``net.sgen``.
+    """
+
+    load_p_mw: npt.NDArray[np.float64]
+    load_q_mvar: npt.NDArray[np.float64]
+    gen_p_mw: npt.NDArray[np.float64]
+    sgen_p_mw: npt.NDArray[np.float64]
+
+    @classmethod
+    def of(cls, case: Case) -> InjectionBase:
+        """The base injections of ``case``."""
+        net = case.net
+        return cls(
+            net.load.p_mw.to_numpy(dtype=float),
+            net.load.q_mvar.to_numpy(dtype=float),
+            net.gen.p_mw.to_numpy(dtype=float),
+            net.sgen.p_mw.to_numpy(dtype=float),
+        )
+
+    def day(self, profile: DayProfile, scenario: ResolvedScenario) -> DayInjections:
         """Loads: base × profile multiplier × per-load factor × scenario load factor.
 
         Generation: base × the profile multiplier.
         """
-        net = case.net
         scale = profile.multiplier[:, None] * profile.bus_factors * scenario.load_factor
         m = profile.multiplier[:, None]
-        return cls(
-            net.load.p_mw.to_numpy(dtype=float) * scale,
-            net.load.q_mvar.to_numpy(dtype=float) * scale,
-            net.gen.p_mw.to_numpy(dtype=float) * m,
-            net.sgen.p_mw.to_numpy(dtype=float) * m,
-        )
+        return DayInjections(self.load_p_mw * scale, self.load_q_mvar * scale,
+                             self.gen_p_mw * m, self.sgen_p_mw * m)  # fmt: skip
 
 
 class DayConditions:

@@ -17,10 +17,12 @@ lightsim2grid 1.2 quirks handled here:
 from __future__ import annotations
 
 import cmath
+import copy
 import logging
 import warnings
 from collections import deque
 from collections.abc import Callable, Iterable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -80,6 +82,33 @@ def trafo_base_ratios(case: Case) -> npt.NDArray[np.float64]:
         / (t.vn_lv_kv.to_numpy() / vn.loc[t.lv_bus].to_numpy()),
         dtype=float,
     )
+
+
+@dataclass(frozen=True, slots=True)
+class ModelLayout:
+    """Where a case's controllable elements sit in its lightsim2grid model.
+
+    Attributes:
+        oltc_trafo: (n_oltc,) transformer position of each OLTC.
+        oltc_step: (n_oltc,) ratio step per tap, fraction.
+        oltc_ratio0: (n_oltc,) off-nominal ratio at tap 0.
+        cap_shunt: (n_cap,) shunt position of each capacitor.
+        battery_storage: (n_bat,) storage position of each battery.
+        n_storage, n_gen, n_sgen: element counts in the model (``n_gen`` includes the slack).
+    """
+
+    oltc_trafo: tuple[int, ...]
+    oltc_step: tuple[float, ...]
+    oltc_ratio0: tuple[float, ...]
+    cap_shunt: tuple[int, ...]
+    battery_storage: tuple[int, ...]
+    n_storage: int
+    n_gen: int
+    n_sgen: int
+
+    def ratios(self, tap_pos: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
+        """(..., n_oltc) ratios of tap positions (pandapower's formula, HV-side taps)."""
+        return np.asarray(self.oltc_ratio0) * (1.0 + tap_pos * np.asarray(self.oltc_step))
 
 
 class PowerFlow:
@@ -185,8 +214,36 @@ class PowerFlow:
         self._oltc_step_l: list[float] = self._oltc_step.tolist()
         self._cap_pos_l: list[int] = self._cap_pos.tolist()
         self._bat_pos_l: list[int] = self._bat_pos.tolist()
-        self._load_pos_l: list[int] = list(range(len(self._a_lp)))
-        self._gen_pos_l: list[int] = list(range(len(self._a_gp)))
+        gm = self._gm
+        n_gen_model, n_sgen_model = len(gm.get_generators()), len(gm.get_static_generators())
+        self._load_mask = np.ones(len(self._a_lp), dtype=bool)
+        self._gen_mask = np.arange(n_gen_model) < len(self._a_gp)  # the slack comes last
+        self._gen_buf = np.zeros(n_gen_model, dtype=np.float32)
+        self._sgen_mask = np.arange(n_sgen_model) < len(self._a_sg)
+        self._sgen_buf = np.zeros(n_sgen_model, dtype=np.float32)
+        self._bat_mask = np.zeros(len(gm.get_storages()), dtype=bool)
+        self._bat_mask[self._bat_pos] = True
+        self._bat_buf = np.zeros(len(self._bat_mask), dtype=np.float32)
+        self._lp_applied = np.array(self._a_lp, dtype=np.float32)
+        # push the neutral injections once: the model then holds exactly what the (float32)
+        # buffers say, which the power-balance losses rely on
+        self.set_gens(np.array(self._a_gp, dtype=np.float32))
+        self.set_sgens(np.array(self._a_sg, dtype=np.float32))
+        self.set_battery_p(np.array(self._a_bp, dtype=np.float32))
+        self.set_loads(self._lp_applied, np.array(self._a_lq, dtype=np.float32))
+        self._layout = ModelLayout(
+            tuple(self._oltc_pos_l),
+            tuple(self._oltc_step_l),
+            tuple(self._ratio0[self._oltc_pos].tolist()),
+            tuple(self._cap_pos_l),
+            tuple(self._bat_pos_l),
+            len(self._bat_mask),
+            n_gen_model,
+            n_sgen_model,
+        )
+        if np.any(self.case.net.shunt.p_mw.to_numpy() != 0.0):
+            msg = f"{self.case.name}: a shunt with active power (the loss balance assumes none)"
+            raise ValueError(msg)
 
     def _apply_lists(
         self,
@@ -202,44 +259,245 @@ class PowerFlow:
     ) -> None:
         """Push to the grid model the setpoint groups that differ from the last applied ones.
 
-        A group that differs is written whole through ``map`` (the per-element loop runs in
-        C); rewriting an unchanged element sets the same value, so results are unaffected.
+        Each group goes through the primitives below (array setters where lightsim2grid has
+        them); rewriting an unchanged element sets the same value, so results are unaffected.
         """
-        gm = self._gm
         if tap != self._a_tap:
-            r0, step_l, pos_l = self._ratio0_l, self._oltc_step_l, self._oltc_pos_l
-            ratios = [
-                r0[p] * (1.0 + float(t) * s) for p, t, s in zip(pos_l, tap, step_l, strict=True)
-            ]
-            _consume(map(gm.change_ratio_trafo, pos_l, ratios))
-            self._a_tap = list(tap)
+            self.set_taps(tap)
         if cap != self._a_cap:
-            pos_c = self._cap_pos_l
-            for k, (a, b) in enumerate(zip(cap, self._a_cap, strict=True)):
-                if a != b:
-                    (gm.reactivate_shunt if a else gm.deactivate_shunt)(pos_c[k])
-            self._a_cap = list(cap)
+            self.switch_capacitors(cap)
         if bp != self._a_bp:
-            _consume(map(gm.change_p_storage, self._bat_pos_l, [-float(x) for x in bp]))
+            self.set_battery_p(np.array(bp, dtype=np.float32))
             self._a_bp = list(bp)
         if bq != self._a_bq:
-            _consume(map(gm.change_q_storage, self._bat_pos_l, [-float(x) for x in bq]))
+            _consume(map(self._gm.change_q_storage, self._bat_pos_l, [-float(x) for x in bq]))
             self._a_bq = list(bq)
-        if lp != self._a_lp:
-            _consume(map(gm.change_p_load, self._load_pos_l, lp))
-            self._a_lp = list(lp)
-        if lq != self._a_lq:
-            _consume(map(gm.change_q_load, self._load_pos_l, lq))
-            self._a_lq = list(lq)
+        if lp != self._a_lp or lq != self._a_lq:
+            self.set_loads(np.array(lp, dtype=np.float32), np.array(lq, dtype=np.float32))
+            self._a_lp, self._a_lq = list(lp), list(lq)
         if gp != self._a_gp:
-            _consume(map(gm.change_p_gen, self._gen_pos_l, [float(x) for x in gp]))
+            self.set_gens(np.array(gp, dtype=np.float32))
             self._a_gp = list(gp)
         if sg is not None and sg != self._a_sg:
-            _consume(map(gm.change_p_sgen, range(len(sg)), [float(x) for x in sg]))
+            self.set_sgens(np.array(sg, dtype=np.float32))
             self._a_sg = list(sg)
         if outages != self._a_out:
-            self._apply_outages(self._a_out, outages)
-            self._a_out = outages
+            self.set_outages(outages)
+
+    # -- the primitives every solve path pushes through (one home for each setter) -------
+    def set_taps(self, tap: list[int]) -> None:
+        """(n_oltc,) tap positions: the ratios (pandapower's formula) pushed one by one.
+
+        lightsim2grid has no array setter for ratios (``update_trafos_parameters`` does not
+        change them).
+        """
+        r0, step_l, pos_l = self._ratio0_l, self._oltc_step_l, self._oltc_pos_l
+        ratios = [r0[p] * (1.0 + float(t) * s) for p, t, s in zip(pos_l, tap, step_l, strict=True)]
+        _consume(map(self._gm.change_ratio_trafo, pos_l, ratios))
+        self._a_tap = list(tap)
+
+    def switch_capacitors(self, cap: list[bool] | list[int]) -> None:
+        """(n_cap,) capacitor status: one (de)activation per capacitor that changed."""
+        gm, pos_c = self._gm, self._cap_pos_l
+        for k, (a, b) in enumerate(zip(cap, self._a_cap, strict=True)):
+            if a != b:
+                (gm.reactivate_shunt if a else gm.deactivate_shunt)(pos_c[k])
+        self._a_cap = list(cap)
+
+    def set_battery_p(self, p_mw: npt.NDArray[np.float32]) -> None:
+        """(n_bat,) battery active power, generator convention (+ discharge), MW."""
+        if len(p_mw):
+            buf = np.zeros(len(self._bat_mask), dtype=np.float32)  # fresh: push_row shares its
+            buf[self._bat_pos] = -p_mw
+            self._gm.update_storages_p(self._bat_mask, buf)
+            self._bat_buf = buf
+
+    def set_loads(self, p_mw: npt.NDArray[np.float32], q_mvar: npt.NDArray[np.float32]) -> None:
+        """(n_load,) active and reactive demand, MW and Mvar (float32: lightsim2grid's type)."""
+        self._gm.update_loads_p(self._load_mask, p_mw)
+        self._gm.update_loads_q(self._load_mask, q_mvar)
+        self._lp_applied = p_mw.copy()
+
+    def set_gens(self, p_mw: npt.NDArray[np.float32]) -> None:
+        """(n_gen,) dispatch of ``net.gen`` rows, MW."""
+        if len(p_mw):
+            buf = np.zeros(len(self._gen_mask), dtype=np.float32)
+            buf[: len(p_mw)] = p_mw
+            self._gm.update_gens_p(self._gen_mask, buf)
+            self._gen_buf = buf
+
+    def set_sgens(self, p_mw: npt.NDArray[np.float32]) -> None:
+        """(n_sgen,) output of ``net.sgen`` rows, MW."""
+        if len(p_mw):
+            buf = np.zeros(len(self._sgen_mask), dtype=np.float32)
+            buf[: len(p_mw)] = p_mw
+            self._gm.update_sgens_p(self._sgen_mask, buf)
+            self._sgen_buf = buf
+
+    def set_outages(self, outages: frozenset[tuple[str, int]]) -> None:
+        """The elements out of service (``(table, pandapower index)``); resets the warm start."""
+        self._apply_outages(self._a_out, outages)
+        self._a_out = outages
+
+    @property
+    def applied_taps(self) -> list[int]:
+        """(n_oltc,) tap positions as last applied (do not mutate)."""
+        return self._a_tap
+
+    @property
+    def applied_caps(self) -> list[bool] | list[int]:
+        """(n_cap,) capacitor status as last applied (do not mutate)."""
+        return self._a_cap
+
+    @property
+    def outages(self) -> frozenset[tuple[str, int]]:
+        """The elements out of service as last applied."""
+        return self._a_out
+
+    @property
+    def load_in_service(self) -> npt.NDArray[np.bool_]:
+        """(n_load,) the loads the outages applied last leave in service (read-only view)."""
+        view = self._applied_load_in.view()
+        view.flags.writeable = False
+        return view
+
+    def clone(self) -> PowerFlow:
+        """An independent copy (its own grid model, applied state and warm start).
+
+        Copying the converted model costs well under a millisecond; converting the case
+        again (the constructor) some tens.
+        """
+        other = copy.copy(self)
+        fresh = {
+            "_gm": self._gm.copy(),
+            "_v_warm": self._v_warm.copy(),
+            "_applied_load_in": self._applied_load_in.copy(),
+            "_lp_applied": self._lp_applied.copy(),
+            "_gen_buf": self._gen_buf.copy(),
+            "_sgen_buf": self._sgen_buf.copy(),
+            "_bat_buf": self._bat_buf.copy(),
+            "_island_cache": dict(self._island_cache),
+        }
+        for name in ("_a_tap", "_a_cap", "_a_bp", "_a_bq", "_a_lp", "_a_lq", "_a_gp", "_a_sg"):
+            fresh[name] = list(getattr(self, name))
+        for name, value in fresh.items():
+            setattr(other, name, value)
+        return other
+
+    @property
+    def islanded(self) -> bool:
+        """The outages applied last split the network (every solve then diverges)."""
+        return self._islanded
+
+    def newton(self) -> npt.NDArray[np.complex128] | None:
+        """Warm-started Newton-Raphson on what was pushed: (n_bus,) complex V, or None.
+
+        None when the grid is islanded or the solve diverged (the next one starts flat).
+        """
+        if self._islanded:
+            return None
+        try:
+            v = self._gm.ac_pf(self._v_warm, self.max_iter, self.tol_pu)
+        except Exception as exc:  # lightsim2grid raises on e.g. an islanded bus
+            logger.debug("power flow failed: %s", exc)
+            v = np.empty(0, dtype=np.complex128)
+        if v.size == 0 or not cmath.isfinite(v.sum()):  # one reduction: NaN/inf propagate
+            self._v_warm = self._v_init.copy()
+            return None
+        self._v_warm = v
+        return v
+
+    # -- the batch's row push (grid.batch computes what changed for all rows at once) ---------
+    @property
+    def layout(self) -> ModelLayout:
+        """Positions and constants of the controllable elements in the grid model."""
+        return self._layout
+
+    def push_row(
+        self,
+        taps: list[int],
+        tap_changed: list[int],
+        ratios: list[float],
+        caps: list[int],
+        cap_changed: list[int],
+        storage_p32: npt.NDArray[np.float32],
+        load_p32: npt.NDArray[np.float32],
+        load_q32: npt.NDArray[np.float32],
+        gen_p32: npt.NDArray[np.float32],
+        sgen_p32: npt.NDArray[np.float32],
+    ) -> None:
+        """Push one grid's hour, the changes already worked out (the batch's hot path).
+
+        Args:
+            taps: (n_oltc,) the new tap positions (become the applied ones).
+            tap_changed: OLTC indices whose position changed; ``ratios`` their new ratios.
+            ratios: the changed OLTCs' ratios (:meth:`ModelLayout.ratios`).
+            caps: (n_cap,) the new capacitor status.
+            cap_changed: capacitor indices whose status changed.
+            storage_p32: (n_storage,) storage power in the model's load convention (-P), MW.
+            load_p32: (n_load,) active demand, MW.
+            load_q32: (n_load,) reactive demand, Mvar.
+            gen_p32: (n_gen_model,) generator set-points (the slack's entry is not used).
+            sgen_p32: (n_sgen_model,) static generator output.
+        """
+        gm, lay = self._gm, self._layout
+        if tap_changed:
+            pos = lay.oltc_trafo
+            _consume(map(gm.change_ratio_trafo, [pos[k] for k in tap_changed], ratios))
+            self._a_tap = taps
+        if cap_changed:
+            pos_c = lay.cap_shunt
+            for k in cap_changed:
+                (gm.reactivate_shunt if caps[k] else gm.deactivate_shunt)(pos_c[k])
+            self._a_cap = caps
+        gm.update_storages_p(self._bat_mask, storage_p32)
+        gm.update_loads_p(self._load_mask, load_p32)
+        gm.update_loads_q(self._load_mask, load_q32)
+        if len(gen_p32):
+            gm.update_gens_p(self._gen_mask, gen_p32)
+        if len(sgen_p32):
+            gm.update_sgens_p(self._sgen_mask, sgen_p32)
+        # what the list path compares against is now unknown: force its next push
+        self._a_bp = self._a_lp = self._a_lq = self._a_gp = self._a_sg = []
+        self._bat_buf, self._lp_applied = storage_p32, load_p32
+        self._gen_buf, self._sgen_buf = gen_p32, sgen_p32
+
+    def newton_raw(self) -> npt.NDArray[np.complex128] | None:
+        """:meth:`newton` without the finiteness check (the batch checks all rows at once).
+
+        A non-finite result must be followed by :meth:`reset_warm_start`.
+        """
+        if self._islanded:
+            return None
+        try:
+            v: npt.NDArray[np.complex128] = self._gm.ac_pf(self._v_warm, self.max_iter, self.tol_pu)
+        except Exception as exc:  # lightsim2grid raises on e.g. an islanded bus
+            logger.debug("power flow failed: %s", exc)
+            self._v_warm = self._v_init.copy()
+            return None
+        if v.size == 0:
+            self._v_warm = self._v_init.copy()
+            return None
+        self._v_warm = v
+        return v
+
+    @property
+    def solver_time_s(self) -> float:
+        """Seconds lightsim2grid has spent in Newton-Raphson on this model (cumulative)."""
+        return float(self._gm.get_computation_time())
+
+    def gen_p_mw(self) -> npt.NDArray[np.float64]:
+        """(n_gen_model,) generator active output after a solve (slack last), MW."""
+        return self._gm.get_gen_res()[0]
+
+    def gen_p_sum_mw(self) -> float:
+        """Total active output of the generators (slack included) after :meth:`newton`, MW.
+
+        With the known injections this gives the losses from one reduction:
+        ``losses = gens + sgens + batteries - loads`` (:meth:`solve_lean`); the shunts of
+        the cases carry no active power (checked at construction).
+        """
+        return float(self._gm.get_gen_res()[0].sum())
 
     def _apply(self, sp: Setpoints) -> None:
         self._apply_lists(
@@ -321,15 +579,9 @@ class PowerFlow:
         self._apply(sp)
         if self._islanded:
             return self._diverged(sp, islanded=True)
-        try:
-            v = self._gm.ac_pf(self._v_warm, self.max_iter, self.tol_pu)
-        except Exception as exc:  # lightsim2grid raises on e.g. an islanded bus
-            logger.debug("power flow failed: %s", exc)
-            v = np.empty(0, dtype=np.complex128)
-        if v.size == 0 or not np.all(np.isfinite(v)):
-            self._v_warm = self._v_init.copy()
+        v = self.newton()
+        if v is None:
             return self._diverged(sp)
-        self._v_warm = v
         return self._result(v, sp)
 
     def solve_lean(
@@ -366,28 +618,29 @@ class PowerFlow:
             outages,
             sgen_p_mw,
         )
-        if self._islanded:
+        v = self.newton()
+        if v is None:
             return None, float("nan")
-        try:
-            v = self._gm.ac_pf(self._v_warm, self.max_iter, self.tol_pu)
-        except Exception as exc:  # lightsim2grid raises on e.g. an islanded bus
-            logger.debug("power flow failed: %s", exc)
-            v = np.empty(0, dtype=np.complex128)
-        if v.size == 0 or not cmath.isfinite(v.sum()):  # one reduction: NaN/inf propagate
-            self._v_warm = self._v_init.copy()
-            return None, float("nan")
-        self._v_warm = v
-        gm = self._gm
-        p1 = np.concatenate([gm.get_line_res1()[0], gm.get_trafo_res1()[0]])
-        p2 = np.concatenate([gm.get_line_res2()[0], gm.get_trafo_res2()[0]])
-        return np.abs(v), float((p1 + p2).sum())
+        return np.abs(v), self.balance_losses_mw()
+
+    def balance_losses_mw(self) -> float:
+        """Branch losses after :meth:`newton` from the power balance, MW.
+
+        ``gens (slack included) + sgens + batteries (+ discharge) - in-service loads``, each
+        as applied (float32); equal to the branches' summed ``p_from + p_to`` within the
+        solver's tolerance. :class:`~gridresponder.grid.batch.BatchPowerFlow` uses the same
+        formula on arrays.
+        """
+        sgen = float(self._sgen_buf.sum(dtype=np.float64))
+        bat = -float(self._bat_buf.sum(dtype=np.float64))
+        return self.gen_p_sum_mw() + sgen + bat - self.load_mw()
 
     def load_mw(self) -> float:
-        """Total active demand of the in-service loads last applied, MW."""
-        if not self._a_out:
-            return sum(self._a_lp)
-        on = self._applied_load_in.tolist()
-        return sum(p for p, k in zip(self._a_lp, on, strict=True) if k)
+        """Total active demand of the in-service loads last applied (as applied, float32), MW."""
+        p = self._lp_applied
+        if self._a_out:
+            return float(p[self._applied_load_in].sum(dtype=np.float64))
+        return float(p.sum(dtype=np.float64))
 
     def _diverged(self, sp: Setpoints, *, islanded: bool = False) -> PowerFlowResult:
         nb = len(self.bus_numbers)

@@ -267,6 +267,26 @@ class TapDeltaCoding:
             a[i] = min(max(h[i] + a[i] - self.max_steps, 0), self.inner_nvec[i] - 1)
         return a
 
+    def absolute_batch(
+        self, actions: npt.NDArray[np.int64], hold: npt.NDArray[np.int64]
+    ) -> npt.NDArray[np.int64]:
+        """(m, n) absolute actions of (m, n) relative ones (:meth:`absolute`, row by row).
+
+        Args:
+            actions: (m, n) relative actions.
+            hold: (m, n) the absolute entries that keep each device where it is.
+        """
+        a = np.asarray(actions, dtype=np.int64).copy()
+        h = np.asarray(hold, dtype=np.int64)
+        if self.cap_entries:
+            c = list(self.cap_entries)
+            a[:, c] = h[:, c] ^ (a[:, c] != 0)
+        if self.tap_entries:
+            t = list(self.tap_entries)
+            top = np.array([self.inner_nvec[i] - 1 for i in t], dtype=np.int64)
+            a[:, t] = np.clip(h[:, t] + a[:, t] - self.max_steps, 0, top)
+        return a
+
     def mask(self, inner: npt.NDArray[np.bool_]) -> npt.NDArray[np.bool_]:
         """The flat mask of the relative action from the absolute action's (held: only hold)."""
         parts, pos = [], 0
