@@ -6,7 +6,7 @@
 Each ``NAME=PATH`` trains PPO with that TOML (empty: today's defaults) for ``--steps`` env
 steps per seed on ``--case`` / ``--scenario``, into ``OUT/NAME/seed-S``. Prints one markdown
 table (steps/s, final reward = mean of the last 10 % of episodes, steps to the level the
-*first* config's median final reward reaches at 95 % of its improvement) and writes
+*first* config's median final reward reaches at 95 % of its improvement, or ``--level``) and writes
 ``OUT/curves.png`` (smoothed episode reward against env steps, one line per run).
 """
 
@@ -46,6 +46,12 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=200_000)
     ap.add_argument("--case", default="wscc9")
     ap.add_argument("--scenario", default="dos-battery1")
+    ap.add_argument(
+        "--level",
+        type=float,
+        default=None,
+        help="reward level for 'steps to' (default: 95 %% of the first config's improvement)",
+    )
     args = ap.parse_args()
     out = Path(args.out)
     runs: dict[str, list[tuple[int, Path, float]]] = {}
@@ -62,7 +68,9 @@ def main() -> None:
                 sps = train(cfg, run_dir, progress=False).steps_per_s
             runs.setdefault(name, []).append((seed, run_dir, sps))
     first = next(iter(runs))
-    level = statistics.median(target_level(read_curve(d)) for _, d, _ in runs[first])
+    level = args.level
+    if level is None:
+        level = statistics.median(target_level(read_curve(d)) for _, d, _ in runs[first])
     print(f"| config | seed | steps/s | final reward | steps to {level:.4f} |")
     print("|---|---|---|---|---|")
     fig, ax = plt.subplots(figsize=(7, 4))
@@ -76,6 +84,8 @@ def main() -> None:
             ax.plot(c.timesteps, c.smoothed(50), color=colours[k % len(colours)], lw=1,
                     label=name if seed == items[0][0] else None)  # fmt: skip
     ax.axhline(level, color="grey", ls=":", lw=1)
+    if level < 0:
+        ax.set_ylim(5 * level, 0)  # the approach to the final reward, not the first episodes
     ax.set_xlabel("env steps")
     ax.set_ylabel("episode reward (50-episode mean)")
     ax.set_title(f"PPO {args.case} / {args.scenario}, seeds {', '.join(map(str, args.seeds))}")

@@ -127,8 +127,11 @@ class EpisodeRecorder(VecEnvWrapper):
                 self._finish(i, info)
         return obs, rewards, dones, infos
 
-    def _record(self, s: EpisodeSummary) -> None:
+    def _record(self, s: EpisodeSummary, f_ctrl: float | None = None) -> None:
+        """Log one finished episode (``f_ctrl``: its summed F_ctrl, else the four terms')."""
         t = s.terms
+        if f_ctrl is None:
+            f_ctrl = t["f_ctrl_cap"] + t["f_ctrl_reg"] + t["f_ctrl_dis"] + t["f_ctrl_soc"]
         self.records.append(
             EpisodeRecord(
                 timesteps=self.timesteps,
@@ -136,7 +139,7 @@ class EpisodeRecorder(VecEnvWrapper):
                 day=s.day,
                 length_h=s.length_h,
                 reward=s.reward,
-                f_ctrl=t["f_ctrl_cap"] + t["f_ctrl_reg"] + t["f_ctrl_dis"] + t["f_ctrl_soc"],
+                f_ctrl=f_ctrl,
                 **{k: t[k] for k in TERMS if k != "f_ctrl"},
                 violations=s.violations,
                 violation_hours=s.violation_hours,
@@ -169,28 +172,27 @@ class EpisodeRecorder(VecEnvWrapper):
             a.vm_n += 1
 
     def _finish(self, i: int, info: dict[str, Any]) -> None:
+        """Close env ``i``'s episode summed from per-step infos (single-env copies)."""
         a = self._acc[i]
         t = a.terms
         reward = -(t["f_volt"] + t["f_ctrl"] + t["f_power"] + t["f_diverge"])
-        self.records.append(
-            EpisodeRecord(
-                timesteps=self.timesteps,
-                env_index=i,
-                day=int(info["day"]),
-                length_h=a.length,
-                reward=reward,
-                **{k: t[k] for k in TERMS},
-                violations=a.viol,
-                violation_hours=a.viol_h,
-                max_dev_pu=a.dev,
-                losses_mwh=a.losses,
-                loss_ratio=a.losses / a.total if a.total > 0 else math.nan,
-                switches=a.switches,
-                diverged=not info["converged"],
-            )
+        summary = EpisodeSummary(
+            i,
+            int(info["day"]),
+            str(info.get("scenario", "")),
+            a.length,
+            reward,
+            {k: t[k] for k in TERMS if k != "f_ctrl"},
+            int(a.viol),
+            int(a.viol_h),
+            a.dev,
+            a.losses,
+            a.total,
+            int(a.switches),
+            not info["converged"],
+            None if a.vm_sum is None else a.vm_sum / a.vm_n,
         )
-        if a.vm_sum is not None:
-            self.voltages.append((self.timesteps, a.vm_sum / a.vm_n))
+        self._record(summary, f_ctrl=t["f_ctrl"])
         self._acc[i] = _Acc()
 
     def drain(self) -> tuple[list[EpisodeRecord], list[tuple[int, npt.NDArray[np.float64]]]]:

@@ -53,17 +53,20 @@ class TrainConfig:
     """seed of torch, of the policy's sampling and of env ``i`` (``seed + i``)"""
     total_steps: int = 200_000
     """env steps (hours) of training, summed over envs; rounded up to a whole rollout"""
-    n_envs: int = 8
-    """parallel env copies"""
+    n_envs: int = 32
+    """parallel env copies (grids of the batched env: 32 amortize the learner's per-step
+    policy call; was 8 with SB3's DummyVecEnv)"""
     vec_env: str = "auto"
     """``auto`` (``batched`` wherever it applies, else ``dummy``; the choice is logged and in
     ``model.json``), ``batched`` (one :class:`~gridresponder.env.vector.VoltVarVecEnv`: the
     fastest; ideal or DoS channel, no RID, no env wrapper), ``dummy`` (SB3's loop over single
     envs, one process: any channel, RID, env wrappers) or ``subproc``"""
     n_steps: int = 64
-    """PPO: steps per env per rollout (rollout = ``n_steps * n_envs``)"""
-    batch_size: int = 256
-    """PPO: minibatch size"""
+    """PPO: steps per env per rollout (rollout = ``n_steps * n_envs`` = 2048; was 512)"""
+    batch_size: int = 512
+    """PPO: minibatch size (was 256: 40 gradient steps per 2048 samples now against 80; with
+    4 epochs or 1024-sample batches the final reward fell to -0.056 and -0.038 against -0.024
+    over 3 seeds; the curves are in ``docs/agents.md``)"""
     n_epochs: int = 10
     """PPO: passes over each rollout"""
     learning_rate: float = 1e-3

@@ -139,8 +139,9 @@ class BatteryBank:
         self, soc: npt.NDArray[np.float64], p_cmd_mw: npt.NDArray[np.float64]
     ) -> npt.NDArray[np.float64]:
         """(..., n_bat) delivered power for each command, MW (see :func:`project_power_mw`)."""
-        hi = np.clip((soc - self.soc_min) * self._k_dis, 0.0, self.p_max_mw)
-        lo = np.clip((soc - self.soc_max) * self._k_chg, -self.p_max_mw, 0.0)
+        # min/max ufuncs, not np.clip: its Python wrapper costs more than the arithmetic here
+        hi = np.minimum(np.maximum((soc - self.soc_min) * self._k_dis, 0.0), self.p_max_mw)
+        lo = np.maximum(np.minimum((soc - self.soc_max) * self._k_chg, 0.0), -self.p_max_mw)
         return np.minimum(np.maximum(p_cmd_mw, lo), hi)
 
     def advance(
@@ -148,4 +149,4 @@ class BatteryBank:
     ) -> npt.NDArray[np.float64]:
         """(..., n_bat) SoC after delivering ``p_mw`` for one step (see :func:`next_soc`)."""
         new = soc - p_mw * np.where(p_mw >= 0.0, self._dsoc_dis, self._dsoc_chg)
-        return np.clip(new, self.soc_min, self.soc_max)
+        return np.minimum(np.maximum(new, self.soc_min), self.soc_max)

@@ -239,14 +239,15 @@ def observation_batch(
     """
     n_bus, nc, no, nb = vm_pu.shape[1], cap.shape[1], tap.shape[1], soc.shape[1]
     k = n_bus
-    np.clip(vm_pu, VM_OBS_MIN_PU, VM_OBS_MAX_PU, out=out[:, :k], casting="same_kind")
+    # min/max ufuncs, not np.clip (its Python wrapper is most of the cost on small arrays)
+    np.minimum(np.maximum(vm_pu, VM_OBS_MIN_PU), VM_OBS_MAX_PU, out=out[:, :k], casting="same_kind")
     if not converged.all():
         out[~converged, :k] = VM_OBS_MIN_PU
     out[:, k : k + nc] = cap
     k += nc
-    out[:, k : k + no] = np.clip(2.0 * (tap - tap_min) / tap_span - 1.0, -1.0, 1.0)
+    out[:, k : k + no] = np.minimum(np.maximum(2.0 * (tap - tap_min) / tap_span - 1.0, -1.0), 1.0)
     k += no
-    out[:, k : k + nb] = np.clip(soc, 0.0, 1.0)
+    out[:, k : k + nb] = np.minimum(np.maximum(soc, 0.0), 1.0)
     k += nb
     out[:, k] = hour_frac
     k += 1
@@ -256,11 +257,12 @@ def observation_batch(
     n_dev = nc + no + nb
     out[:, k : k + n_dev] = reachable
     k += n_dev
-    out[:, k : k + n_dev] = np.clip(np.log1p(np.maximum(rtt_ms, 0.0)) / _LOG_RTT_MAX, 0.0, 1.0)
+    rtt = np.log1p(np.maximum(rtt_ms, 0.0)) / _LOG_RTT_MAX
+    out[:, k : k + n_dev] = np.minimum(np.maximum(rtt, 0.0), 1.0)
     k += n_dev
     with np.errstate(invalid="ignore"):
         age = np.log1p(np.maximum(age_s, 0.0) / 3600.0) / _LOG_AGE_MAX
-    out[:, k : k + n_dev] = np.where(np.isfinite(age_s), np.clip(age, 0.0, 1.0), 1.0)
+    out[:, k : k + n_dev] = np.where(np.isfinite(age_s), np.minimum(np.maximum(age, 0.0), 1.0), 1.0)
 
 
 def rtt_feature(rtt_ms: float) -> float:

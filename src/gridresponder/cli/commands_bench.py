@@ -106,6 +106,9 @@ def bench_env(
     reference_steps: Annotated[int, typer.Option(help="steps through the pandapower env")] = 48,
     n_envs: Annotated[int, typer.Option(help="grids of the batched env")] = 64,
     seed: Annotated[int, typer.Option()] = 0,
+    profile: Annotated[
+        bool, typer.Option("--profile", help="only profile the batched step (cProfile, top 12)")
+    ] = False,
     json_out: Annotated[bool, typer.Option("--json")] = False,
 ) -> None:
     """Env steps per second (ideal channel, random actions): single, batched, pandapower."""
@@ -114,6 +117,19 @@ def bench_env(
     checks.count("--n-envs", n_envs)
     checks.seed("--seed", seed)
     from gridresponder.env.bench import bench_env as run
+    from gridresponder.env.bench import profile_batched
+
+    if profile:
+        rows = profile_batched(case, n_envs, max(steps // n_envs, 1), seed)
+        if json_out:
+            print_json({"case": case, "n_envs": n_envs, "profile": rows})
+            return
+        for r in rows:
+            console.print(
+                f"{r['share']:6.1%}  {r['us_per_env_step']:7.2f} µs/grid-step  "
+                f"{r['calls_per_step']:7.1f} calls/step  {r['function']}"
+            )
+        return
 
     out = run(case, steps, seed, n_reference_steps=reference_steps, n_envs=n_envs)
     if json_out:

@@ -305,7 +305,7 @@ class GridBatch:
             return self._solve_reference(rows, setting, p, h)
         rl = rows.tolist()
         return self.flow.solve(
-            rl,
+            None if rows is self._all else rl,
             setting[:, cols.switched],
             p,
             d.load_p_mw[rows, h],

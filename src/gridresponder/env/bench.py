@@ -124,3 +124,39 @@ def bench_env(
         "batched_newton_us_per_step": newton_s / (n_vec * n_envs) * 1e6,
         "batched_ratio": batched_per_s / steps_per_s,
     }
+
+
+def profile_batched(
+    case: str = "ieee24", n_envs: int = 64, n_vec_steps: int = 200, seed: int = 0, top: int = 12
+) -> list[dict[str, Any]]:
+    """Where a batched step's time goes: cProfile over ``n_vec_steps`` random-action steps.
+
+    Returns:
+        The ``top`` functions by own time: ``{"function", "calls_per_step", "share",
+        "us_per_env_step"}`` (share of the profiled wall time; µs per grid-step of own time).
+    """
+    import cProfile
+    import pstats
+
+    venv = VoltVarVecEnv(case, "normal", n_envs, comms="ideal")
+    nvec = venv.layout.nvec
+    actions = np.random.default_rng(seed).integers(0, nvec, size=(n_vec_steps, n_envs, len(nvec)))
+    _run_batched(venv, actions[:24], seed)  # warm-up
+    prof = cProfile.Profile()
+    prof.enable()
+    _run_batched(venv, actions, seed)
+    prof.disable()
+    stats = pstats.Stats(prof)
+    rows = stats.stats  # type: ignore[attr-defined]
+    total = sum(v[2] for v in rows.values())
+    ranked = sorted(rows.items(), key=lambda kv: kv[1][2], reverse=True)[:top]
+    out = []
+    for (path, line, name), (_, ncalls, tottime, _, _) in ranked:
+        where = name if path == "~" else f"{'/'.join(path.split('/')[-2:])}:{line}({name})"
+        out.append({
+            "function": where,
+            "calls_per_step": ncalls / n_vec_steps,
+            "share": tottime / total,
+            "us_per_env_step": tottime / (n_vec_steps * n_envs) * 1e6,
+        })  # fmt: skip
+    return out

@@ -63,6 +63,13 @@ class BatchPowerFlow:
         self._n_cap = len(case.capacitors)
         # what each model holds now (PowerFlow's neutral start: capacitors off, taps 0)
         self._switched = np.zeros((n, self._n_cap + len(case.oltcs)))
+        self._gens = np.zeros((n, lay.n_gen), dtype=np.float32)
+        self._all = list(range(n))
+
+    def _pad_sgens(self, sgen_p_mw: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
+        out = np.zeros((len(sgen_p_mw), self.layout.n_sgen), dtype=np.float32)
+        out[:, : self._n_sgen] = sgen_p_mw
+        return out
 
     @property
     def solver_time_s(self) -> float:
@@ -76,7 +83,7 @@ class BatchPowerFlow:
 
     def solve(
         self,
-        rows: Sequence[int],
+        rows: Sequence[int] | None,
         switched: npt.NDArray[np.float64],
         battery_p_mw: _F64,
         load_p_mw: npt.NDArray[np.float32],
@@ -88,7 +95,7 @@ class BatchPowerFlow:
         """Solve ``rows`` (grid indices); array row ``k`` belongs to grid ``rows[k]``.
 
         Args:
-            rows: (m,) grid indices, each at most once.
+            rows: (m,) grid indices, each at most once; None: every grid, in order.
             switched: (m, n_cap + n_oltc) capacitor status (0/1), then tap positions.
             battery_p_mw: (m, n_bat) battery power, generator convention, MW.
             load_p_mw: (m, n_load) active demand, MW (float32: lightsim2grid's type).
@@ -100,19 +107,24 @@ class BatchPowerFlow:
         Returns:
             The (m, ...) :class:`BatchSolution`.
         """
-        m, lay, nc = len(rows), self.layout, self._n_cap
-        diff = switched != self._switched[rows]
-        self._switched[rows] = switched
+        lay, nc = self.layout, self._n_cap
+        if rows is None:
+            rows, m = self._all, self.n
+            diff = switched != self._switched
+            self._switched[:] = switched
+        else:
+            m = len(rows)
+            diff = switched != self._switched[rows]
+            self._switched[rows] = switched
         ratios = lay.ratios(switched[:, nc:].astype(np.int64)).tolist()
         sw = switched.astype(np.int64).tolist()
         changed = diff.tolist()
         bat32 = battery_p_mw.astype(np.float32)
         storage = np.zeros((m, lay.n_storage), dtype=np.float32)
         storage[:, self._bat] = -bat32  # the model's storages take load convention
-        gens = np.zeros((m, lay.n_gen), dtype=np.float32)
+        gens = self._gens[:m]  # the slack's column stays 0 (not used)
         gens[:, : self._n_gen] = gen_p_mw
-        sgens = np.zeros((m, lay.n_sgen), dtype=np.float32)
-        sgens[:, : self._n_sgen] = sgen_p_mw
+        sgens = sgen_p_mw if self._n_sgen == lay.n_sgen else self._pad_sgens(sgen_p_mw)
         load_in: npt.NDArray[np.bool_] | None = None
         v_rows: list[npt.NDArray[np.complex128]] = []
         gen_rows: list[npt.NDArray[np.float64]] = []

@@ -28,7 +28,7 @@ import numpy as np
 import numpy.typing as npt
 
 from gridresponder.cases import Case
-from gridresponder.cases.battery import BatteryLimits, next_soc, project_power_mw
+from gridresponder.cases.battery import BatteryBank, BatteryLimits
 from gridresponder.cases.calendar import HOURS, N_DAYS
 from gridresponder.cases.profiles import day_profile
 from gridresponder.cases.scada import ScadaSpec
@@ -106,6 +106,7 @@ class Plant:
         self._bat = {x.name: k for k, x in enumerate(case.batteries)}
         self._branch = {r.device: r.element for r in self.scada.of_kind("branch")}
         self._limits = [BatteryLimits.of(b) for b in case.batteries]
+        self._bank = BatteryBank(self._limits)  # the env's battery model, on this plant's arrays
         self._soc: npt.NDArray[np.float64] = np.array([b.soc_init for b in case.batteries])
         self._cmd_mw = np.zeros(len(case.batteries))
         self._opened: set[tuple[str, int]] = set()
@@ -163,10 +164,7 @@ class Plant:
             if not any(o.event == k for o in self.log.onsets):
                 self.log.onsets.append(EventOnset(k, type(self.scenario.events[k]).__name__, hour))
         self._meas.offsets = self._offsets[hour]
-        p = self._sp.battery_p_mw.copy()
-        for k, lim in enumerate(self._limits):
-            p[k] = project_power_mw(lim, float(self._soc[k]), float(self._cmd_mw[k]))
-        self._sp = self._sp.with_(battery_p_mw=p)
+        self._sp = self._sp.with_(battery_p_mw=self._bank.project(self._soc, self._cmd_mw))
         ss = self._net_ss
         hour_ss = np.random.SeedSequence(ss.entropy, spawn_key=(*ss.spawn_key, hour))
         self._net.reseed(np.random.default_rng(hour_ss))
@@ -190,8 +188,7 @@ class Plant:
         }
         settings |= {x.name: float(sp.tap_pos[k]) for k, x in enumerate(c.oltcs)}
         settings |= {x.name: float(sp.battery_p_mw[k]) for k, x in enumerate(c.batteries)}
-        for k, lim in enumerate(self._limits):
-            self._soc[k] = next_soc(lim, float(self._soc[k]), float(sp.battery_p_mw[k]), 1.0)
+        self._soc = self._bank.advance(self._soc, sp.battery_p_mw)
         truth = HourTruth(
             self._hour,
             r.converged,
@@ -270,7 +267,7 @@ class Plant:
                 return CommandStatus.OUT_OF_RANGE
             self._cmd_mw[k] = value
             p = sp.battery_p_mw.copy()
-            p[k] = project_power_mw(self._limits[k], float(self._soc[k]), float(value))
+            p[k] = self._bank.project(self._soc, self._cmd_mw)[k]
             self._sp = sp.with_(battery_p_mw=p)
         elif device in self._branch and point == "closed":
             key = self._branch[device]
