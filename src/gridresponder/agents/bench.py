@@ -23,7 +23,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices,
 
 from gridresponder.agents.config import TrainConfig
 from gridresponder.agents.envs import make_vec_env
-from gridresponder.agents.train import make_model, train
+from gridresponder.agents.train import make_model, train, unchecked_distributions
 
 
 class NullVecEnv(VecEnv):
@@ -92,7 +92,8 @@ def bench_train(cfg: TrainConfig, *, learner_only: bool = True) -> dict[str, Any
         env = NullVecEnv(make_vec_env(cfg, None))
         model = make_model(cfg, env)
         t0 = time.perf_counter()
-        model.learn(total_timesteps=cfg.total_steps)
+        with unchecked_distributions():  # as train() runs it
+            model.learn(total_timesteps=cfg.total_steps)
         learner = model.num_timesteps / (time.perf_counter() - t0)
     keys = ("case", "scenario", "algo", "vec_env", "n_envs", "n_steps", "batch_size", "n_epochs",
             "total_steps")  # fmt: skip

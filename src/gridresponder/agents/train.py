@@ -17,10 +17,11 @@ writes lives in ``out_dir``:
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -129,6 +130,23 @@ def _read_json(path: Path) -> dict[str, Any]:
     return dict(json.loads(path.read_text(encoding="utf-8")))
 
 
+@contextlib.contextmanager
+def unchecked_distributions() -> Iterator[None]:
+    """``torch.distributions`` without argument checks for the duration (then as before).
+
+    SB3 builds one ``Categorical`` per action entry at every forward pass; checking their
+    logits was about a third of the learner's time (learner-only PPO on wscc9: 3,000-3,500
+    against 4,400-5,100 steps/s). The logits come from the policy network, never from input.
+    """
+    dist = torch.distributions.Distribution
+    before = bool(dist._validate_args)  # noqa: SLF001 (torch has no getter for the default)
+    dist.set_default_validate_args(False)
+    try:
+        yield
+    finally:
+        dist.set_default_validate_args(before)
+
+
 def train(
     cfg: TrainConfig,
     out_dir: str | Path,
@@ -220,12 +238,13 @@ def train(
     checkpoint.wall_offset_s = prior_wall_s
     checkpoint.t0 = t0
     if remaining > 0:
-        model.learn(
-            total_timesteps=remaining,
-            callback=CallbackList(cbs),
-            reset_num_timesteps=not resume,
-            log_interval=max(1, 2048 // cfg.rollout_steps),
-        )
+        with unchecked_distributions():
+            model.learn(
+                total_timesteps=remaining,
+                callback=CallbackList(cbs),
+                reset_num_timesteps=not resume,
+                log_interval=max(1, 2048 // cfg.rollout_steps),
+            )
         model.logger.dump(model.num_timesteps)  # the last update's losses
     wall_s = prior_wall_s + time.perf_counter() - t0
     recorder.close()
