@@ -46,11 +46,11 @@ def _run_batched(
 ) -> tuple[float, float]:
     """Step ``actions`` (n_vec_steps, n_envs, n_dev); (seconds, seconds inside Newton)."""
     venv.reset(seed=seed)
-    newton0 = venv.batch.flow.solver_time_s
+    newton0 = venv.batch.flow.newton_s
     t0 = time.perf_counter()
     for a in actions:
         venv.step(a)
-    return time.perf_counter() - t0, venv.batch.flow.solver_time_s - newton0
+    return time.perf_counter() - t0, venv.batch.flow.newton_s - newton0
 
 
 def bench_env(

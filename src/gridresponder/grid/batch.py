@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from time import perf_counter
 
 import numpy as np
 import numpy.typing as npt
@@ -65,16 +66,14 @@ class BatchPowerFlow:
         self._switched = np.zeros((n, self._n_cap + len(case.oltcs)))
         self._gens = np.zeros((n, lay.n_gen), dtype=np.float32)
         self._all = list(range(n))
+        #: wall seconds spent in Newton-Raphson calls, summed over the grids (the floor that
+        #: no array work around them can beat; read by ``bench env``)
+        self.newton_s = 0.0
 
     def _pad_sgens(self, sgen_p_mw: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
         out = np.zeros((len(sgen_p_mw), self.layout.n_sgen), dtype=np.float32)
         out[:, : self._n_sgen] = sgen_p_mw
         return out
-
-    @property
-    def solver_time_s(self) -> float:
-        """Seconds spent inside lightsim2grid's Newton-Raphson, summed over the grids."""
-        return sum(f.solver_time_s for f in self.flows)
 
     def reset_warm_start(self, rows: Sequence[int]) -> None:
         """Forget the last solution of these rows (their next solve starts flat)."""
@@ -147,7 +146,9 @@ class BatchPowerFlow:
             else:
                 f.push_row(sw[k][nc:], [], [], sw[k][:nc], [], storage[k], load_p_mw[k],
                            load_q_mvar[k], gens[k], sgens[k])  # fmt: skip
+            t0 = perf_counter()
             v = f.newton_raw()
+            self.newton_s += perf_counter() - t0
             if v is None:
                 v_rows.append(nan_v)
                 gen_rows.append(nan_g)

@@ -481,11 +481,6 @@ class PowerFlow:
         self._v_warm = v
         return v
 
-    @property
-    def solver_time_s(self) -> float:
-        """Seconds lightsim2grid has spent in Newton-Raphson on this model (cumulative)."""
-        return float(self._gm.get_computation_time())
-
     def gen_p_mw(self) -> npt.NDArray[np.float64]:
         """(n_gen_model,) generator active output after a solve (slack last), MW."""
         return self._gm.get_gen_res()[0]
