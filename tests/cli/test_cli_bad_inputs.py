@@ -199,6 +199,7 @@ KIND_OF: dict[str, str] = {
     "--live-polls": "count",
     "--reference-steps": "count",
     "--n-envs": "count",
+    "--env-steps": "count",
     "--rows": "rows",
     "--limit": "count",
     # floats

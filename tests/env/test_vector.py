@@ -228,6 +228,11 @@ def test_gymnasium_make_vec_builds_the_batched_env():
 
     import gridresponder  # noqa: F401  (registers the id)
 
-    venv = gym.make_vec("gridresponder/VoltVar-v0", num_envs=2, vectorization_mode="vector_entry_point",
-                        case="wscc9", scenario="dos-battery1")  # fmt: skip
+    venv = gym.make_vec(
+        "gridresponder/VoltVar-v0",
+        num_envs=2,
+        vectorization_mode="vector_entry_point",
+        case="wscc9",
+        scenario="dos-battery1",
+    )
     assert isinstance(venv, VoltVarVecEnv) and venv.num_envs == 2 and venv.comms == "dos"

@@ -76,26 +76,46 @@ def bench_comms(
     steps: Annotated[int, typer.Option(help="simulated env steps per repeat")] = 2000,
     repeats: Annotated[int, typer.Option(help="repeats (best is reported)")] = 3,
     live_polls: Annotated[int, typer.Option(help="live loopback polls")] = 500,
+    env_steps: Annotated[
+        int, typer.Option(help="VoltVarEnv random-action steps per repeat and channel")
+    ] = 1000,
     seed: Annotated[int, typer.Option()] = 0,
     json_out: Annotated[bool, typer.Option("--json")] = False,
 ) -> None:
-    """Added cost per env step of the simulated DNP3 layer, and live loopback poll RTT."""
+    """Added cost per env step of the simulated DNP3 layer, and live loopback poll RTT.
+
+    ``env_us_per_step``: µs per ``VoltVarEnv.step`` (random actions, resets included) on the
+    DNP3 codec path (``codec``), its fast path (``fast``), the ideal channel (``ideal``) and a
+    channel that does nothing through the env's general channel path (``noop``), per case;
+    ``*_added_us`` are the differences to ``ideal``.
+    """
     checks.count("--steps", steps)
     checks.count("--repeats", repeats)
     checks.count("--live-polls", live_polls)
+    checks.count("--env-steps", env_steps)
     checks.seed("--seed", seed)
     import dataclasses
 
     from gridresponder.cyber.bench import bench_comms as run
+    from gridresponder.env.bench_comms import bench_env_comms
 
     res = run(n_steps=steps, repeats=repeats, n_live_polls=live_polls, seed=seed)
+    env = bench_env_comms(n_steps=env_steps, repeats=repeats, seed=seed)
     if json_out:
-        print_json(dataclasses.asdict(res))
+        print_json({**dataclasses.asdict(res), "env_us_per_step": env})
         return
+    per_case = "; ".join(
+        f"{case} ({e['outstations']} outstations): ideal {e['ideal']:.0f} µs, "
+        f"{e['codec_added_us']:+.0f} codec, {e['fast_added_us']:+.0f} fast "
+        f"({e['noop_added_us']:+.0f} no-op channel)"
+        for case, e in env.items()
+    )
     console.print(
         f"simulated DNP3: {res.us_per_step_wscc9:.0f} µs/step (wscc9), "
-        f"{res.us_per_step_ieee24:.0f} µs/step (ieee24); live RTT median "
-        f"{res.live_rtt_median_ms:.3f} ms, p95 {res.live_rtt_p95_ms:.3f} ms"
+        f"{res.us_per_step_ieee24:.0f} µs/step (ieee24), fast path "
+        f"{res.us_per_step_wscc9_fast:.0f} / {res.us_per_step_ieee24_fast:.0f} µs; live RTT median "
+        f"{res.live_rtt_median_ms:.3f} ms, p95 {res.live_rtt_p95_ms:.3f} ms\n"
+        f"env step: {per_case}"
     )
 
 

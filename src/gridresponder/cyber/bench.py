@@ -1,4 +1,9 @@
-"""Benchmark of the cyber layer: simulated µs per env step and live loopback poll RTT."""
+"""Benchmark of the cyber layer: simulated µs per env step and live loopback poll RTT.
+
+The simulated figures loop the channel over a fixed command list (the channel alone; what an
+env stepping random actions pays is :mod:`gridresponder.env.bench_comms`), on the codec path
+and on the fast path (``Dnp3ChannelConfig(fast=True)``).
+"""
 
 from __future__ import annotations
 
@@ -19,7 +24,7 @@ from gridresponder.cyber.points import (
     as_specs,
     build_point_map,
 )
-from gridresponder.cyber.sim_channel import Dnp3Channel
+from gridresponder.cyber.sim_channel import Dnp3Channel, Dnp3ChannelConfig
 
 #: ~20 devices over 5 substations, like the augmented IEEE-24 case.
 IEEE24_LIKE_DEVICES: tuple[tuple[str, str, str], ...] = tuple(
@@ -45,6 +50,8 @@ class CommsBenchResult:
         live_rtt_p95_ms: 95th percentile of that RTT, ms.
         n_live_polls: live polls measured.
         sim_rtt_median_ms: median simulated poll RTT (normal network), ms.
+        us_per_step_wscc9_fast: ``us_per_step_wscc9`` on the channel's fast path.
+        us_per_step_ieee24_fast: ``us_per_step_ieee24`` on the channel's fast path.
     """
 
     us_per_step_wscc9: float
@@ -54,6 +61,8 @@ class CommsBenchResult:
     live_rtt_p95_ms: float
     n_live_polls: int
     sim_rtt_median_ms: float
+    us_per_step_wscc9_fast: float = float("nan")
+    us_per_step_ieee24_fast: float = float("nan")
 
 
 def _truth(specs: Sequence[DeviceSpec], rng: np.random.Generator) -> dict[str, dict[str, float]]:
@@ -68,10 +77,12 @@ def _commands(specs: Sequence[DeviceSpec]) -> dict[str, float]:
     return {s.name: 1.0 for s in specs if s.kind != "bus"}
 
 
-def _us_per_step(devices: Sequence[object], n_steps: int, repeats: int, seed: int) -> float:
+def _us_per_step(
+    devices: Sequence[object], n_steps: int, repeats: int, seed: int, *, fast: bool = False
+) -> float:
     specs = as_specs(devices)  # type: ignore[arg-type]
     rng = np.random.default_rng(seed)
-    ch = Dnp3Channel.for_devices(specs, rng)
+    ch = Dnp3Channel.for_devices(specs, rng, Dnp3ChannelConfig(fast=fast))
     ch.reset([s.name for s in specs], np.random.default_rng(seed))
     truths = [_truth(specs, rng) for _ in range(16)]
     cmds = _commands(specs)
@@ -128,6 +139,8 @@ def bench_comms(
     """
     us9 = _us_per_step(wscc9_devices, n_steps, repeats, seed)
     us24 = _us_per_step(ieee24_devices, n_steps, repeats, seed)
+    us9_fast = _us_per_step(wscc9_devices, n_steps, repeats, seed, fast=True)
+    us24_fast = _us_per_step(ieee24_devices, n_steps, repeats, seed, fast=True)
     ch = Dnp3Channel.for_devices(as_specs(wscc9_devices), seed)  # type: ignore[arg-type]
     ch.reset([d.name for d in ch.point_map.devices], np.random.default_rng(seed))
     truth = _truth(ch.point_map.devices, np.random.default_rng(seed))
@@ -138,5 +151,13 @@ def bench_comms(
         med = statistics.median(rtts)
         p95 = float(np.percentile(rtts, 95))
     return CommsBenchResult(
-        us9, us24, n_steps, med, p95, n_live_polls, float(statistics.median(sim))
+        us9,
+        us24,
+        n_steps,
+        med,
+        p95,
+        n_live_polls,
+        float(statistics.median(sim)),
+        us9_fast,
+        us24_fast,
     )

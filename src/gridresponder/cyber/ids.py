@@ -20,8 +20,14 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
 
+from gridresponder.cyber.dnp3.crc import strip_block_crcs
 from gridresponder.cyber.dnp3.errors import BadCrc, Dnp3DecodeError, TransportError
-from gridresponder.cyber.dnp3.link import LinkFrame, LinkStreamParser, decode_frame_cached
+from gridresponder.cyber.dnp3.link import (
+    LinkFrame,
+    LinkStreamParser,
+    decode_frame_cached,
+    frame_size,
+)
 from gridresponder.cyber.points import MASTER_ADDRESS
 
 _KNOWN_APP_FC = frozenset({*range(0x00, 0x22), 0x81, 0x82, 0x83})
@@ -98,9 +104,28 @@ class IdsConfig:
 
 
 class Ids:
-    """Rule engine; feed it frames (simulated taps) or stream octets (live server)."""
+    """Rule engine; feed it frames (simulated taps) or stream octets (live server).
 
-    def __init__(self, config: IdsConfig | None = None) -> None:
+    Args:
+        config: the rules' parameters.
+        clean: the memo of frames that raise nothing and feed no stateful rule under
+            ``config`` (a pure function of the octets): pass the set of an earlier IDS with the
+            same config to keep it (the simulator's fast path does, across episodes).
+        clean_max: frames the memo holds before it is cleared.
+        clean_heads: with ``config.check_crc``, also pass a frame at once when its first 13
+            octets (header, transport octet, application control and function code: all the
+            per-frame rules read) are those of a frame found clean and all its CRCs check
+            (the set is the memo of those heads; shared as ``clean``). None: off.
+    """
+
+    def __init__(
+        self,
+        config: IdsConfig | None = None,
+        *,
+        clean: set[bytes] | None = None,
+        clean_max: int = 4096,
+        clean_heads: set[bytes] | None = None,
+    ) -> None:
         self.config = config or IdsConfig()
         self._alerts: list[Alert] = []
         self.counts: Counter[str] = Counter()
@@ -108,7 +133,9 @@ class Ids:
         self._syn_alerted: dict[str, float] = {}
         self._unsol: dict[str, deque[float]] = {}
         self._parsers: dict[tuple[str, str], LinkStreamParser] = {}
-        self._clean: set[bytes] = set()
+        self._clean: set[bytes] = clean if clean is not None else set()
+        self._clean_max = clean_max
+        self._heads = clean_heads if self.config.check_crc else None
 
     def drain(self) -> list[Alert]:
         """Alerts raised since the previous call."""
@@ -159,6 +186,9 @@ class Ids:
         clean = self._clean
         if frame in clean:
             return
+        heads = self._heads
+        if heads is not None and frame[:13] in heads and _crcs_check(frame):
+            return
         n_alerts = len(self._alerts)
         try:
             if self.config.check_crc:
@@ -176,9 +206,13 @@ class Ids:
         ud = lf.user_data
         stateful = len(ud) >= 3 and ud[2] == 0x82
         if len(self._alerts) == n_alerts and not stateful:
-            if len(clean) >= 4096:
+            if len(clean) >= self._clean_max:
                 clean.clear()
             clean.add(bytes(frame))
+            if heads is not None:
+                if len(heads) >= self._clean_max:
+                    heads.clear()
+                heads.add(bytes(frame[:13]))
 
     def inspect_stream(self, t_s: float, src: str, dst: str, data: bytes) -> None:
         """Inspect stream octets of one TCP flow (reassembled per flow)."""
@@ -287,6 +321,17 @@ class Ids:
                         dst,
                     )
                 )
+
+
+def _crcs_check(frame: bytes) -> bool:
+    """True when ``frame``'s size matches its LENGTH and every data-block CRC checks.
+
+    (Its header CRC is part of the 13 octets :meth:`Ids.inspect_frame` matches.)
+    """
+    n_user = frame[2] - 5 if len(frame) > 2 else -1
+    if n_user < 0 or len(frame) != frame_size(n_user):
+        return False
+    return strip_block_crcs(frame, n_user, 10) is not None
 
 
 def fast_alert_lines(alerts: Iterable[Alert]) -> list[str]:

@@ -86,7 +86,15 @@ class _Link:
 
 
 class _Path:
-    __slots__ = ("bottleneck", "jitter_sd", "latency", "links", "sec_per_octet", "simple")
+    __slots__ = (
+        "bottleneck",
+        "jitter_sd",
+        "latency",
+        "links",
+        "lossless",
+        "sec_per_octet",
+        "simple",
+    )
 
     def __init__(self, links: list[_Link]) -> None:
         self.links = links
@@ -94,10 +102,11 @@ class _Path:
         self.sec_per_octet = sum(lk.sec_per_octet for lk in links)
         self.jitter_sd = math.sqrt(sum(lk.params.jitter_s**2 for lk in links))
         self.bottleneck = max(links, key=lambda lk: lk.sec_per_octet)
+        self.lossless = all(lk.params.loss.lossless for lk in links)  # link params are fixed
         self.simple = True
 
     def refresh(self) -> None:
-        self.simple = all(lk.flood is None and lk.params.loss.lossless for lk in self.links)
+        self.simple = self.lossless and all(lk.flood is None for lk in self.links)
 
 
 #: Igbe et al. DoS calibration (DNP3.md §C.2): RTT modes ≈128 / 163 ms on a 15 ms WAN and
@@ -108,33 +117,71 @@ SEVERE_FLOOD = Flood(flood_multiple=50.0)
 
 
 class _Rand:
-    """Block-drawn uniforms and standard normals from one Generator (fast scalar access)."""
+    """Block-drawn uniforms and standard normals from one Generator (fast scalar access).
 
-    __slots__ = ("_i", "_j", "_n", "_normals", "_rng", "_uniforms")
+    Blocks of ``n`` values are drawn from the Generator when the previous block is used up
+    (uniforms and normals separately; the first of each at construction, uniforms first) and
+    turned into Python floats ``_CHUNK`` at a time, as they are needed: an episode that uses a
+    few hundred values does not pay for converting thousands. ``normals[j]`` is the next normal
+    while ``j < n_chunk`` (:meth:`SimNetwork.send_simple` reads it in place, as
+    :meth:`normal` does).
+    """
+
+    __slots__ = (
+        "_i",
+        "_n",
+        "_normal_block",
+        "_normal_pos",
+        "_rng",
+        "_uniform_block",
+        "_uniform_pos",
+        "_uniforms",
+        "j",
+        "n_chunk",
+        "normals",
+    )
 
     def __init__(self, rng: np.random.Generator, n: int = 4096) -> None:
         self._rng = rng
         self._n = n
-        self._uniforms: list[float] = rng.random(n).tolist()
-        self._normals: list[float] = rng.standard_normal(n).tolist()
+        self._uniform_block = rng.random(n)
+        self._normal_block = rng.standard_normal(n)
+        self._uniform_pos = self._normal_pos = 0
+        self._uniforms: list[float] = []
+        self.normals: list[float] = []
         self._i = 0
-        self._j = 0
+        self.j = 0
+        self.n_chunk = 0
 
     def uniform(self) -> float:
         i = self._i
-        if i >= self._n:
-            self._uniforms = self._rng.random(self._n).tolist()
+        if i >= len(self._uniforms):
+            pos = self._uniform_pos
+            if pos >= self._n:
+                self._uniform_block = self._rng.random(self._n)
+                pos = 0
+            self._uniforms = self._uniform_block[pos : pos + _CHUNK].tolist()
+            self._uniform_pos = pos + _CHUNK
             i = 0
         self._i = i + 1
         return self._uniforms[i]
 
     def normal(self) -> float:
-        j = self._j
-        if j >= self._n:
-            self._normals = self._rng.standard_normal(self._n).tolist()
+        j = self.j
+        if j >= self.n_chunk:
+            pos = self._normal_pos
+            if pos >= self._n:
+                self._normal_block = self._rng.standard_normal(self._n)
+                pos = 0
+            self.normals = self._normal_block[pos : pos + _CHUNK].tolist()
+            self.n_chunk = len(self.normals)
+            self._normal_pos = pos + _CHUNK
             j = 0
-        self._j = j + 1
-        return self._normals[j]
+        self.j = j + 1
+        return self.normals[j]
+
+
+_CHUNK = 256
 
 
 class SimNetwork:
@@ -247,6 +294,32 @@ class SimNetwork:
             t += rto
             rto *= 2.0
         return None
+
+    def send_simple(self, path: _Path, size_octets: int, t_s: float) -> float:
+        """:meth:`send_on` over a path known to be simple (``path.simple``).
+
+        The same arithmetic and the same draw, in one call (the simulator's fast path).
+        """
+        self.frames_sent += 1
+        self.octets_sent += size_octets
+        bn = path.bottleneck
+        tx = size_octets * bn.sec_per_octet
+        busy = bn.busy_until
+        start = t_s if t_s > busy else busy
+        if tx > 0 and (start - t_s) / tx > bn.params.queue_limit_pkts:
+            start = t_s  # busy_until was set by a later (retransmitted) frame: no FIFO
+        else:
+            bn.busy_until = start + tx
+        delay = path.latency + size_octets * path.sec_per_octet
+        r = self._rand
+        j = r.j
+        if j >= r.n_chunk:
+            delay += r.normal() * path.jitter_sd
+        else:
+            r.j = j + 1
+            delay += r.normals[j] * path.jitter_sd
+        floor = 0.1 * path.latency
+        return start + (delay if delay > floor else floor)
 
     def _hops(self, path: _Path, size: int, t: float) -> float | None:
         rand = self._rand

@@ -6,6 +6,7 @@ import struct
 from collections import Counter
 from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
+from typing import NamedTuple
 
 from gridresponder.cyber.dnp3.objects import (
     AnalogOutput,
@@ -34,9 +35,14 @@ class OutstationStats:
         return sum(self.decode_errors.values())
 
 
-@dataclass(frozen=True, slots=True)
-class CommandEvent:
-    """A command the outstation executed (for logs, the IDS and tests)."""
+class CommandEvent(NamedTuple):
+    """A command the outstation executed (for logs, the IDS and tests).
+
+    A named tuple rather than a frozen dataclass: an outstation logs one per operated point,
+    and a tuple of plain values is built several times faster, and the garbage collector stops
+    tracking it at its first pass (a long log of tracked objects keeps promoting them to the
+    oldest generation, which triggers full collections).
+    """
 
     time_s: float
     source: int

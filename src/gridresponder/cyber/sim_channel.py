@@ -25,36 +25,43 @@ import numpy as np
 from gridresponder.cyber.attacks import CommandInjection, DosAttack
 from gridresponder.cyber.channel import CommandOutcome, Telemetry
 from gridresponder.cyber.dnp3.app import decode_apdu
-from gridresponder.cyber.ids import Alert, Ids
+from gridresponder.cyber.ids import Alert
 from gridresponder.cyber.master import (
     MasterSession,
     RequestKind,
     TransactionRecord,
 )
+from gridresponder.cyber.master_fast import FastMasterSession
 from gridresponder.cyber.netsim import (
     Flood,
     SimNetwork,
     build_topology,
 )
 from gridresponder.cyber.outstation import Outstation
+from gridresponder.cyber.outstation_fast import FastOutstation
 from gridresponder.cyber.points import DeviceSpec, PointMap, build_point_map
+from gridresponder.cyber.sim_fast import _FastTransport
 from gridresponder.cyber.sim_parts import (
     Dnp3ChannelConfig,
     InjectionOutcome,
     MasterWire,
+    WireTap,
     _point_names,
     _Station,
-    _Transport,
 )
 from gridresponder.errors import InputError
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Dnp3Channel", "Dnp3ChannelConfig", "InjectionOutcome", "MasterWire"]
+__all__ = ["Dnp3Channel", "Dnp3ChannelConfig", "InjectionOutcome", "MasterWire", "WireTap"]
 
 
-class Dnp3Channel(_Transport):
+class Dnp3Channel(_FastTransport):
     """Real DNP3 frames over a simulated SCADA network.
+
+    With ``config.fast`` the exchanges take the fast path of :mod:`gridresponder.cyber.sim_fast`
+    (same frames on the wire, same outcomes); :meth:`send_values` and :meth:`poll_values` are
+    the per-device-list forms of :meth:`send` and :meth:`poll` (both paths).
 
     Args:
         devices: ``(name, kind, outstation)`` tuples or :class:`DeviceSpec`.
@@ -84,7 +91,8 @@ class Dnp3Channel(_Transport):
         self.topology = build_topology(self.point_map, wan=self.config.wan, lan=self.config.lan)
         self._rng = rng if rng is not None else np.random.default_rng(0)
         self.network = SimNetwork(self.topology, self._rng)
-        self.ids = Ids(self.config.ids)
+        self._init_fast()
+        self.ids = self._new_ids()
         self._log: deque[tuple[str, RequestKind, float, float, bool, int, int, int]] = deque(
             maxlen=10_000
         )
@@ -96,7 +104,9 @@ class Dnp3Channel(_Transport):
         self._stations: dict[str, _Station] = {}
         self._device_station: dict[str, _Station] = {}
         self._master_ip = self.topology.ip_of["scada-master"] + ":50000"
+        self._master_node = self.topology.master
         self._processing_s = self.config.outstation_processing_s
+        self.tap: WireTap | None = None
         self._build()
 
     @classmethod
@@ -138,24 +148,36 @@ class Dnp3Channel(_Transport):
         )
         ch = cls((), rng, config, point_map=pmap, outstations=[outstations[k] for k in order])
         if ch.config.startup:
-            for st in ch._station_list:
-                ch._transact(st, st.session.integrity_poll(), ch.now_s)
-                ch._transact(st, st.session.clear_restart(), ch.now_s)
+            ch._startup()
         return ch
 
     def _build(self) -> None:
         self._stations = {}
+        self._send_plans.clear()  # they hold the previous episode's stations
         served = self._served
+        fast = self.config.fast
         for i, om in enumerate(self.point_map.outstations):
             rtu = self.topology.rtu_of[om.name]
+            mine = served[i] if served is not None else None
+            fast_session: FastMasterSession | None = None
+            session: MasterSession
+            if fast:
+                outstation, fast_session = self._fast_parts(om, mine, self.config.master)
+                session = fast_session
+            else:
+                outstation = mine if mine is not None else Outstation(om)
+                session = MasterSession(om, self.config.master)
             st = _Station(
                 om,
-                served[i] if served is not None else Outstation(om),
-                MasterSession(om, self.config.master),
+                outstation,
+                session,
                 rtu,
                 self.topology.ip_of[rtu] + ":20000",
                 tuple(d.name for d in om.devices),
             )
+            st.fast_session = fast_session
+            if fast_session is not None and isinstance(outstation, FastOutstation):
+                st.respond_fast = outstation.respond_fast
             st.t_read_s = self.now_s
             st.up = self.network.route(self.topology.master, rtu)
             st.down = self.network.route(rtu, self.topology.master)
@@ -179,7 +201,7 @@ class Dnp3Channel(_Transport):
             raise InputError(f"Dnp3Channel has no device(s) {unknown}")
         self._rng = rng
         self.network.reset(rng)
-        self.ids = Ids(self.config.ids)
+        self.ids = self._new_ids()
         self._log.clear()
         self.rtt_ms = {}
         self.now_s = 0.0
@@ -188,7 +210,15 @@ class Dnp3Channel(_Transport):
         self._attacked_devices = frozenset()
         self._build()
         if self.config.startup:
-            for st in self._stations.values():
+            self._startup()
+
+    def _startup(self) -> None:
+        """The opendnp3 start-up sequence per outstation: integrity poll, clear restart."""
+        for st in self._station_list:
+            if st.fast_session is not None:
+                self._fixed_exchange(st, "integrity", self.now_s)
+                self._fixed_exchange(st, "clear_restart", self.now_s)
+            else:
                 self._transact(st, st.session.integrity_poll(), self.now_s)
                 self._transact(st, st.session.clear_restart(), self.now_s)
 
@@ -262,6 +292,14 @@ class Dnp3Channel(_Transport):
             cmds[device] = float(value)
         out: dict[str, CommandOutcome] = {}
         t0 = self.now_s
+        if self.config.fast:
+            for name, cmds in by_station.items():
+                names = tuple(cmds)
+                vals = list(cmds.values())
+                oks, rtt_ms, timed_out = self._operate_fast(self._stations[name], names, vals, t0)
+                for device, value, ok in zip(names, vals, oks, strict=True):
+                    out[device] = CommandOutcome(device, value, ok, rtt_ms, timed_out)
+            return out
         for name, cmds in by_station.items():
             st = self._stations[name]
             req = st.session.direct_operate_commands(cmds)
@@ -287,6 +325,57 @@ class Dnp3Channel(_Transport):
             if st0 is not None:
                 st0.outstation.update_device(device, points)
         return self._read_all(dt_s)
+
+    def send_values(self, devices: Sequence[str], values: Sequence[float]) -> list[bool]:
+        """:meth:`send` of ``devices[k]`` → ``values[k]``; delivered per device (same order).
+
+        Raises:
+            InputError: an unknown device, a repeated one, or a kind that takes no command.
+        """
+        names = tuple(devices)
+        if len(names) != len(values):
+            raise InputError(f"{len(names)} devices but {len(values)} values")
+        if self.config.fast:
+            return self._send_values_fast(names, values)
+        if len(set(names)) != len(names):
+            raise InputError(f"repeated device in {names}")
+        out = self.send(dict(zip(names, values, strict=True)))
+        return [out[d].delivered for d in names]
+
+    def poll_values(
+        self, devices: Sequence[str], truth: Sequence[Mapping[str, float]], dt_s: float
+    ) -> tuple[list[Mapping[str, float]], list[bool], list[float], list[float]]:
+        """:meth:`poll` with ``truth`` per device of ``devices`` (known devices, same order).
+
+        Returns:
+            Per device: the values held (point → value; NaN if never received), the poll's
+            timed-out flag, its RTT in ms and the values' age in s.
+
+        Raises:
+            InputError: an unknown device, or ``truth`` of another length.
+        """
+        if len(devices) != len(truth):
+            raise InputError(f"{len(devices)} devices but {len(truth)} truth entries")
+        stations = self._device_station
+        if not self.config.fast:
+            unknown = [d for d in devices if d not in stations]
+            if unknown:
+                raise InputError(f"Dnp3Channel has no device(s) {unknown}")
+            tel = self.poll(dict(zip(devices, truth, strict=True)), dt_s)
+            ts = [tel[d] for d in devices]
+            return ([t.values for t in ts], [t.timed_out for t in ts],
+                    [t.rtt_ms for t in ts], [t.age_s for t in ts])  # fmt: skip
+        sts = [stations.get(d) for d in devices]
+        if None in sts:
+            raise InputError(
+                f"Dnp3Channel has no device(s) {[d for d in devices if d not in stations]}"
+            )
+        self.advance_to(self.now_s + dt_s)
+        self.deliver_injections(self.now_s)
+        for st0, device, points in zip(sts, devices, truth, strict=True):
+            st0.outstation.update_device(device, points)  # type: ignore[union-attr]
+        self._read_all_fast(dt_s)
+        return self._values_of(devices)
 
     def reseed(self, rng: np.random.Generator) -> None:
         """The network draws from ``rng`` from now on (nothing else changes)."""
@@ -325,6 +414,15 @@ class Dnp3Channel(_Transport):
     def _read_all(self, dt_s: float | None) -> dict[str, Telemetry]:
         t_now = self.now_s
         out: dict[str, Telemetry] = {}
+        if self.config.fast:
+            self._read_all_fast(dt_s)
+            for st in self._station_list:
+                for name in st.names:
+                    vals = st.last.get(name)
+                    if vals is None:
+                        vals = dict.fromkeys(_point_names(st.map, name), math.nan)
+                    out[name] = Telemetry(name, vals, st.age_s, st.rtt_ms, st.timed_out)
+            return out
         rtts = self.rtt_ms
         for st in self._station_list:
             step = (t_now - st.t_read_s) if dt_s is None else dt_s
@@ -371,6 +469,8 @@ class Dnp3Channel(_Transport):
         arrived: float | None = None
         for f in req.frames:
             arr = self.network.transmit("attacker", st.rtu, len(f), t)
+            if self.tap is not None:
+                self.tap("attacker", st.rtu, t, arr, f)
             if arr is None:
                 arrived = None
                 continue

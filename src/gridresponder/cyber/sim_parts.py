@@ -5,7 +5,7 @@ from __future__ import annotations
 import logging
 import math
 from collections import deque
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
@@ -21,6 +21,7 @@ from gridresponder.cyber.master import (
     RequestKind,
     TransactionRecord,
 )
+from gridresponder.cyber.master_fast import FastMasterSession
 from gridresponder.cyber.netsim import (
     LAN_LINK,
     SEVERE_FLOOD,
@@ -47,6 +48,10 @@ class Dnp3ChannelConfig:
         outstation_processing_s: request handling time in an RTU, s.
         ids: IDS parameters.
         startup: run the opendnp3 start-up sequence (integrity poll, clear restart) on reset.
+        fast: the training fast path (:mod:`gridresponder.cyber.sim_fast`): templated request
+            frames, memoised block CRCs, outstations that decode the usual requests in a few
+            steps, templates kept across episodes. The same frames on the wire and the same
+            outcomes as the codec path (``fast=False``).
     """
 
     master: MasterConfig = field(default_factory=MasterConfig)
@@ -56,6 +61,15 @@ class Dnp3ChannelConfig:
     outstation_processing_s: float = 0.001
     ids: IdsConfig = field(default_factory=IdsConfig)
     startup: bool = True
+    fast: bool = False
+
+
+#: A frame put on the simulated wire: (sender node, receiver node, sent at s, arrived at s or
+#: None when lost, the frame's octets). See :attr:`_Transport.tap`.
+WireTap = Callable[[str, str, float, float | None, bytes], None]
+#: An outstation's fast responder (:meth:`~gridresponder.cyber.outstation_fast.FastOutstation.
+#: respond_fast`): the response frames with their user data, or None to use ``respond``.
+FastResponder = Callable[[bytes, float], "list[tuple[bytes, bytes | None]] | None"]
 
 
 @dataclass(slots=True)
@@ -71,6 +85,10 @@ class _Station:
     last: dict[str, dict[str, float]] = field(default_factory=dict)
     age_s: float = math.inf
     t_read_s: float = 0.0  # time of the last class-0 READ (successful or not)
+    rtt_ms: float = 0.0  # of the last class-0 READ (fast path)
+    timed_out: bool = False
+    respond_fast: FastResponder | None = None  # the outstation's, when it has one (fast path)
+    fast_session: FastMasterSession | None = None  # ``session`` on the fast path
 
 
 @dataclass(frozen=True, slots=True)
@@ -98,14 +116,21 @@ def _point_names(omap: OutstationMap, device: str) -> list[str]:
 
 
 class _Transport:
-    """Request/response over the simulated network with the master's timeout and retries."""
+    """Request/response over the simulated network with the master's timeout and retries.
+
+    Attributes:
+        tap: when set, called for every frame put on the simulated wire (requests, responses
+            and injected frames, in the order they are sent); None by default.
+    """
 
     config: Dnp3ChannelConfig
     network: SimNetwork
     ids: Ids
+    tap: WireTap | None
     _log: deque[tuple[str, RequestKind, float, float, bool, int, int, int]]
     _master_ip: str
     _processing_s: float
+    _master_node: str
 
     def _transact(self, st: _Station, req: Request, t0: float) -> tuple[bytes | None, float, bool]:
         """One request/response over the network with the master's timeout and retries.
@@ -114,67 +139,110 @@ class _Transport:
             The response fragment (None on timeout), the RTT in ms (the timeout when it timed
             out) and the timed-out flag; the transaction is logged in :attr:`records`.
         """
+        return self._exchange(st, req.kind, req.seq, req.frames, t0, None)
+
+    def _exchange(
+        self,
+        st: _Station,
+        kind: RequestKind,
+        seq: int,
+        frames: tuple[bytes, ...],
+        t0: float,
+        fast: FastResponder | None,
+        first: int = 1,
+    ) -> tuple[bytes | None, float, bool]:
+        """:meth:`_transact` of the request ``frames`` (application SEQ ``seq``).
+
+        Args:
+            st: the outstation's station.
+            kind: request kind (for the log).
+            seq: the request's application SEQ (the response must echo it).
+            frames: the request's link frames.
+            t0: time the first attempt is (or was) sent, s.
+            fast: the outstation's fast responder, tried before its ``respond``.
+            first: the attempt to start with (> 1: the earlier ones have timed out).
+        """
         cfg = self.config.master
         timeout = cfg.response_timeout_s
         t_send = t0
-        for attempt in range(1, cfg.max_retries + 2):
-            frag, t_resp = self._attempt(st, req, t_send)
+        for _ in range(first - 1):
+            t_send += timeout + cfg.retry_period_s
+        for attempt in range(first, cfg.max_retries + 2):
+            frag, t_resp = self._attempt(st, seq, frames, t_send, fast)
             rtt = t_resp - t_send
             if frag is not None and rtt <= timeout:
                 self._log.append(
-                    (st.map.name, req.kind, t_send, rtt * 1e3, False, attempt, frag[2], frag[3])
+                    (st.map.name, kind, t_send, rtt * 1e3, False, attempt, frag[2], frag[3])
                 )
                 return frag, rtt * 1e3, False
             t_send += timeout + cfg.retry_period_s
         attempts = cfg.max_retries + 1
-        self._log.append((st.map.name, req.kind, t0, timeout * 1e3, True, attempts, 0, 0))
+        self._log.append((st.map.name, kind, t0, timeout * 1e3, True, attempts, 0, 0))
         return None, timeout * 1e3, True
 
-    def _attempt(self, st: _Station, req: Request, t_send: float) -> tuple[bytes | None, float]:
-        """Send ``req`` once; the matching response fragment and its arrival time (or inf).
+    def _attempt(
+        self,
+        st: _Station,
+        seq: int,
+        frames: tuple[bytes, ...],
+        t_send: float,
+        fast: FastResponder | None,
+    ) -> tuple[bytes | None, float]:
+        """Send the request once; the matching response fragment and its arrival time (or inf).
 
         The outstation hands back each response frame with its user data, so the master
         reassembles what the outstation encoded without decoding its own simulator's frames
         again (frames without known user data are decoded, CRCs checked). A single-frame
         request over lossless, unflooded paths takes a straight-line path.
         """
-        net, ids, session = self.network, self.ids, st.session
+        net, ids, session, tap = self.network, self.ids, st.session, self.tap
         up, down = st.up, st.down
-        frames = req.frames
         if len(frames) == 1 and up.simple and down.simple:
             f = frames[0]
             arr = net.send_on(up, len(f), t_send)
             assert arr is not None  # a simple path never loses a frame
+            if tap is not None:
+                tap(self._master_node, st.rtu, t_send, arr, f)
             ids.inspect_frame(arr, self._master_ip, st.ip, f)
-            replies = st.outstation.respond(f, arr)
+            replies = fast(f, arr) if fast is not None else None
+            if replies is None:
+                replies = st.outstation.respond(f, arr)
             if len(replies) == 1:
                 rf, ud = replies[0]
                 if ud is not None and rf[3] == 0x44:
-                    t_resp = net.send_on(down, len(rf), arr + self._processing_s)
+                    t_out = arr + self._processing_s
+                    t_resp = net.send_on(down, len(rf), t_out)
+                    if tap is not None:
+                        tap(st.rtu, self._master_node, t_out, t_resp, rf)
                     got = session.feed_user_data(ud)
-                    if got is not None and len(got) >= 4 and (got[0] & 0x0F) == req.seq:
+                    if got is not None and len(got) >= 4 and (got[0] & 0x0F) == seq:
                         return got, t_resp  # type: ignore[return-value]
                     return None, math.inf
-            return self._replies(st, req, replies, arr + self._processing_s)
+            return self._replies(st, seq, replies, arr + self._processing_s)
         arrived = t_send
         replies = []
         for f in frames:
             arr = net.send_on(up, len(f), t_send)
+            if tap is not None:
+                tap(self._master_node, st.rtu, t_send, arr, f)
             if arr is None:
                 return None, math.inf
             arrived = arr
             ids.inspect_frame(arr, self._master_ip, st.ip, f)
-            replies += st.outstation.respond(f, arr)
-        return self._replies(st, req, replies, arrived + self._processing_s)
+            got_fast = fast(f, arr) if fast is not None else None
+            replies += got_fast if got_fast is not None else st.outstation.respond(f, arr)
+        return self._replies(st, seq, replies, arrived + self._processing_s)
 
     def _replies(
-        self, st: _Station, req: Request, replies: list[tuple[bytes, bytes | None]], t_out: float
+        self, st: _Station, seq: int, replies: list[tuple[bytes, bytes | None]], t_out: float
     ) -> tuple[bytes | None, float]:
         """Carry response frames back to the master; the last matching fragment and time."""
         frag, t_resp = None, math.inf
-        session = st.session
+        session, tap = st.session, self.tap
         for rf, ud in replies:
             arr = self.network.send_on(st.down, len(rf), t_out)
+            if tap is not None:
+                tap(st.rtu, self._master_node, t_out, arr, rf)
             if arr is None:
                 break
             try:
@@ -185,7 +253,7 @@ class _Transport:
             except Dnp3DecodeError as exc:  # pragma: no cover - our own frames
                 log.warning("master: bad response from %s: %s", st.map.name, exc)
                 continue
-            if got is not None and len(got) >= 4 and (got[0] & 0x0F) == req.seq:
+            if got is not None and len(got) >= 4 and (got[0] & 0x0F) == seq:
                 frag, t_resp = got, arr
         return frag, t_resp
 

@@ -7,7 +7,10 @@ observation shows (reachable, RTT, telemetry age) as plain lists.
 
 With an exact :class:`~gridresponder.cyber.channel.IdealChannel` the link takes a fast path
 with the same semantics (every command delivered, telemetry fresh, RTT constant) without
-building a ``CommandOutcome`` / ``Telemetry`` per device per step.
+building a ``CommandOutcome`` / ``Telemetry`` per device per step. Over a
+:class:`~gridresponder.cyber.sim_channel.Dnp3Channel` on its fast path (``comms="dnp3-fast"``)
+it uses the channel's per-device-list calls (``send_values`` / ``poll_values``): the same
+frames and outcomes as ``"dnp3"``, without the per-device records.
 
 ``VoltVarEnv(comms="plant")`` uses no channel and no :class:`CommsLink`: see
 :mod:`gridresponder.env.plant_link`.
@@ -27,10 +30,10 @@ import numpy as np
 from gridresponder.cases import Case
 from gridresponder.cases.scada import dnp3_devices
 from gridresponder.cyber.channel import CommChannel, DosChannel, IdealChannel
-from gridresponder.cyber.sim_channel import Dnp3Channel
+from gridresponder.cyber.sim_channel import Dnp3Channel, Dnp3ChannelConfig
 from gridresponder.errors import InputError
 
-COMMS_NAMES = ("ideal", "dos", "dnp3")
+COMMS_NAMES = ("ideal", "dos", "dnp3", "dnp3-fast")
 #: ``VoltVarEnv(comms=...)`` for the plant mode: no channel, the env drives a
 #: :class:`~gridresponder.plant.Plant` (:mod:`gridresponder.env.plant_link`).
 PLANT_COMMS = "plant"
@@ -42,7 +45,9 @@ def make_channel(comms: str | CommChannel, case: Case) -> CommChannel:
     ``"dnp3"`` is a :class:`~gridresponder.cyber.sim_channel.Dnp3Channel` (network seed 0)
     over the case's controllable devices, one outstation each, as the SCADA spec names them
     (:func:`gridresponder.cases.scada.dnp3_devices` with ``buses=False``: the env reads bus
-    voltages from its state estimator, not over this channel).
+    voltages from its state estimator, not over this channel). ``"dnp3-fast"`` is the same
+    channel on its training fast path (``Dnp3ChannelConfig(fast=True)``): the same frames on
+    the simulated wire and the same outcomes, several times cheaper per step.
 
     Raises:
         InputError: an unknown name or something that is not a channel.
@@ -58,6 +63,8 @@ def make_channel(comms: str | CommChannel, case: Case) -> CommChannel:
         return DosChannel()
     if comms == "dnp3":
         return _dnp3_channel(case)
+    if comms == "dnp3-fast":
+        return _dnp3_channel(case, fast=True)
     if comms == PLANT_COMMS:
         msg = "comms 'plant' is no channel: VoltVarEnv(comms='plant') drives the plant itself"
         raise InputError(msg)
@@ -65,9 +72,10 @@ def make_channel(comms: str | CommChannel, case: Case) -> CommChannel:
     raise InputError(msg)
 
 
-def _dnp3_channel(case: Case) -> CommChannel:
+def _dnp3_channel(case: Case, *, fast: bool = False) -> CommChannel:
     """The simulated DNP3 channel over the case's controllable devices (:func:`make_channel`)."""
-    return Dnp3Channel(list(dnp3_devices(case, buses=False)))
+    config = Dnp3ChannelConfig(fast=True) if fast else None
+    return Dnp3Channel(list(dnp3_devices(case, buses=False)), config=config)
 
 
 class CommsLink:
@@ -82,6 +90,8 @@ class CommsLink:
         self.channel = channel
         self.devices = devices
         self.fast = type(channel) is IdealChannel
+        fast_wire = isinstance(channel, Dnp3Channel) and channel.config.fast
+        self._wire: Dnp3Channel | None = channel if fast_wire else None  # type: ignore[assignment]
         n = len(devices)
         self._all_delivered = [True] * n
         self._attacked: frozenset[str] = frozenset()
@@ -119,6 +129,8 @@ class CommsLink:
         """Send one setpoint per device; returns which were delivered (env order)."""
         if self.fast:
             return self._all_delivered
+        if self._wire is not None:
+            return self._wire.send_values(self.devices, values)
         out = self.channel.send(dict(zip(self.devices, values, strict=True)))
         return [out[d].delivered if d in out else False for d in self.devices]
 
@@ -130,6 +142,12 @@ class CommsLink:
         """
         if self.fast:
             return truth
+        if self._wire is not None:
+            held, timed_out, rtt_ms, age_s = self._wire.poll_values(self.devices, truth, dt_s)
+            self.reachable[:] = [0.0 if t else 1.0 for t in timed_out]
+            self.rtt_ms[:] = rtt_ms
+            self.age_s[:] = age_s
+            return held
         tel = self.channel.poll(dict(zip(self.devices, truth, strict=True)), dt_s)
         values: list[Mapping[str, float]] = []
         for k, d in enumerate(self.devices):

@@ -34,7 +34,7 @@ from gridresponder.policy.transforms import ReducedSpace, Reduction, TapDeltaCod
 logger = logging.getLogger(__name__)
 
 _PRETRAINED = Path(__file__).resolve().parent.parent / "agents" / "pretrained"
-_COMMS_OBSERVED = {"ideal": False, "dos": True, "dnp3": True, "plant": True}
+_COMMS_OBSERVED = {"ideal": False, "dos": True, "dnp3": True, "dnp3-fast": True, "plant": True}
 
 
 def algo_class(algo: str) -> type[BaseAlgorithm]:

@@ -93,3 +93,99 @@ def block_crc_bytes(block: bytes | bytearray | memoryview) -> bytes:
 
 _ZEROS = [bytes(16 - n) for n in range(17)]
 _CRC_OCTETS = [bytes((c & 0xFF, c >> 8)) for c in range(65536)]
+
+
+#: Memo of :func:`block_crc_bytes`: block octets → CRC octets (bounded; cleared when full).
+_BLOCK_MEMO: dict[bytes, bytes] = {}
+_BLOCK_MEMO_MAX = 1 << 16
+
+
+def block_crc_memo(block: bytes) -> bytes:
+    """:func:`block_crc_bytes` memoised on the block's octets (≤ 16 octets).
+
+    The link frames of a training run repeat their blocks (a poll's or a command's octets
+    differ only in sequence numbers and a few discrete values), so most lookups hit.
+    """
+    c = _BLOCK_MEMO.get(block)
+    if c is None:
+        c = block_crc_bytes(block)
+        if len(_BLOCK_MEMO) >= _BLOCK_MEMO_MAX:
+            _BLOCK_MEMO.clear()
+        _BLOCK_MEMO[bytes(block)] = c
+    return c
+
+
+def with_block_crcs(user_data: bytes) -> bytes:
+    """``user_data`` cut into 16-octet blocks, each followed by its CRC (the frame body).
+
+    Args:
+        user_data: 0–250 octets of link user data.
+
+    Returns:
+        ``len(user_data) + 2·⌈len/16⌉`` octets, as :func:`~gridresponder.cyber.dnp3.link.
+        encode_frame` lays them out after the header.
+    """
+    n = len(user_data)
+    memo = _BLOCK_MEMO
+    if n <= 16:
+        if not n:
+            return b""
+        c = memo.get(user_data)
+        return user_data + (c if c is not None else block_crc_memo(user_data))
+    if n <= 32:
+        b0, b1 = user_data[:16], user_data[16:]
+        c0, c1 = memo.get(b0), memo.get(b1)
+        if c0 is None:
+            c0 = block_crc_memo(b0)
+        if c1 is None:
+            c1 = block_crc_memo(b1)
+        return b"".join((b0, c0, b1, c1))
+    parts: list[bytes] = []
+    for i in range(0, n, 16):
+        b = user_data[i : i + 16]
+        c = memo.get(b)
+        parts.append(b)
+        parts.append(c if c is not None else block_crc_memo(b))
+    return b"".join(parts)
+
+
+def strip_block_crcs(body: bytes, n_user: int, offset: int = 0) -> bytes | None:
+    """The user data of a frame body whose block CRCs all check, else None.
+
+    Args:
+        body: octets holding the blocks (and their CRCs) from ``offset`` on.
+        n_user: user-data octets they carry (LENGTH − 5).
+        offset: where the first block starts in ``body`` (10 in a whole frame).
+
+    Returns:
+        The ``n_user`` user-data octets, or None when a CRC does not match or ``body`` is
+        too short.
+    """
+    memo = _BLOCK_MEMO
+    if n_user <= 16:
+        if n_user <= 0:
+            return b"" if n_user == 0 else None
+        end = offset + n_user
+        b = body[offset:end]
+        c = memo.get(b)
+        if c is None:
+            if len(b) != n_user:
+                return None
+            c = block_crc_memo(b)
+        return b if body[end : end + 2] == c else None
+    parts: list[bytes] = []
+    pos, left = offset, n_user
+    while left > 0:
+        size = 16 if left > 16 else left
+        end = pos + size
+        b = body[pos:end]
+        c = memo.get(b)
+        if c is None:
+            if len(b) != size:
+                return None
+            c = block_crc_memo(b)
+        if body[end : end + 2] != c:
+            return None
+        parts.append(b)
+        pos, left = end + 2, left - size
+    return b"".join(parts)
