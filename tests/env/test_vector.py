@@ -37,7 +37,8 @@ def _step_both(venv, singles, actions):
         assert r == rew[i]
         if te or tr:
             np.testing.assert_array_equal(info["final_obs"][i], o)
-            ends.append((i, step_info, info["final_info"][i]["summary"]))
+            assert info["_final_obs"][i] and info["final_info"]["_summary"][i]
+            ends.append((i, step_info, info["final_info"]["summary"][i]))
             o, _ = env.reset()
         np.testing.assert_array_equal(obs[i], o)
     return ends
@@ -101,7 +102,7 @@ def test_episode_summary_sums_the_single_env_infos():
             s["dev"] = max(s["dev"], inf["max_dev_pu"])
             s["vm"].append(e.last_vm())
         if info:
-            summaries = [info["final_info"][i]["summary"] for i in range(2)]
+            summaries = [info["final_info"]["summary"][i] for i in range(2)]
     assert len(summaries) == 2
     for i, got in enumerate(summaries):
         s = sums[i]
@@ -130,6 +131,10 @@ def test_gymnasium_vector_api():
     assert obs2 in venv.observation_space and rew.shape == term.shape == trunc.shape == (4,)
     obs_again, _ = VoltVarVecEnv("wscc9", "dos-battery1", 4, seed=5).reset()
     np.testing.assert_array_equal(obs, obs_again)  # the constructor's seed reproduces
+    with pytest.raises(InputError, match="seeds must be integers >= 0"):
+        venv.reset(seed=-1)
+    obs_np, _ = VoltVarVecEnv("wscc9", "dos-battery1", 4).reset(seed=np.int64(5))
+    np.testing.assert_array_equal(obs_np, obs_again)  # a numpy integer seeds like an int
     masks = venv.action_masks()
     assert masks.shape == (4, int(venv.layout.nvec.sum()))
     single = VoltVarEnv("wscc9", "dos-battery1")
@@ -236,3 +241,17 @@ def test_gymnasium_make_vec_builds_the_batched_env():
         scenario="dos-battery1",
     )
     assert isinstance(venv, VoltVarVecEnv) and venv.num_envs == 2 and venv.comms == "dos"
+
+
+def test_episode_ends_are_laid_out_as_gymnasiums_sync_vector_env():
+    """``final_info`` is a dict of per-env arrays with ``_key`` masks (Gymnasium 1.x)."""
+    venv = VoltVarVecEnv("wscc9", "normal", 3, seed=0)
+    venv.reset()
+    for _ in range(24):
+        _, _, term, trunc, info = venv.step(venv.action_space.sample())
+    assert (term | trunc).all()
+    fi = info["final_info"]
+    assert fi["_summary"].all() and fi["TimeLimit.truncated"].tolist() == [True] * 3
+    assert fi["episode"]["l"].tolist() == [24] * 3 and fi["episode"]["_r"].all()
+    assert [s.env_index for s in fi["summary"]] == [0, 1, 2]
+    assert info["_final_obs"].all() and info["final_obs"][0].shape == (venv.obs_layout.size,)

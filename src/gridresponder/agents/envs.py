@@ -156,9 +156,12 @@ def make_vec_env(
     kind = vec_env_kind(cfg, rid, wrap)
     if kind == "batched":
         if rid is not None or wrap is not None or cfg.comms not in BATCHED_COMMS:
-            msg = ("config: vec_env 'batched' steps the ideal or DoS channel without RID or env "
-                   "wrappers; use vec_env 'dummy' for rid, fine-tuning wrappers or comms "
-                   f"{cfg.comms!r}")  # fmt: skip
+            why = ("RID" if rid is not None else "an env wrapper" if wrap is not None
+                   else f"comms {cfg.comms!r}")  # fmt: skip
+            msg = (
+                f"config: vec_env 'batched' cannot train with {why} (it steps the ideal or "
+                "DoS channel, without RID or env wrappers): use vec_env 'auto' or 'dummy'"
+            )
             raise InputError(msg)
         return batched_vec_env(cfg)
     fns = [env_factory(cfg, rid, cfg.train_days, wrap) for _ in range(cfg.n_envs)]

@@ -12,9 +12,10 @@ What differs from N single envs is the cost and the bookkeeping:
 * actions are one (N, n_dev) array; observations are written into one preallocated
   (N, obs_size) float32 buffer (a copy is returned);
 * an env whose episode ends is reset in the same call (``autoreset_mode`` ``SAME_STEP``): the
-  returned observation is its new episode's first one, and ``infos`` carry the episode's end:
-  ``final_obs`` and ``final_info`` (its :class:`EpisodeSummary` under ``"summary"``, and the
-  SB3 ``episode`` statistics), with Gymnasium's ``_key`` masks;
+  returned observation is its new episode's first one, and ``infos`` carry the episode's end
+  as Gymnasium's ``SyncVectorEnv`` lays it out: ``final_obs`` (object array) and
+  ``final_info`` (a dict of per-env arrays: the :class:`EpisodeSummary` under ``"summary"``,
+  ``TimeLimit.truncated`` and the ``episode`` statistics), each with its ``_key`` mask;
 * no per-step ``info`` dict (the single env's 30 keys cost more than the physics' array work);
   :attr:`VoltVarVecEnv.vm_pu` and :meth:`VoltVarVecEnv.hold_actions` give what agents need.
 
@@ -203,14 +204,18 @@ class VoltVarVecEnv(gym.vector.VectorEnv[_Obs, npt.NDArray[Any], npt.NDArray[Any
 
     # -- seeding and resets --------------------------------------------------------------
     def _seed_rngs(self, seed: int | Sequence[int] | None) -> None:
+        """Env ``i``'s generator: ``seed + i`` (an int), ``seed[i]`` (one per env) or fresh."""
         if seed is None:
-            seeds: Sequence[int | None] = [None] * self.num_envs
-        elif isinstance(seed, int):
-            seeds = [seed + i for i in range(self.num_envs)]
+            seeds: list[int | None] = [None] * self.num_envs
+        elif isinstance(seed, int | np.integer):
+            seeds = [int(seed) + i for i in range(self.num_envs)]
         else:
-            seeds = list(seed)
+            seeds = list(np.asarray(seed).ravel().tolist())
             if len(seeds) != self.num_envs:
                 raise InputError(f"reset(seed=...) needs {self.num_envs} seeds, got {len(seeds)}")
+        bad = [s for s in seeds if s is not None and (not isinstance(s, int) or s < 0)]
+        if bad:
+            raise InputError(f"seeds must be integers >= 0, got {bad[:3]}")
         self._rngs = [seeding.np_random(s)[0] for s in seeds]
 
     def _start(self, rows: npt.NDArray[np.int64]) -> None:
@@ -309,14 +314,16 @@ class VoltVarVecEnv(gym.vector.VectorEnv[_Obs, npt.NDArray[Any], npt.NDArray[Any
     def _finish(
         self, done: npt.NDArray[np.int64], truncated: npt.NDArray[np.bool_]
     ) -> dict[str, Any]:
-        e, n = self._episodes, self.num_envs
-        final_obs = np.full(n, None, dtype=object)
-        final_info = np.full(n, None, dtype=object)
-        mask = np.zeros(n, dtype=bool)
-        mask[done] = True
+        """The episode ends of ``done`` as Gymnasium's ``SyncVectorEnv`` lays them out.
+
+        ``final_obs``: an object array (None where not done) with its ``_final_obs`` mask;
+        ``final_info``: a dict of per-env arrays (``summary``, ``TimeLimit.truncated``,
+        ``episode`` with ``r``/``l``/``t``), each with its ``_key`` mask.
+        """
+        e = self._episodes
+        infos: dict[str, Any] = {}
         wall = time.perf_counter() - e.t0
         for i in done.tolist():
-            final_obs[i] = self._obs[i].copy()
             s = EpisodeSummary(
                 i,
                 int(self.batch.days.day[i]),
@@ -334,10 +341,9 @@ class VoltVarVecEnv(gym.vector.VectorEnv[_Obs, npt.NDArray[Any], npt.NDArray[Any
                 e.vm_sum[i] / e.vm_n[i] if e.vm_n[i] else None,
             )
             episode = {"r": s.reward, "l": s.length_h, "t": round(wall, 6)}
-            final_info[i] = {"summary": s, "TimeLimit.truncated": bool(truncated[i]),
-                             "episode": episode}  # fmt: skip
-        return {"final_obs": final_obs, "_final_obs": mask, "final_info": final_info,
-                "_final_info": mask.copy()}  # fmt: skip
+            end = {"summary": s, "TimeLimit.truncated": bool(truncated[i]), "episode": episode}
+            infos = self._add_info(infos, {"final_obs": self._obs[i].copy(), "final_info": end}, i)
+        return infos
 
     def _write_obs(self, rows: npt.NDArray[np.int64] | None = None) -> None:
         b, tel = self.batch, self.telemetry
@@ -448,12 +454,14 @@ class Sb3VecEnv(VecEnv):
         dones = term | trunc
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         if info:
+            fi = info["final_info"]
+            ep = fi["episode"]
             for i in np.flatnonzero(dones).tolist():
-                fi = info["final_info"][i]
-                ep = dict(fi["episode"], r=fi["episode"]["r"] * self.reward_scale)
-                infos[i] = {"terminal_observation": info["final_obs"][i], "episode": ep,
-                            "TimeLimit.truncated": fi["TimeLimit.truncated"],
-                            "summary": fi["summary"]}  # fmt: skip
+                episode = {"r": float(ep["r"][i]) * self.reward_scale, "l": int(ep["l"][i]),
+                           "t": float(ep["t"][i])}  # fmt: skip
+                infos[i] = {"terminal_observation": info["final_obs"][i], "episode": episode,
+                            "TimeLimit.truncated": bool(fi["TimeLimit.truncated"][i]),
+                            "summary": fi["summary"][i]}  # fmt: skip
         return obs, (reward * self.reward_scale).astype(np.float32), dones, infos
 
     def seed(self, seed: int | None = None) -> Sequence[None | int]:  # noqa: D102

@@ -55,7 +55,9 @@ class BatchPowerFlow:
         if n < 1:
             raise ValueError(f"a batch needs n >= 1 grids, got {n}")
         base = PowerFlow(case, tol_pu=tol_pu, max_iter=max_iter, validate=False)
-        self.flows: tuple[PowerFlow, ...] = (base, *(base.clone() for _ in range(n - 1)))
+        # private: the batch records what it pushed into each model (taps, capacitors) and
+        # pushes only changes, so a model solved from outside would go stale
+        self._flows: tuple[PowerFlow, ...] = (base, *(base.clone() for _ in range(n - 1)))
         self.n = n
         self.n_bus = case.n_bus
         self.layout = lay = base.layout
@@ -78,7 +80,7 @@ class BatchPowerFlow:
     def reset_warm_start(self, rows: Sequence[int]) -> None:
         """Forget the last solution of these rows (their next solve starts flat)."""
         for i in rows:
-            self.flows[i].reset_warm_start()
+            self._flows[i].reset_warm_start()
 
     def solve(
         self,
@@ -130,7 +132,7 @@ class BatchPowerFlow:
         nan_v = np.full(self.n_bus, np.nan + 0j)
         nan_g = np.full(lay.n_gen, np.nan)
         for k, i in enumerate(rows):
-            f = self.flows[i]
+            f = self._flows[i]
             if outages[k] != f.outages:
                 f.set_outages(outages[k])
             if f.outages:
@@ -170,7 +172,7 @@ class BatchPowerFlow:
         )
         if not ok.all():
             for k in np.flatnonzero(~ok).tolist():
-                self.flows[rows[k]].reset_warm_start()  # non-finite: start flat next time
+                self._flows[rows[k]].reset_warm_start()  # non-finite: start flat next time
             vm[~ok] = np.nan
             losses[~ok] = np.nan
         return BatchSolution(vm, ok, losses, load)
