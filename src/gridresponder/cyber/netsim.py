@@ -269,21 +269,10 @@ class SimNetwork:
 
     def send_on(self, path: _Path, size_octets: int, t_s: float) -> float | None:
         """:meth:`transmit` over a path from :meth:`route`."""
+        if path.simple:
+            return self.send_simple(path, size_octets, t_s)
         self.frames_sent += 1
         self.octets_sent += size_octets
-        if path.simple:
-            bn = path.bottleneck
-            tx = size_octets * bn.sec_per_octet
-            busy = bn.busy_until
-            start = t_s if t_s > busy else busy
-            if tx > 0 and (start - t_s) / tx > bn.params.queue_limit_pkts:
-                start = t_s  # busy_until was set by a later (retransmitted) frame: no FIFO
-            else:
-                bn.busy_until = start + tx
-            delay = path.latency + size_octets * path.sec_per_octet
-            delay += self._rand.normal() * path.jitter_sd
-            floor = 0.1 * path.latency
-            return start + (delay if delay > floor else floor)
         t = t_s
         rto = self.rto_initial_s
         for _ in range(self.max_tcp_retries + 1):
@@ -298,7 +287,8 @@ class SimNetwork:
     def send_simple(self, path: _Path, size_octets: int, t_s: float) -> float:
         """:meth:`send_on` over a path known to be simple (``path.simple``).
 
-        The same arithmetic and the same draw, in one call (the simulator's fast path).
+        One bottleneck queue, latency, serialization and a jitter draw (the normal inlined):
+        the only implementation of a simple path's arithmetic.
         """
         self.frames_sent += 1
         self.octets_sent += size_octets
