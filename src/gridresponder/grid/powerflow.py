@@ -340,16 +340,6 @@ class PowerFlow:
         self._a_out = outages
 
     @property
-    def applied_taps(self) -> list[int]:
-        """(n_oltc,) tap positions as last applied (do not mutate)."""
-        return self._a_tap
-
-    @property
-    def applied_caps(self) -> list[bool] | list[int]:
-        """(n_cap,) capacitor status as last applied (do not mutate)."""
-        return self._a_cap
-
-    @property
     def outages(self) -> frozenset[tuple[str, int]]:
         """The elements out of service as last applied."""
         return self._a_out
@@ -384,27 +374,15 @@ class PowerFlow:
             setattr(other, name, value)
         return other
 
-    @property
-    def islanded(self) -> bool:
-        """The outages applied last split the network (every solve then diverges)."""
-        return self._islanded
-
     def newton(self) -> npt.NDArray[np.complex128] | None:
         """Warm-started Newton-Raphson on what was pushed: (n_bus,) complex V, or None.
 
         None when the grid is islanded or the solve diverged (the next one starts flat).
         """
-        if self._islanded:
-            return None
-        try:
-            v = self._gm.ac_pf(self._v_warm, self.max_iter, self.tol_pu)
-        except Exception as exc:  # lightsim2grid raises on e.g. an islanded bus
-            logger.debug("power flow failed: %s", exc)
-            v = np.empty(0, dtype=np.complex128)
-        if v.size == 0 or not cmath.isfinite(v.sum()):  # one reduction: NaN/inf propagate
+        v = self.newton_raw()
+        if v is None or not cmath.isfinite(v.sum()):  # one reduction: NaN/inf propagate
             self._v_warm = self._v_init.copy()
             return None
-        self._v_warm = v
         return v
 
     # -- the batch's row push (grid.batch computes what changed for all rows at once) ---------
@@ -484,15 +462,6 @@ class PowerFlow:
     def gen_p_mw(self) -> npt.NDArray[np.float64]:
         """(n_gen_model,) generator active output after a solve (slack last), MW."""
         return self._gm.get_gen_res()[0]
-
-    def gen_p_sum_mw(self) -> float:
-        """Total active output of the generators (slack included) after :meth:`newton`, MW.
-
-        With the known injections this gives the losses from one reduction:
-        ``losses = gens + sgens + batteries - loads`` (:meth:`solve_lean`); the shunts of
-        the cases carry no active power (checked at construction).
-        """
-        return float(self._gm.get_gen_res()[0].sum())
 
     def _apply(self, sp: Setpoints) -> None:
         self._apply_lists(
@@ -628,7 +597,7 @@ class PowerFlow:
         """
         sgen = float(self._sgen_buf.sum(dtype=np.float64))
         bat = -float(self._bat_buf.sum(dtype=np.float64))
-        return self.gen_p_sum_mw() + sgen + bat - self.load_mw()
+        return float(self.gen_p_mw().sum()) + sgen + bat - self.load_mw()
 
     def load_mw(self) -> float:
         """Total active demand of the in-service loads last applied (as applied, float32), MW."""
