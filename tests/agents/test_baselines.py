@@ -5,36 +5,36 @@ import pytest
 import typer
 from typer.testing import CliRunner
 
-from gridresponder.agents.baselines import NoOpPolicy, RulePolicy, SearchPolicy, make_policy
+from gridresponder.agents.baselines import NoOpPolicy, RulePolicy, GreedyPolicy, make_policy
 from gridresponder.agents.evaluate import METRICS, evaluate_policies
 from gridresponder.env.voltvar import VoltVarEnv
 from gridresponder.errors import InputError
 
 
 @pytest.mark.parametrize(("case", "scenario"), [("wscc9", "dos-battery1"), ("ieee24", "uc1")])
-def test_search_beats_noop_and_rule_on_the_same_days(case, scenario):
-    res = evaluate_policies(case, scenario, ["noop", "rule", "search"], 2, seed=3)
+def test_greedy_beats_noop_and_rule_on_the_same_days(case, scenario):
+    res = evaluate_policies(case, scenario, ["noop", "rule", "greedy"], 2, seed=3)
     p = res["policies"]
-    assert set(p) == {"noop", "rule", "search"} and set(p["noop"]) == set(METRICS)
-    assert p["search"]["mean_reward"] >= p["noop"]["mean_reward"]
+    assert set(p) == {"noop", "rule", "greedy"} and set(p["noop"]) == set(METRICS)
+    assert p["greedy"]["mean_reward"] >= p["noop"]["mean_reward"]
     # the greedy search is myopic: on the test split's winter days (49, 363) the rule baseline
     # scores a better reward on wscc9 (greedy pays the SoC term it creates by charging), so it
     # is no upper bound; it must still hold the band at least as well as the rule
-    assert p["search"]["violations"] <= p["rule"]["violations"]
+    assert p["greedy"]["violations"] <= p["rule"]["violations"]
     assert p["noop"]["switches"] == 0.0
-    assert p["search"]["violations"] <= p["noop"]["violations"]
+    assert p["greedy"]["violations"] <= p["noop"]["violations"]
 
 
-def test_search_removes_the_wscc9_violations_with_the_default_weights():
-    res = evaluate_policies("wscc9", "normal", ["noop", "search"], [4, 184], seed=0)
+def test_greedy_removes_the_wscc9_violations_with_the_default_weights():
+    res = evaluate_policies("wscc9", "normal", ["noop", "greedy"], [4, 184], seed=0)
     assert res["policies"]["noop"]["violations"] > 0
-    assert res["policies"]["search"]["violations"] == 0
+    assert res["policies"]["greedy"]["violations"] == 0
 
 
-def test_search_holds_devices_under_dos():
+def test_greedy_holds_devices_under_dos():
     env = VoltVarEnv("wscc9", "dos-battery1")
     obs, _ = env.reset(seed=0, options={"day": 4})
-    pol = SearchPolicy()
+    pol = GreedyPolicy()
     for _ in range(7):
         a = pol.act(obs, env)
         assert env.action_masks()[np.cumsum(np.r_[0, env.layout.nvec[:-1]]) + a].all()
@@ -44,7 +44,7 @@ def test_search_holds_devices_under_dos():
 def test_policies_work_with_the_continuous_action():
     env = VoltVarEnv("wscc9", battery="continuous")
     obs, _ = env.reset(seed=0)
-    for pol in (NoOpPolicy(), RulePolicy(), SearchPolicy(sweeps=1)):
+    for pol in (NoOpPolicy(), RulePolicy(), GreedyPolicy(sweeps=1)):
         a = pol.act(obs, env)
         assert a in env.action_space
 

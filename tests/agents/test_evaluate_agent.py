@@ -42,7 +42,7 @@ def tiny_rid_run(tmp_path_factory):
 
 def test_evaluate_returns_baseline_keys(tiny_run):
     r = evaluate_agent(tiny_run / "model.zip", "wscc9", "dos-battery1", 2)
-    assert set(r["policies"]) == {"agent", "noop", "rule", "search"}
+    assert set(r["policies"]) == {"agent", "noop", "rule", "greedy"}
     for m in r["policies"].values():
         assert set(m) == set(METRICS)
     assert set(r["days"]) <= set(make_config({}).held_out_days)
@@ -103,7 +103,7 @@ def test_cli_evaluate_json(tiny_run):
         ],
     )
     assert res.exit_code == 0, res.output
-    assert set(json.loads(res.stdout)["policies"]) == {"agent", "noop", "rule", "search"}
+    assert set(json.loads(res.stdout)["policies"]) == {"agent", "noop", "rule", "greedy"}
 
 
 def test_cli_train_and_bad_input(tmp_path):

@@ -43,7 +43,7 @@ def test_figures_from_a_tiny_run(tmp_path):
     train(cfg, run)
     curve = read_curve(run)
     p1 = plot_reward_curves(
-        {"dos": {"PPO": curve}}, tmp_path / "c.png", "t", 2, {"dos": {"search": -0.01}}
+        {"dos": {"PPO": curve}}, tmp_path / "c.png", "t", 2, {"dos": {"greedy": -0.01}}
     )
     agent = load_agent(run)
     trace = rollout_day(VoltVarEnv("wscc9", "dos-battery1"), agent, 4)

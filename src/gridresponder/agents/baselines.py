@@ -8,7 +8,8 @@ more policy (e.g. a wrapper calling ``model.predict(obs, action_masks=env.action
   mode), RegControl (band around a target on the regulated bus) and a voltage-triggered
   storage controller. It reads the observed voltages; its commands go through the channel
   like any other (a DoS'd device does not get them).
-* :class:`SearchPolicy` — each hour, the action maximizing the env's own one-step reward
+* :class:`GreedyPolicy` (``greedy``) — a myopic one-hour yardstick: each hour, the action
+  maximizing the env's own one-step reward
   (:meth:`VoltVarEnv.simulate`, no state change): exhaustive over small action spaces,
   coordinate search (one device at a time, all its choices, repeated sweeps) over large ones.
   Devices under DoS this hour are held (their commands would be lost).
@@ -30,7 +31,7 @@ from gridresponder.env.voltvar import VoltVarEnv
 from gridresponder.errors import InputError
 from gridresponder.grid import PowerFlow, Setpoints
 
-POLICY_NAMES = ("noop", "rule", "search")
+POLICY_NAMES = ("noop", "rule", "greedy")
 _IDLE = (N_BATTERY_LEVELS - 1) // 2
 
 
@@ -48,7 +49,7 @@ class Policy(Protocol):
         ...
 
 
-def _to_env(env: VoltVarEnv, discrete: npt.NDArray[Any]) -> npt.NDArray[Any]:
+def to_env_action(env: VoltVarEnv, discrete: npt.NDArray[Any]) -> npt.NDArray[Any]:
     """A ``MultiDiscrete`` action in the env's own action space (Box when continuous)."""
     if not env.layout.continuous:
         return discrete
@@ -67,7 +68,7 @@ class NoOpPolicy:
     def act(self, obs: npt.NDArray[np.float32], env: VoltVarEnv) -> npt.NDArray[Any]:  # noqa: D102
         lay = env.discrete_layout
         taps = [min(max(0, lo), hi) for lo, hi in zip(lay.tap_min, lay.tap_max, strict=True)]
-        return _to_env(env, lay.encode([0] * lay.n_cap, taps, [0.0] * lay.n_bat))
+        return to_env_action(env, lay.encode([0] * lay.n_cap, taps, [0.0] * lay.n_bat))
 
 
 @functools.lru_cache(maxsize=8)
@@ -153,11 +154,15 @@ class RulePolicy:
             bats.append(
                 0.5 if v < lo + self.bat_margin_pu else -0.5 if v > hi - self.bat_margin_pu else 0.0
             )
-        return _to_env(env, lay.encode(caps, taps, bats))
+        return to_env_action(env, lay.encode(caps, taps, bats))
 
 
-class SearchPolicy:
-    """Greedy one-step optimum of the env's own reward (an upper-bound style baseline).
+class GreedyPolicy:
+    """Greedy one-hour search of the env's own reward (a myopic yardstick, not an optimum).
+
+    It optimises each hour alone: it may, for instance, charge a battery that a DoS later
+    freezes full. :mod:`gridresponder.agents.yardsticks` has the exhaustive neighbourhood
+    search of one hour and the day-ahead ``mpc``.
 
     Args:
         max_exhaustive: enumerate every action when the free devices have at most this many
@@ -165,11 +170,11 @@ class SearchPolicy:
         sweeps: most coordinate-search sweeps over all devices (stops early at a fixed point).
     """
 
-    name = "search"
+    name = "greedy"
 
     def __init__(self, max_exhaustive: int = 4096, sweeps: int = 3) -> None:
         if max_exhaustive < 1 or sweeps < 1:
-            msg = "SearchPolicy needs max_exhaustive >= 1 and sweeps >= 1"
+            msg = "GreedyPolicy needs max_exhaustive >= 1 and sweeps >= 1"
             raise InputError(msg)
         self.max_exhaustive = max_exhaustive
         self.sweeps = sweeps
@@ -181,7 +186,7 @@ class SearchPolicy:
 
     def _value(self, env: VoltVarEnv, a: npt.NDArray[Any]) -> float:
         self.n_evals += 1
-        r = env.simulate(_to_env(env, a)).terms.reward
+        r = env.simulate(to_env_action(env, a)).terms.reward
         return r if math.isfinite(r) else -math.inf
 
     def act(self, obs: npt.NDArray[np.float32], env: VoltVarEnv) -> npt.NDArray[Any]:  # noqa: D102
@@ -199,7 +204,7 @@ class SearchPolicy:
                 r = self._value(env, a)
                 if r > best_r:
                     best, best_r = a, r
-            return _to_env(env, best)
+            return to_env_action(env, best)
         # coordinate search from the best of: hold, neutral, the rule's action
         starts = [hold] + [self._discrete(env, p.act(obs, env), hold, down) for p in self._seeds]
         scored = [(self._value(env, a), i) for i, a in enumerate(starts)]
@@ -218,7 +223,7 @@ class SearchPolicy:
                         best, best_r, improved = a, r, True
             if not improved:
                 break
-        return _to_env(env, best)
+        return to_env_action(env, best)
 
     @staticmethod
     def _discrete(
@@ -244,7 +249,7 @@ def make_policy(name: str) -> Policy:
         return NoOpPolicy()
     if name == "rule":
         return RulePolicy()
-    if name == "search":
-        return SearchPolicy()
+    if name == "greedy":
+        return GreedyPolicy()
     msg = f"unknown policy '{name}' (known: {', '.join(POLICY_NAMES)})"
     raise InputError(msg)

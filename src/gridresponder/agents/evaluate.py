@@ -74,7 +74,7 @@ def evaluate_policies(
     Args:
         case: case name.
         scenario: scenario name.
-        policies: name → policy, or baseline names (``noop``, ``rule``, ``search``).
+        policies: name → policy, or baseline names (``noop``, ``rule``, ``greedy``).
         days: days of the year, or a count of held-out days spread over the year
             (:func:`~gridresponder.env.day.evaluation_days`).
         seed: day ``i`` is reset with ``seed + i`` (same for every policy).

@@ -2,7 +2,7 @@
 
 The result has the keys of ``gridresponder baseline --json``:
 ``{"case", "scenario", "days", "seed", "policies": {"agent": {...}, "noop": ..., "rule": ...,
-"search": ...}}`` (metrics of :mod:`gridresponder.agents.evaluate`), plus ``"model"``.
+"greedy": ...}}`` (metrics of :mod:`gridresponder.agents.evaluate`), plus ``"model"``.
 """
 
 from __future__ import annotations

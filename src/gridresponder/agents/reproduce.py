@@ -123,7 +123,7 @@ def reproduce(
          for sc in ("normal", "dos-battery1")},
         fig_dir / "fig3_wscc9_rewards.png",
         "Fig. 3: WSCC-9, PPO vs A2C (normal / DoS on Battery 1)",
-        w, {sc: {"search (held-out)": runs[f"wscc9-{sc}-ppo"]["eval"]["search"]["mean_reward"]}
+        w, {sc: {"greedy (held-out)": runs[f"wscc9-{sc}-ppo"]["eval"]["greedy"]["mean_reward"]}
             for sc in ("normal", "dos-battery1")},
     ))  # fmt: skip
     figs.append(
@@ -140,7 +140,7 @@ def reproduce(
     figs.append(plot_reward_curves(
         {"UC2": {k: r["curve"] for k, r in uc2.items()}}, fig_dir / "fig7_ieee24_uc2_rewards.png",
         "Fig. 7: IEEE-24 UC2, PPO and A2C with/without RID", _plot_window(runs["ieee24-uc2-ppo"]),
-        {"UC2": {"search (held-out)": runs["ieee24-uc2-ppo"]["eval"]["search"]["mean_reward"]}},
+        {"UC2": {"greedy (held-out)": runs["ieee24-uc2-ppo"]["eval"]["greedy"]["mean_reward"]}},
     ))  # fmt: skip
     figs.append(
         _heatmap(
@@ -223,10 +223,10 @@ def _write_summary(
              "", "## Figures", ""]  # fmt: skip
     lines += [f"![{p.stem}]({p.name})" for p in figs]
     lines += ["", "## Overview: agent vs the search baseline (held-out per-day means)", "",
-              "| run | agent reward | search reward | agent violations | search violations "
+              "| run | agent reward | greedy reward | agent violations | greedy violations "
               "| training s | steps to 95 % |", "|---|---|---|---|---|---|---|"]  # fmt: skip
     for key, r in runs.items():
-        ag, se = r["eval"]["agent"], r["eval"]["search"]
+        ag, se = r["eval"]["agent"], r["eval"]["greedy"]
         lines.append(f"| {key} | {ag['mean_reward']:.4f} | {se['mean_reward']:.4f} | "
                      f"{ag['violations']:.3g} | {se['violations']:.3g} | "
                      f"{r['wall_time_s']:.0f} | {r['steps_to_95']} |")  # fmt: skip

@@ -12,13 +12,13 @@ from gridresponder.cli import checks
 from gridresponder.cli._common import console, err_console, print_json
 from gridresponder.errors import InputError
 
-_CHOICES = ("noop", "rule", "search", "all")
+_CHOICES = ("noop", "rule", "greedy", "all")
 
 
 def baseline(
     case: Annotated[str, typer.Option("--case", help="case name (wscc9, ieee24, ...)")],
     scenario: Annotated[str, typer.Option("--scenario", help="scenario name")] = "normal",
-    policy: Annotated[str, typer.Option("--policy", help="noop, rule, search or all")] = "all",
+    policy: Annotated[str, typer.Option("--policy", help="noop, rule, greedy or all")] = "all",
     days: Annotated[int, typer.Option("--days", help="held-out days spread over the year")] = 5,
     seed: Annotated[int, typer.Option("--seed", help="day i is reset with seed + i")] = 0,
     json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
