@@ -37,6 +37,7 @@ def _register() -> None:
         commands_hmi,
         commands_respond,
         commands_rid,
+        commands_scenarios,
         commands_sweep,
     )
 
@@ -50,6 +51,7 @@ def _register() -> None:
     commands_fusion.register(app)
     commands_hmi.register(app)
     commands_bench.register(app)
+    commands_scenarios.register(app)
 
 
 def main() -> None:
