@@ -5,7 +5,7 @@ import pytest
 import typer
 from typer.testing import CliRunner
 
-from gridresponder.agents.baselines import NoOpPolicy, RulePolicy, GreedyPolicy, make_policy
+from gridresponder.agents.baselines import GreedyPolicy, NoOpPolicy, RulePolicy, make_policy
 from gridresponder.agents.evaluate import METRICS, evaluate_policies
 from gridresponder.env.voltvar import VoltVarEnv
 from gridresponder.errors import InputError
@@ -15,7 +15,7 @@ from gridresponder.errors import InputError
 def test_greedy_beats_noop_and_rule_on_the_same_days(case, scenario):
     res = evaluate_policies(case, scenario, ["noop", "rule", "greedy"], 2, seed=3)
     p = res["policies"]
-    assert set(p) == {"noop", "rule", "greedy"} and set(p["noop"]) == set(METRICS)
+    assert set(p) == {"noop", "rule", "greedy"} and set(p["noop"]) == {*METRICS, "score"}
     assert p["greedy"]["mean_reward"] >= p["noop"]["mean_reward"]
     # the greedy search is myopic: on the test split's winter days (49, 363) the rule baseline
     # scores a better reward on wscc9 (greedy pays the SoC term it creates by charging), so it
@@ -71,6 +71,6 @@ def test_baseline_cli_json_and_bad_input():
     )
     assert r.exit_code == 0, r.output
     out = json.loads(r.stdout)
-    assert set(out["policies"]["noop"]) == set(METRICS)
+    assert set(out["policies"]["noop"]) == {*METRICS, "score"}
     r = CliRunner().invoke(app, ["baseline", "--case", "wscc9", "--policy", "ppo"])
     assert isinstance(r.exception, InputError)

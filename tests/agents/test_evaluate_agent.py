@@ -6,7 +6,7 @@ from typer.testing import CliRunner
 
 from gridresponder.agents.config import make_config
 from gridresponder.agents.evaluate import METRICS
-from gridresponder.agents.evaluate_agent import evaluate_agent, held_out_days
+from gridresponder.agents.evaluate_agent import evaluate_agent, evaluation_days
 from gridresponder.agents.policy import AgentPolicy, load_agent, load_pretrained
 from gridresponder.agents.train import train
 from gridresponder.cases.calendar import TEST_DAYS
@@ -41,11 +41,14 @@ def tiny_rid_run(tmp_path_factory):
 
 
 def test_evaluate_returns_baseline_keys(tiny_run):
-    r = evaluate_agent(tiny_run / "model.zip", "wscc9", "dos-battery1", 2)
+    r = evaluate_agent(tiny_run / "model.zip", "wscc9", scenario="dos-battery1", days=2,
+                       yardsticks=("noop", "rule", "greedy"))  # fmt: skip
     assert set(r["policies"]) == {"agent", "noop", "rule", "greedy"}
     for m in r["policies"].values():
-        assert set(m) == set(METRICS)
+        assert set(m) == {*METRICS, "score"}
+        assert m["score"] is None  # no mpc run: nothing to normalise by
     assert set(r["days"]) <= set(make_config({}).held_out_days)
+    assert r["split"] == "test"
 
 
 def test_rid_masked_agent_acts_on_full_env(tiny_rid_run):
@@ -55,25 +58,30 @@ def test_rid_masked_agent_acts_on_full_env(tiny_rid_run):
     agent.reset(env)
     a = agent.act(obs, env)
     assert env.action_space.contains(a)
-    r = evaluate_agent(agent, "wscc9", "dos-battery1", list(TEST_DAYS[:2]), baselines=("noop",))
+    r = evaluate_agent(agent, "wscc9", scenario="dos-battery1", days=list(TEST_DAYS[:2]),
+                       yardsticks=("noop",))  # fmt: skip
     assert set(r["policies"]) == {"agent", "noop"}
 
 
 def test_evaluate_errors(tiny_run, tmp_path):
     with pytest.raises(InputError, match="not found"):
-        evaluate_agent(tmp_path / "missing.zip", "wscc9", "normal", 1)
+        evaluate_agent(tmp_path / "missing.zip", "wscc9", scenario="normal", days=1)
     with pytest.raises(InputError, match="trained on case wscc9"):
-        evaluate_agent(tiny_run, "ieee24", "uc1", 1)
-    with pytest.raises(InputError, match="training day"):
-        evaluate_agent(tiny_run, "wscc9", "dos-battery1", [0])
+        evaluate_agent(tiny_run, "ieee24", scenario="uc1", days=1)
     with pytest.raises(InputError, match="--days"):
-        held_out_days(load_agent(tiny_run), 1000)
+        evaluation_days("test", 1000, load_agent(tiny_run))
+    with pytest.raises(InputError, match="days-split"):
+        evaluation_days("train", 2, None)
+    with pytest.raises(InputError, match="not both"):
+        evaluate_agent(None, "wscc9", scenario="normal", families=("dos",), days=1)
+    with pytest.raises(InputError, match="unknown yardstick"):
+        evaluate_agent(None, "wscc9", scenario="normal", days=1, yardsticks=("search",))
     with pytest.raises(InputError, match="no pretrained policy"):
-        load_pretrained("wscc9", "no-such-scenario")
+        load_pretrained("ieee24-rid")
 
 
 def test_pretrained_wscc9_dos():
-    agent = load_pretrained("wscc9", "dos-battery1")
+    agent = load_pretrained("wscc9")
     assert isinstance(agent, AgentPolicy)
     env = VoltVarEnv("wscc9", "dos-battery1", **agent.env_kwargs())
     obs, _ = env.reset(seed=0, options={"day": 4})
@@ -99,6 +107,8 @@ def test_cli_evaluate_json(tiny_run):
             "dos-battery1",
             "--days",
             "1",
+            "--policies",
+            "noop,rule,greedy",
             "--json",
         ],
     )

@@ -9,7 +9,10 @@ from sb3_contrib import MaskablePPO
 from stable_baselines3 import PPO
 
 from gridresponder.agents.envs import RidReduction, TapDelta, agent_view
-from gridresponder.agents.policy import load_pretrained, pretrained_available, pretrained_path
+from gridresponder.agents.policy import (
+    held_devices,
+    load_pretrained,
+)
 from gridresponder.cases import load_case
 from gridresponder.env.voltvar import VoltVarEnv
 from gridresponder.errors import InputError
@@ -74,23 +77,19 @@ def _compare_over_a_day(policy: LoadedPolicy, env: VoltVarEnv) -> int:
     return held_hours
 
 
-@pytest.mark.parametrize("pair", pretrained_available())
-def test_shipped_policies_act_as_in_the_env(pair):
-    case, scenario = pair
-    policy = load_policy(pretrained_path(case, scenario))
-    assert (policy.meta.case, policy.meta.scenario) == (case, scenario)
-    env = VoltVarEnv(case, scenario, comms=policy.meta.comms)
+@pytest.mark.parametrize(
+    ("case", "scenario"), [("wscc9", "dos-battery1"), ("wscc9", "line-outage"), ("ieee24", "uc1")]
+)
+def test_shipped_case_policies_act_as_in_the_env(case, scenario):
+    """One policy per case, on scenarios of its case: the env-free path acts as the env's."""
+    policy = load_policy(case_policy_path(case))
+    assert policy.meta.case == case and policy.meta.scenario == "mixture"
+    env = VoltVarEnv(case, scenario, comms=policy.meta.comms, observe_topology=True)
     assert policy.obs_layout(env.case) == env.obs_layout
-    assert policy.observes_comms == env.obs_layout.comms
+    assert policy.observes_comms and policy.observes_topology
     held = _compare_over_a_day(policy, env)
     if scenario == "dos-battery1":
         assert held > 0  # the DoS hours were exercised (Battery 1 absent from the result)
-
-
-def test_shipped_policies_exist():
-    assert ("wscc9", "dos-battery1") in pretrained_available()
-    assert load_policy(pretrained_path("wscc9", "dos-battery1")).observes_comms
-    assert not load_policy(pretrained_path("wscc9", "normal")).observes_comms
 
 
 def _save(model, tmp_path: Path, meta: dict) -> Path:
@@ -160,18 +159,20 @@ def test_bad_input(tmp_path):
 
 
 def test_case_policy_path():
-    assert case_policy_path("wscc9") is None  # none shipped per case yet
+    assert case_policy_path("wscc9").name == "wscc9.zip"
+    assert case_policy_path("ieee24").name == "ieee24.zip"
+    assert case_policy_path("ieee24-rid") is None
     with pytest.raises(InputError, match="not a case name"):
         case_policy_path("../wscc9")
 
 
 def test_agent_policy_is_the_loaded_policy_on_the_env():
-    agent = load_pretrained("wscc9", "dos-battery1")
+    agent = load_pretrained("wscc9")
     env = VoltVarEnv("wscc9", "dos-battery1", **agent.env_kwargs())
     obs, _ = env.reset(seed=0, options={"day": DAY})
     for _ in range(8):
         a = agent.act(obs, env)
-        want = agent.policy.full_action(obs, env.hold_action(), env.unreachable_now())
+        want = agent.policy.full_action(obs, env.hold_action(), held_devices(obs, env))
         assert env.action_space.contains(a) and np.array_equal(a, want)
         obs, *_ = env.step(a)
     with pytest.raises(InputError, match="expects observations"):

@@ -34,7 +34,26 @@ class TrainConfig:
     case: str = "wscc9"
     """case name (``wscc9``, ``ieee24``, ...)"""
     scenario: str = "normal"
-    """scenario name (``normal``, ``dos-battery1``, ``uc1``, ``uc2``, ...)"""
+    """scenario name (``normal``, ``dos-battery1``, ``uc1``, ``uc2``, ...); ignored when
+    ``scenario_mix > 0``"""
+    scenario_mix: int = 0
+    """train on this many generated scenarios (:func:`gridresponder.env.families.training_mixture`:
+    the case's training families, never its held-out family), each reset drawing one; 0 =
+    the one ``scenario``. Needs the batched env"""
+    mix_seed: int = 0
+    """seed of the generated training scenarios"""
+    observe_topology: bool = False
+    """the observation's ``closed`` block (breaker status of every branch)"""
+    bc_teacher: str = ""
+    """warm start: clone this yardstick (``greedy`` or ``rule``) on ``bc_days`` training days
+    before PPO/A2C (:mod:`gridresponder.agents.imitation`); empty = from scratch"""
+    bc_days: int = 100
+    """training days (episodes) the teacher demonstrates"""
+    bc_epochs: int = 20
+    """passes of behaviour cloning over the demonstrations"""
+    load_perturbation: bool = False
+    """draw a load perturbation per training day (peak and valley scaled 0.9..1.1, per-load
+    variation 0..0.15: :class:`~gridresponder.cases.profiles.LoadPerturbation`)"""
     algo: str = "ppo"
     """``ppo`` (SB3), ``a2c`` (SB3) or ``maskable-ppo`` (sb3-contrib, uses ``action_masks``)"""
     rid: bool = False
@@ -116,6 +135,10 @@ class TrainConfig:
             (0 <= self.tap_delta_steps <= 16, "tap_delta_steps must be in 0..16"),
             (self.total_steps >= 1, "total_steps must be >= 1"),
             (self.n_envs >= 1, "n_envs must be >= 1"),
+            (self.scenario_mix >= 0, "scenario_mix must be >= 0"),
+            (self.mix_seed >= 0, "mix_seed must be >= 0"),
+            (self.bc_teacher in ("", "greedy", "rule"), "bc_teacher: '', 'greedy' or 'rule'"),
+            (self.bc_days >= 1 and self.bc_epochs >= 1, "bc_days and bc_epochs must be >= 1"),
             (self.n_steps >= 2 and self.a2c_n_steps >= 1, "n_steps >= 2 and a2c_n_steps >= 1"),
             (self.batch_size >= 2, "batch_size must be >= 2"),
             (self.n_epochs >= 1, "n_epochs must be >= 1"),

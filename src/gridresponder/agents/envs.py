@@ -29,6 +29,10 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
 from gridresponder.agents.config import TrainConfig
 from gridresponder.agents.reduction import RidReduction, monitored_buses_of
+from gridresponder.cases import load_case
+from gridresponder.cases.profiles import LoadPerturbation
+from gridresponder.cases.scenarios import Scenario
+from gridresponder.env.families import training_mixture
 from gridresponder.env.vector import VoltVarVecEnv
 from gridresponder.env.voltvar import VoltVarEnv
 from gridresponder.errors import InputError
@@ -118,27 +122,54 @@ def env_factory(
     wrap: EnvWrapper | None = None,
 ) -> Callable[[], gym.Env[_Obs, _Act]]:
     """A picklable thunk building one training env copy."""
-    return functools.partial(_build_env, cfg.case, cfg.scenario, cfg.comms, rid, days,
-                             cfg.reward_scale, cfg.tap_delta_steps, cfg.toggle_caps,
-                             wrap)  # fmt: skip
+    return functools.partial(_build_env, cfg, rid, days, wrap)
 
 
 def _build_env(
-    case: str,
-    scenario: str,
-    comms: str,
+    cfg: TrainConfig,
     rid: ReducedSpace | None,
     days: tuple[int, ...],
-    reward_scale: float,
-    tap_delta_steps: int,
-    toggle_caps: bool,
     wrap: EnvWrapper | None = None,
 ) -> gym.Env[_Obs, _Act]:
-    base = VoltVarEnv(case, scenario, days=days, comms=comms)
-    view = agent_view(base, rid, tap_delta_steps, toggle_caps)
+    scen = training_scenarios(cfg)
+    perturb = LoadPerturbation() if cfg.load_perturbation else None
+    base = VoltVarEnv(cfg.case, scen if isinstance(scen, str) else scen[0], days=days,
+                      comms=cfg.comms, observe_topology=cfg.observe_topology,
+                      load_perturbation=perturb)  # fmt: skip
+    view = agent_view(base, rid, cfg.tap_delta_steps, cfg.toggle_caps)
+    if not isinstance(scen, str):
+        view = ScenarioMixture(view, scen)
     if wrap is not None:
         view = wrap(view)
-    return Monitor(TrainingView(view, reward_scale))
+    return Monitor(TrainingView(view, cfg.reward_scale))
+
+
+class ScenarioMixture(gym.Wrapper[_Obs, _Act, _Obs, _Act]):
+    """Each reset draws one of ``scenarios`` (uniformly, from its own generator).
+
+    The single-env counterpart of the batched env's scenario draw (:class:`VoltVarVecEnv`
+    draws a day, then a scenario); used where single env copies train (e.g. fine-tuning
+    with the feedback penalty).
+    """
+
+    def __init__(self, env: gym.Env[_Obs, _Act], scenarios: tuple[Scenario, ...]) -> None:
+        super().__init__(env)
+        self.scenarios = scenarios
+        self._rng = np.random.default_rng()
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[_Obs, dict[str, Any]]:
+        """Reset on a drawn scenario (``options["scenario"]`` given wins).
+
+        ``seed`` reseeds the draw too.
+        """
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        opts = dict(options or {})
+        if "scenario" not in opts:
+            opts["scenario"] = self.scenarios[int(self._rng.integers(len(self.scenarios)))]
+        return self.env.reset(seed=seed, options=opts)
 
 
 def make_vec_env(
@@ -195,8 +226,10 @@ def batched_vec_env(cfg: TrainConfig) -> VecEnv:
     relative tap coding, reward × ``reward_scale``); the episode statistics come from the
     env's own :class:`~gridresponder.env.vector.EpisodeSummary` instead of per-step infos.
     """
-    venv = VoltVarVecEnv(cfg.case, cfg.scenario, cfg.n_envs, days=cfg.train_days,
-                         comms=cfg.comms, seed=cfg.seed)  # fmt: skip
+    perturb = LoadPerturbation() if cfg.load_perturbation else None
+    venv = VoltVarVecEnv(cfg.case, training_scenarios(cfg), cfg.n_envs, days=cfg.train_days,
+                         comms=cfg.comms, seed=cfg.seed, observe_topology=cfg.observe_topology,
+                         load_perturbation=perturb)  # fmt: skip
     coding = None
     if cfg.tap_delta_steps > 0 or cfg.toggle_caps:
         coding = TapDeltaCoding.of(venv.layout, list(range(venv.layout.size)),
@@ -210,6 +243,13 @@ def batched_vec_env(cfg: TrainConfig) -> VecEnv:
         action_space=gym.spaces.MultiDiscrete(c.nvec),
         mask_map=lambda masks: [c.mask(m) for m in masks],
     )
+
+
+def training_scenarios(cfg: TrainConfig) -> str | tuple[Scenario, ...]:
+    """The scenario the config trains on, or its generated mixture (``scenario_mix > 0``)."""
+    if cfg.scenario_mix == 0:
+        return cfg.scenario
+    return training_mixture(load_case(cfg.case), cfg.scenario_mix, cfg.mix_seed)
 
 
 class TapDelta(gym.ActionWrapper[_Obs, _Act, _Act]):

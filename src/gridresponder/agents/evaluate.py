@@ -1,4 +1,4 @@
-"""Shared per-day metrics: run policies on the same days and seeds, average what happened.
+"""Shared per-day metrics: run policies on the same days, scenarios and seeds; average them.
 
 Metric keys (per-day averages), used wherever policies are compared:
 
@@ -9,7 +9,21 @@ Metric keys (per-day averages), used wherever policies are compared:
 ``max_dev_pu``      largest abs(V - 1) of the day, p.u.
 ``loss_ratio``      day's losses / day's total injected power
 ``switches``        capacitor status changes + OLTC tap steps
+``score``           normalised reward (below); None without both ``noop`` and ``mpc``
 ==================  ============================================================
+
+Rewards are negative and near 0, so policies are compared by the **score**
+``(R_P - R_noop) / (R_mpc - R_noop)`` (``noop``: every device at neutral; ``mpc``: the
+day-ahead yardstick of :mod:`gridresponder.agents.yardsticks`): 0 is no control, 1 is mpc,
+above 1 beats it.
+
+**Families** (:data:`EVAL_FAMILIES`): the scenario families of
+:mod:`gridresponder.env.families` (drawn from their ``eval`` split: any device, any onset;
+``held-out`` only the choices training never saw) and ``perturbed-load`` (no events; each
+day's load perturbed as :class:`~gridresponder.cases.profiles.LoadPerturbation`'s ranges).
+A family's evaluation pairs day ``i`` of the day list with scenario ``i`` of
+``generate(case, family, len(days), seed, split="eval")``; every policy sees the same pairs,
+seeds and channel (the DoS channel, which carries every family).
 """
 
 from __future__ import annotations
@@ -20,20 +34,47 @@ from typing import Any
 
 import numpy as np
 
-from gridresponder.agents.baselines import Policy, make_policy
+from gridresponder.agents.baselines import Policy
+from gridresponder.agents.yardsticks import make_yardstick
+from gridresponder.cases import load_case
+from gridresponder.cases.profiles import LoadPerturbation
+from gridresponder.cases.scenarios import Scenario
 from gridresponder.env.day import evaluation_days
+from gridresponder.env.families import family_names, generate
 from gridresponder.env.voltvar import VoltVarEnv
+from gridresponder.errors import InputError
 
 METRICS = ("mean_reward", "violations", "violation_hours", "max_dev_pu", "loss_ratio", "switches")
+#: The load family (no events, perturbed loads) beside the scenario families.
+PERTURBED_LOAD = "perturbed-load"
+#: The channel every family evaluation uses (it carries DoS and no-DoS days alike).
+FAMILY_COMMS = "dos"
 
 
-def run_day(env: VoltVarEnv, policy: Policy, day: int, seed: int) -> dict[str, float]:
+def eval_families(case: str) -> tuple[str, ...]:
+    """The families ``evaluate --family`` knows for ``case`` (scenario families, then load)."""
+    return (*family_names(load_case(case)), PERTURBED_LOAD)
+
+
+def run_day(
+    env: VoltVarEnv, policy: Policy, day: int, seed: int, scenario: str | Scenario | None = None
+) -> dict[str, float]:
     """One episode of ``policy`` on ``day`` (per-load variation seeded by ``seed``).
+
+    Args:
+        env: the env (its scenario is used unless ``scenario`` is given).
+        policy: the policy.
+        day: day of the year.
+        seed: the episode's reset seed.
+        scenario: this day's scenario (a name, a file path or a :class:`Scenario`).
 
     Returns:
         The metrics of that day (keys :data:`METRICS`; ``mean_reward`` is the day's total).
     """
-    obs, _ = env.reset(seed=seed, options={"day": day})
+    options: dict[str, Any] = {"day": day}
+    if scenario is not None:
+        options["scenario"] = scenario
+    obs, _ = env.reset(seed=seed, options=options)
     policy.reset(env)
     total = viol = viol_h = switches = 0.0
     dev, losses, power = 0.0, 0.0, 0.0
@@ -59,48 +100,122 @@ def run_day(env: VoltVarEnv, policy: Policy, day: int, seed: int) -> dict[str, f
     }
 
 
+def with_scores(policies: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """``policies`` with each entry's ``score`` (None without ``noop`` and ``mpc``)."""
+    noop, mpc = policies.get("noop"), policies.get("mpc")
+    den = None if noop is None or mpc is None else mpc["mean_reward"] - noop["mean_reward"]
+    for m in policies.values():
+        ok = noop is not None and den is not None and abs(den) > 1e-12
+        m["score"] = (m["mean_reward"] - noop["mean_reward"]) / den if ok else None  # type: ignore[index, operator]
+    return policies
+
+
 def evaluate_policies(
     case: str,
-    scenario: str,
+    scenario: str | Scenario | Sequence[str | Scenario],
     policies: Mapping[str, Policy] | Sequence[str],
     days: int | Sequence[int],
     seed: int = 0,
     *,
     env_kwargs: Mapping[str, Any] | None = None,
+    policy_env_kwargs: Mapping[str, Mapping[str, Any]] | None = None,
     progress: Callable[[int], None] | None = None,
+    label: str | None = None,
 ) -> dict[str, Any]:
-    """Run every policy on the same days and seeds; average the per-day metrics.
+    """Run every policy on the same days, scenarios and seeds; average the per-day metrics.
 
     Args:
         case: case name.
-        scenario: scenario name.
-        policies: name → policy, or baseline names (``noop``, ``rule``, ``greedy``).
-        days: days of the year, or a count of held-out days spread over the year
+        scenario: one scenario for every day, or one per day (paired with ``days``).
+        policies: name → policy, or yardstick names
+            (:data:`~gridresponder.agents.yardsticks.YARDSTICK_NAMES`).
+        days: days of the year, or a count of test days spread over the year
             (:func:`~gridresponder.env.day.evaluation_days`).
         seed: day ``i`` is reset with ``seed + i`` (same for every policy).
-        env_kwargs: extra :class:`VoltVarEnv` arguments (e.g. ``comms``, ``weights``).
+        env_kwargs: extra :class:`VoltVarEnv` arguments for every policy (``comms``, ...).
+        policy_env_kwargs: per policy name, arguments over ``env_kwargs`` (e.g. the
+            agent's observation blocks).
         progress: called with 1 after every policy-day.
+        label: the result's ``"scenario"`` entry (default the scenario's name).
 
     Returns:
-        ``{"case", "scenario", "days", "seed", "policies": {name: {metric: mean}}}``.
+        ``{"case", "scenario", "days", "seed", "policies": {name: {metric: mean, "score"}}}``.
 
     Raises:
-        InputError: unknown case, scenario, policy or bad days.
+        InputError: unknown case, scenario, policy, bad days, or a scenario list whose
+            length is not the number of days.
     """
     day_list = list(evaluation_days(days) if isinstance(days, int) else days)
+    per_day: list[str | Scenario] | None = None
+    if isinstance(scenario, str | Scenario):
+        first = scenario
+    else:
+        per_day = list(scenario)
+        if len(per_day) != len(day_list):
+            msg = f"{len(per_day)} scenarios for {len(day_list)} days: give one per day"
+            raise InputError(msg)
+        first = per_day[0]
     pols = (
         dict(policies)
         if isinstance(policies, Mapping)
-        else {name: make_policy(name) for name in policies}
+        else {name: make_yardstick(name) for name in policies}
     )
-    out: dict[str, dict[str, float]] = {}
+    out: dict[str, dict[str, Any]] = {}
     for name, policy in pols.items():
-        env = VoltVarEnv(case, scenario, days=day_list, **dict(env_kwargs or {}))
+        kwargs = {**dict(env_kwargs or {}), **dict((policy_env_kwargs or {}).get(name, {}))}
+        env = VoltVarEnv(case, first, days=day_list, **kwargs)  # type: ignore[arg-type]
         rows = []
         for i, day in enumerate(day_list):
-            rows.append(run_day(env, policy, day, seed + i))
+            scen = None if per_day is None else per_day[i]
+            rows.append(run_day(env, policy, day, seed + i, scen))
             if progress is not None:
                 progress(1)
         out[name] = {k: float(np.mean([r[k] for r in rows])) for k in METRICS}
         env.close()
-    return {"case": case, "scenario": scenario, "days": day_list, "seed": seed, "policies": out}
+    if label is None:
+        label = first if isinstance(first, str) else first.name
+    return {
+        "case": case,
+        "scenario": label,
+        "days": day_list,
+        "seed": seed,
+        "policies": with_scores(out),
+    }
+
+
+def family_scenarios(case: str, family: str, n: int, seed: int) -> tuple[Scenario, ...] | str:
+    """The per-day scenarios of ``family`` (``"normal"`` for the load family).
+
+    Raises:
+        InputError: an unknown family.
+    """
+    if family == PERTURBED_LOAD:
+        return "normal"
+    known = eval_families(case)
+    if family not in known:
+        raise InputError(f"unknown family {family!r} for {case} (known: {', '.join(known)})")
+    return generate(load_case(case), family, n, seed, split="eval")
+
+
+def evaluate_family(
+    case: str,
+    family: str,
+    policies: Mapping[str, Policy],
+    days: Sequence[int],
+    seed: int = 0,
+    *,
+    policy_env_kwargs: Mapping[str, Mapping[str, Any]] | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> dict[str, Any]:
+    """Every policy on one family (module docstring): :func:`evaluate_policies`' result.
+
+    Raises:
+        InputError: an unknown family or policy, bad days.
+    """
+    scen = family_scenarios(case, family, len(days), seed)
+    env_kwargs: dict[str, Any] = {"comms": FAMILY_COMMS}
+    if family == PERTURBED_LOAD:
+        env_kwargs["load_perturbation"] = LoadPerturbation()
+    return evaluate_policies(case, scen, policies, list(days), seed, env_kwargs=env_kwargs,
+                             policy_env_kwargs=policy_env_kwargs, progress=progress,
+                             label=family)  # fmt: skip

@@ -7,8 +7,9 @@ devices; the others hold), and :meth:`AgentPolicy.predict` is SB3's ``predict`` 
 model's own observation. The agent's view (RID reduction, relative tap steps) is the
 loaded policy's, the same arithmetic as the training wrappers.
 
-:func:`load_pretrained` returns the policy shipped in ``agents/pretrained/`` for a case and
-scenario (``<case>__<scenario>.zip`` + ``.json``).
+:func:`load_pretrained` returns the policy shipped in ``agents/pretrained/`` for a case: the
+case's one policy (``<case>.zip`` + ``.json`` + ``.toml``), trained on the case's scenario
+families (:mod:`gridresponder.env.families`), not on one scenario.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from gridresponder.env.voltvar import VoltVarEnv
 from gridresponder.errors import InputError
 from gridresponder.policy import LoadedPolicy, ReducedSpace, load_policy
+from gridresponder.policy.loaded import case_policy_path
 
 
 class AgentPolicy:
@@ -55,7 +57,7 @@ class AgentPolicy:
 
     def env_kwargs(self) -> dict[str, Any]:
         """The VoltVarEnv arguments the model was trained with (beyond case and scenario)."""
-        return {"comms": self.comms}
+        return {"comms": self.comms, "observe_topology": self.policy.observes_topology}
 
     def reset(self, env: VoltVarEnv) -> None:
         """Bind to ``env``, checking that its layouts are the ones the model was trained on.
@@ -95,10 +97,27 @@ class AgentPolicy:
         return np.asarray(action)
 
     def act(self, obs: npt.NDArray[np.float32], env: VoltVarEnv) -> npt.NDArray[Any]:
-        """The full env's action for this hour (greedy; devices under DoS masked if so trained)."""
+        """The full env's action for this hour (greedy; unreachable devices masked if so trained).
+
+        "Unreachable" is what the observation says (its ``reachable`` block: the devices
+        whose last poll timed out) when comms are observed; without comms blocks, the env's
+        :meth:`~VoltVarEnv.unreachable_now` (older models trained so).
+        """
         if self._env is not env:
             self.reset(env)
-        return self.policy.full_action(obs, env.hold_action(), env.unreachable_now())
+        return self.policy.full_action(obs, env.hold_action(), held_devices(obs, env))
+
+
+def held_devices(obs: npt.NDArray[np.float32], env: VoltVarEnv) -> frozenset[str]:
+    """Devices the control centre finds unreachable, from what it observed.
+
+    ``reachable`` 0 in ``obs`` when comms are observed, else the env's
+    :meth:`~VoltVarEnv.unreachable_now`.
+    """
+    sl = env.obs_layout.slices().get("reachable")
+    if sl is None:
+        return env.unreachable_now()
+    return frozenset(n for n, r in zip(env.device_names, obs[sl], strict=True) if r < 0.5)
 
 
 def load_agent(path: str | Path, name: str = "agent") -> AgentPolicy:
@@ -112,27 +131,15 @@ def load_agent(path: str | Path, name: str = "agent") -> AgentPolicy:
     return AgentPolicy(load_policy(path), name)
 
 
-def pretrained_path(case: str, scenario: str) -> Path:
-    """Path of the shipped model for ``case`` / ``scenario`` (may not exist)."""
-    root = resources.files("gridresponder.agents") / "pretrained"
-    return Path(str(root / f"{case}__{scenario}.zip"))
-
-
-def pretrained_available() -> tuple[tuple[str, str], ...]:
-    """``(case, scenario)`` pairs with a shipped policy."""
-    root = Path(str(resources.files("gridresponder.agents") / "pretrained"))
-    pairs = [tuple(p.stem.split("__", 1)) for p in sorted(root.glob("*__*.zip"))]
-    return tuple((a, b) for a, b in pairs)
-
-
-def load_pretrained(case: str, scenario: str) -> AgentPolicy:
-    """The shipped policy for ``case`` / ``scenario``.
+def load_pretrained(case: str) -> AgentPolicy:
+    """The case's shipped policy (``agents/pretrained/<case>.zip``).
 
     Raises:
-        InputError: none is shipped for that pair.
+        InputError: none is shipped for the case.
     """
-    p = pretrained_path(case, scenario)
-    if not p.is_file():
-        known = ", ".join(f"{c}/{s}" for c, s in pretrained_available()) or "none"
-        raise InputError(f"no pretrained policy for {case}/{scenario} (shipped: {known})")
+    p = case_policy_path(case)
+    if p is None:
+        root = Path(str(resources.files("gridresponder.agents") / "pretrained"))
+        known = ", ".join(sorted(q.stem for q in root.glob("*.zip"))) or "none"
+        raise InputError(f"no pretrained policy for case {case} (shipped: {known})")
     return load_agent(p, name="agent")

@@ -29,7 +29,7 @@ from gridresponder.agents.curves import (
     target_level,
 )
 from gridresponder.agents.evaluate import METRICS
-from gridresponder.agents.evaluate_agent import evaluate_agent, held_out_days
+from gridresponder.agents.evaluate_agent import evaluate_agent, evaluation_days
 from gridresponder.agents.figures import (
     plot_bus_voltages,
     plot_heatmap,
@@ -106,7 +106,8 @@ def reproduce(
             train(cfg, run, resume=(run / "checkpoints" / "latest.json").exists(),
                   progress=progress, command=f"gridresponder reproduce --out {out}")  # fmt: skip
         meta = json.loads((run / "model.json").read_text(encoding="utf-8"))
-        ev = evaluate_agent(run, cfg.case, cfg.scenario, b.eval_days)
+        ev = evaluate_agent(run, cfg.case, scenario=cfg.scenario, days=b.eval_days,
+                            yardsticks=("noop", "rule", "greedy"))  # fmt: skip
         curve = read_curve(run)
         window = max(5, min(50, len(curve.reward) // 10))
         runs[key] = {
@@ -182,8 +183,8 @@ def _plot_window(run: dict[str, Any]) -> int:
 
 def _heatmap(run: Path, case: str, scenario: str, path: Path, title: str) -> Path:
     agent = load_agent(run)
-    env = VoltVarEnv(case, scenario, days=held_out_days(agent, 1), **agent.env_kwargs())
-    trace = rollout_day(env, agent, held_out_days(agent, 3)[1], seed=0)
+    env = VoltVarEnv(case, scenario, days=evaluation_days("test", 1, agent), **agent.env_kwargs())
+    trace = rollout_day(env, agent, evaluation_days("test", 3, agent)[1], seed=0)
     return plot_heatmap(trace, path, title, env.case.spec.vm_min_pu, env.case.spec.vm_max_pu)
 
 

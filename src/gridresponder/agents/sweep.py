@@ -267,9 +267,8 @@ def run_job(task: JobTask) -> dict[str, Any]:
     cfg = dataclasses.replace(job.config(), torch_threads=1)
     trained = train(cfg, run_dir, command=f"gridresponder sweep (job {job.id})")
     t0 = time.perf_counter()
-    ev = evaluate_agent(
-        trained.model_path, job.case, job.scenario, job.eval_days, job.eval_seed, baselines=()
-    )
+    ev = evaluate_agent(trained.model_path, job.case, scenario=job.scenario,
+                        days=job.eval_days, seed=job.eval_seed, yardsticks=())  # fmt: skip
     row: dict[str, Any] = {"id": job.id, **{k: getattr(job, k) for k in JOB_DIMS}}
     row.update(
         eval_days=job.eval_days,

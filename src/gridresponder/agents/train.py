@@ -48,6 +48,7 @@ from gridresponder.agents.envs import (
     ReducedSpace,
     make_vec_env,
     rid_spec_for,
+    training_scenarios,
     vec_env_kind,
 )
 from gridresponder.cases import load_case
@@ -190,6 +191,7 @@ def train(
     out = Path(out_dir)
     ckpt_dir = out / "checkpoints"
     start_steps, prior_wall_s = 0, 0.0
+    imitation: dict[str, float] | None = None
     if resume:
         if not (ckpt_dir / "latest.json").exists():
             raise InputError(f"nothing to resume in {out} (no checkpoints/latest.json)")
@@ -221,6 +223,16 @@ def train(
         model.set_env(recorder)
     else:
         model = make_model(cfg, recorder)
+        if cfg.bc_teacher:
+            from gridresponder.agents.imitation import clone, demonstrate
+
+            t_bc = time.perf_counter()
+            demos = demonstrate(cfg)
+            imitation = clone(model, demos, cfg.bc_epochs, cfg.seed)
+            imitation["teacher_reward"] = demos.teacher_reward
+            imitation["teacher_violations"] = demos.teacher_violations
+            imitation["wall_time_s"] = round(time.perf_counter() - t_bc, 2)
+            prior_wall_s += imitation["wall_time_s"]
     model.set_logger(Logger(str(out), [AppendCsvWriter(out / "progress.csv")]))
 
     # -- callbacks --------------------------------------------------------------------------
@@ -251,13 +263,15 @@ def train(
 
     # -- final save -------------------------------------------------------------------------
     n = int(model.num_timesteps)
+    mix = training_scenarios(cfg)
+    mixture = None if isinstance(mix, str) else mix
     model_path = out / "model.zip"
     model.save(model_path)
     checkpoint.save()
     sidecar = {
         "algo": cfg.algo,
         "case": cfg.case,
-        "scenario": cfg.scenario,
+        "scenario": "mixture" if cfg.scenario_mix else cfg.scenario,
         "comms": cfg.comms,
         "rid": rid.to_dict() if rid is not None else None,
         "vec_env_used": vec_env_kind(cfg, rid, env_wrapper),
@@ -266,6 +280,8 @@ def train(
         "steps_per_s": round(n / wall_s, 1) if wall_s > 0 else None,
         "command": command,
         "config": cfg.to_dict(),
+        "training_scenarios": [s.name for s in mixture] if mixture else None,
+        "imitation": imitation,
         **(extra_meta or {}),
     }
     (out / "model.json").write_text(json.dumps(sidecar, indent=2), encoding="utf-8")

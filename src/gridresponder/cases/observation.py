@@ -13,10 +13,14 @@ block                 size         value                                        
 ``reachable``         n_dev        last transaction with the device succeeded   {0, 1}
 ``rtt``               n_dev        log1p(RTT ms) / log1p(rtt_max_ms), clipped   [0, 1]
 ``age``               n_dev        log1p(telemetry age h) / log1p(24), clipped  [0, 1]
+``closed``            n_branch     the branch's breakers read closed            {0, 1}
 ====================  ===========  ===========================================  ==========
 
-The last three blocks are present only when comms are observed (``n_dev`` = capacitors, then
-OLTCs, then batteries). A diverged power flow reads ``vm_pu = 0.8`` at every bus.
+``reachable``, ``rtt`` and ``age`` are present only when comms are observed (``n_dev`` =
+capacitors, then OLTCs, then batteries); ``closed`` only when topology is observed
+(``n_branch`` = the case's lines, then its transformers, each in pandapower index order:
+:func:`branch_keys`), as the status binaries of the RTUs report it with the voltages.
+A diverged power flow reads ``vm_pu = 0.8`` at every bus.
 :meth:`ObservationLayout.build` is for the control centre (checked arguments);
 :func:`observation_vector` is the same arithmetic unchecked, for the env's hot path.
 """
@@ -24,7 +28,7 @@ OLTCs, then batteries). A diverged power flow reads ``vm_pu = 0.8`` at every bus
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -53,6 +57,7 @@ class ObservationLayout:
         n_oltc: number of OLTCs.
         n_bat: number of batteries.
         comms: True when the reachability / RTT / age blocks are present.
+        n_branch: size of the ``closed`` (topology) block; 0 when topology is not observed.
     """
 
     n_bus: int
@@ -60,11 +65,19 @@ class ObservationLayout:
     n_oltc: int
     n_bat: int
     comms: bool
+    n_branch: int = 0
 
     @classmethod
-    def of(cls, case: Case, comms: bool) -> ObservationLayout:
-        """The layout of a case's observation, with or without the comms blocks."""
-        return cls(case.n_bus, len(case.capacitors), len(case.oltcs), len(case.batteries), comms)
+    def of(cls, case: Case, comms: bool, topology: bool = False) -> ObservationLayout:
+        """The layout of a case's observation, with or without the comms and topology blocks."""
+        n_branch = len(branch_keys(case)) if topology else 0
+        return cls(case.n_bus, len(case.capacitors), len(case.oltcs), len(case.batteries),
+                   comms, n_branch)  # fmt: skip
+
+    @property
+    def topology(self) -> bool:
+        """Whether the ``closed`` block is present."""
+        return self.n_branch > 0
 
     @property
     def n_dev(self) -> int:
@@ -74,7 +87,7 @@ class ObservationLayout:
     @property
     def size(self) -> int:
         """Observation length."""
-        return self.n_bus + self.n_dev + 1 + (3 * self.n_dev if self.comms else 0)
+        return self.n_bus + self.n_dev + 1 + (3 * self.n_dev if self.comms else 0) + self.n_branch
 
     def slices(self) -> dict[str, slice]:
         """Block name → slice of the observation vector."""
@@ -87,6 +100,8 @@ class ObservationLayout:
         ]
         if self.comms:
             sizes += [("reachable", self.n_dev), ("rtt", self.n_dev), ("age", self.n_dev)]
+        if self.n_branch:
+            sizes.append(("closed", self.n_branch))
         out, k = {}, 0
         for name, n in sizes:
             out[name] = slice(k, k + n)
@@ -114,6 +129,8 @@ class ObservationLayout:
         reachable: Sequence[float] | None = None,
         rtt_ms: Sequence[float] | None = None,
         age_s: Sequence[float] | None = None,
+        open_branches: Collection[tuple[str, int]] | None = None,
+        case: Case | None = None,
     ) -> npt.NDArray[np.float32]:
         """The observation vector from what the control centre holds.
 
@@ -128,14 +145,18 @@ class ObservationLayout:
             reachable: (n_dev,) 1 where the last transaction with the device succeeded.
             rtt_ms: (n_dev,) last round-trip time per device, ms.
             age_s: (n_dev,) telemetry age per device, s (``inf``: never refreshed).
+            open_branches: ``(element, pandapower index)`` of the branches whose breakers
+                read open (with ``case``: required exactly when :attr:`topology` is true).
+            case: the case (for its branch order).
 
         Returns:
-            (size,) float32 observation; the last three arguments are required exactly
-            when :attr:`comms` is true.
+            (size,) float32 observation; ``reachable``, ``rtt_ms`` and ``age_s`` are
+            required exactly when :attr:`comms` is true.
 
         Raises:
             InputError: a block of the wrong length, a non-finite voltage, an hour outside
-                0..24, or comms blocks given (missing) when the layout has none (has them).
+                0..24, comms blocks given (missing) when the layout has none (has them),
+                or the same for the topology block; an unknown open branch.
         """
         blocks = (("cap_on", cap_on, self.n_cap), ("tap_pos", tap_pos, self.n_oltc),
                   ("tap_min", tap_min, self.n_oltc), ("tap_max", tap_max, self.n_oltc),
@@ -159,10 +180,41 @@ class ObservationLayout:
             comms = ([float(r) for r in reachable], list(rtt_ms), list(age_s))
         elif any(given):
             raise InputError("the layout observes no comms: leave reachable, rtt_ms, age_s None")
+        closed = None
+        if self.topology:
+            if open_branches is None or case is None:
+                raise InputError("the layout observes topology: pass open_branches and case")
+            closed = closed_vector(case, open_branches)
+            _check_len("closed", closed, self.n_branch)
+        elif open_branches is not None:
+            raise InputError("the layout observes no topology: leave open_branches None")
         norm = [(int(lo), int(hi) - int(lo)) for lo, hi in zip(tap_min, tap_max, strict=True)]
         return observation_vector(vm, self.n_bus, [int(c) for c in cap_on],
                                   [int(t) for t in tap_pos], norm, [float(s) for s in soc],
-                                  hour / HOURS, comms)  # fmt: skip
+                                  hour / HOURS, comms, closed)  # fmt: skip
+
+
+def branch_keys(case: Case) -> tuple[tuple[str, int], ...]:
+    """The ``closed`` block's order: ``("line", i)`` for every line, then ``("trafo", i)``."""
+    net = case.net
+    return tuple(("line", int(i)) for i in net.line.index) + tuple(
+        ("trafo", int(i)) for i in net.trafo.index
+    )
+
+
+def closed_vector(
+    case: Case, open_branches: Collection[tuple[str, int]]
+) -> npt.NDArray[np.float64]:
+    """(n_branch,) 1.0 per branch of :func:`branch_keys` not in ``open_branches``, else 0.0.
+
+    Raises:
+        InputError: an open branch the case does not have.
+    """
+    keys = branch_keys(case)
+    unknown = set(open_branches) - set(keys)
+    if unknown:
+        raise InputError(f"open branch {sorted(unknown)[0]} is not a line or trafo of {case.name}")
+    return np.array([0.0 if k in open_branches else 1.0 for k in keys])
 
 
 def _check_len(what: str, seq: Sequence[float] | npt.NDArray[np.float64], n: int) -> None:
@@ -179,6 +231,7 @@ def observation_vector(
     soc: list[float],
     hour_frac: float,
     comms: tuple[Sequence[float], Sequence[float], Sequence[float]] | None,
+    closed: npt.NDArray[np.float64] | None = None,
 ) -> npt.NDArray[np.float32]:
     """The observation's arithmetic for one grid, unchecked (:func:`observation_batch`).
 
@@ -193,12 +246,15 @@ def observation_vector(
         soc: (n_bat,) SoC seen.
         hour_frac: hour the next action controls / 24.
         comms: ``(reachable, rtt_ms, age_s)``, each (n_dev,), when observed, else None.
+        closed: (n_branch,) the topology block when observed, else None.
 
     Returns:
         The (size,) float32 observation.
     """
     n_dev = len(cap) + len(tap) + len(soc)
-    out = np.empty((1, n_bus + n_dev + 1 + (3 * n_dev if comms is not None else 0)), np.float32)
+    n_top = 0 if closed is None else len(closed)
+    size = n_bus + n_dev + 1 + (3 * n_dev if comms is not None else 0) + n_top
+    out = np.empty((1, size), np.float32)
     vm = np.full((1, n_bus), np.nan) if vm_pu is None else np.asarray(vm_pu, np.float64)[None]
     norm = np.array(tap_norm, dtype=np.float64).reshape(-1, 2)
     row = None
@@ -207,7 +263,8 @@ def observation_vector(
         row = (reach, rtt, age)
     observation_batch(out, vm, np.array([vm_pu is not None]), np.array([cap]),
                       np.array([tap]), norm[:, 0], norm[:, 1], np.array([soc], np.float64),
-                      np.array([hour_frac]), row)  # fmt: skip
+                      np.array([hour_frac]), row,
+                      None if closed is None else closed[None])  # fmt: skip
     return out[0]
 
 
@@ -222,6 +279,7 @@ def observation_batch(
     soc: npt.NDArray[np.float64],
     hour_frac: npt.NDArray[np.float64],
     comms: tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]] | None,
+    closed: npt.NDArray[np.float64] | None = None,
 ) -> None:
     """Write m observations into ``out`` (the one implementation of the block table above).
 
@@ -236,6 +294,7 @@ def observation_batch(
         soc: (m, n_bat) SoC seen.
         hour_frac: (m,) hour the next action controls / 24.
         comms: ``(reachable, rtt_ms, age_s)``, each (m, n_dev), when observed, else None.
+        closed: (m, n_branch) the topology block (1 closed, 0 open) when observed, else None.
     """
     n_bus, nc, no, nb = vm_pu.shape[1], cap.shape[1], tap.shape[1], soc.shape[1]
     k = n_bus
@@ -251,6 +310,8 @@ def observation_batch(
     k += nb
     out[:, k] = hour_frac
     k += 1
+    if closed is not None:
+        out[:, out.shape[1] - closed.shape[1] :] = closed
     if comms is None:
         return
     reachable, rtt_ms, age_s = comms

@@ -98,8 +98,39 @@ def normalized_day(day: int) -> npt.NDArray[np.float64]:
     return np.asarray((year[day] - lo) / (hi - lo))
 
 
+@dataclass(frozen=True, slots=True)
+class LoadPerturbation:
+    """Ranges of a day's load perturbation, drawn per day (robustness training, a test family).
+
+    A drawn perturbation scales the day's multiplier by ``valley + (peak - valley) * u(h)``,
+    where ``u`` is the day's own profile min–max normalized over its 24 hours (0 at the
+    day's lightest hour, 1 at its heaviest): the peak hour is scaled by ``peak``, the valley
+    hour by ``valley``, hours between linearly. The per-load variation becomes
+    ``bus_variation`` (instead of the case's).
+
+    Attributes:
+        peak: (low, high) range of the peak-hour scale (e.g. 0.9..1.1).
+        valley: (low, high) range of the valley-hour scale.
+        bus_variation: (low, high) range of the per-load variation half-width.
+    """
+
+    peak: tuple[float, float] = (0.9, 1.1)
+    valley: tuple[float, float] = (0.9, 1.1)
+    bus_variation: tuple[float, float] = (0.0, 0.15)
+
+    def __post_init__(self) -> None:
+        for what, (lo, hi), top in (("peak", self.peak, 2.0), ("valley", self.valley, 2.0),
+                                    ("bus_variation", self.bus_variation, 0.5)):  # fmt: skip
+            if not 0.0 <= lo <= hi <= top:
+                raise InputError(f"load perturbation {what}: need 0 <= low <= high <= {top}")
+
+
 def day_profile(
-    spec: ProfileSpec, day: int, n_load: int, rng: np.random.Generator | None = None
+    spec: ProfileSpec,
+    day: int,
+    n_load: int,
+    rng: np.random.Generator | None = None,
+    perturbation: LoadPerturbation | None = None,
 ) -> DayProfile:
     """The load multipliers of ``day`` for a case with ``n_load`` loads.
 
@@ -107,14 +138,29 @@ def day_profile(
         spec: the case's profile mapping.
         day: day of the year, 0–363.
         n_load: number of loads (rows of ``net.load``).
-        rng: draws the per-load hourly variation; ``None`` gives no variation.
+        rng: draws the per-load hourly variation (and the perturbation, first, when given);
+            ``None`` gives no variation.
+        perturbation: ranges of a perturbation drawn from ``rng`` (see
+            :class:`LoadPerturbation`), or None.
+
+    Raises:
+        InputError: a perturbation without a generator to draw it.
     """
     x = normalized_day(day)
     mult = spec.load_min + (spec.load_max - spec.load_min) * x
-    if rng is None or spec.bus_variation == 0:
+    d = spec.bus_variation
+    if perturbation is not None:
+        if rng is None:
+            raise InputError("a load perturbation needs a generator to draw it")
+        peak = rng.uniform(*perturbation.peak)
+        valley = rng.uniform(*perturbation.valley)
+        d = float(rng.uniform(*perturbation.bus_variation))
+        span = x.max() - x.min()
+        u = (x - x.min()) / span if span > 0 else np.zeros_like(x)
+        mult = mult * (valley + (peak - valley) * u)
+    if rng is None or d == 0:
         factors = np.ones((HOURS, n_load))
     else:
-        d = spec.bus_variation
         factors = rng.uniform(1.0 - d, 1.0 + d, size=(HOURS, n_load))
     return DayProfile(day, x, mult, factors)
 

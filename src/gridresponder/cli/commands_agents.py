@@ -133,10 +133,27 @@ def _finetune(
 
 
 def evaluate(
-    model: Annotated[str, typer.Option("--model", help="model .zip, run folder or 'pretrained'")],
     case: Annotated[str, typer.Option("--case", help="case name")],
-    scenario: Annotated[str, typer.Option("--scenario", help="scenario name")] = "normal",
-    days: Annotated[int, typer.Option("--days", help="held-out days spread over the year")] = 20,
+    model: Annotated[
+        str, typer.Option("--model", help="model .zip, run folder, 'pretrained' or 'none'")
+    ] = "pretrained",
+    scenario: Annotated[
+        str | None, typer.Option("--scenario", help="scenario name or TOML file")
+    ] = None,
+    family: Annotated[
+        str | None, typer.Option("--family", help="scenario family, or 'all' (see docs)")
+    ] = None,
+    days_split: Annotated[
+        str, typer.Option("--days-split", help="validation (choosing) or test (reporting)")
+    ] = "test",
+    days: Annotated[int, typer.Option("--days", help="days spread over the split")] = 20,
+    policies: Annotated[
+        str,
+        typer.Option(
+            "--policies",
+            help="yardsticks, comma-separated (noop,rule,greedy,exhaustive-local,mpc) or 'all'",
+        ),
+    ] = "all",
     seed: Annotated[int, typer.Option("--seed", help="day i is reset with seed + i")] = 0,
     json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
     feedback: Annotated[
@@ -145,10 +162,13 @@ def evaluate(
     radius_pu: Annotated[float, typer.Option("--feedback-radius-pu", help="L2, p.u.")] = 0.05,
     hours: Annotated[int, typer.Option("--feedback-hours", help="hour window ±")] = 1,
 ) -> None:
-    """Evaluate a trained agent and the baselines on the same held-out days.
+    """Evaluate a trained agent and the yardsticks on the same days of a split.
 
-    With ``--feedback DB``: also how often the model (and, for a fine-tuned model, its base)
-    commands a rejected action in a rejected state on those days (``"feedback"`` key).
+    ``--scenario`` (a name or file) or ``--family`` (a generated family, or ``all``), not
+    both (default ``--scenario normal``). Every policy's ``score`` is
+    ``(R - R_noop) / (R_mpc - R_noop)`` when noop and mpc are run. With ``--feedback DB``:
+    also how often the model (and, for a fine-tuned model, its base) commands a rejected
+    action in a rejected state on those days (``"feedback"`` key).
     """
     checks.count("--days", days)
     checks.seed("--seed", seed)
@@ -156,32 +176,63 @@ def evaluate(
         checks.input_file("--feedback", feedback)
     checks.number("--feedback-radius-pu", radius_pu, minimum=0.0)
     checks.count("--feedback-hours", hours, minimum=0, maximum=12)
-    from gridresponder.agents.baselines import POLICY_NAMES
-    from gridresponder.agents.evaluate import METRICS
-    from gridresponder.agents.evaluate_agent import evaluate_agent
+    if scenario is not None and family is not None:
+        raise InputError("--scenario and --family are exclusive: give one")
+    if feedback is not None and (family is not None or model == "none"):
+        raise InputError("--feedback needs a --model and a --scenario")
+    from gridresponder.agents.evaluate import METRICS, eval_families
+    from gridresponder.agents.evaluate_agent import evaluate_agent, evaluation_days
     from gridresponder.agents.feedback import read_rejections
+    from gridresponder.agents.yardsticks import YARDSTICK_NAMES
 
+    names = list(YARDSTICK_NAMES) if policies == "all" else [
+        p.strip() for p in policies.split(",") if p.strip()
+    ]  # fmt: skip
+    bad = [n for n in names if n not in YARDSTICK_NAMES]
+    if bad or not names:
+        known = ", ".join(YARDSTICK_NAMES)
+        raise InputError(f"--policies: unknown yardstick {bad[0]!r} (known: {known}, all)"
+                         if bad else f"--policies: name at least one of {known}")  # fmt: skip
+    fams: list[str] = []
+    if family is not None:
+        known_f = eval_families(case)
+        if family != "all" and family not in known_f:
+            raise InputError(f"--family: unknown family {family!r} "
+                             f"(known: {', '.join(known_f)}, all)")  # fmt: skip
+        fams = list(known_f) if family == "all" else [family]
+    evaluation_days(days_split, days, None)  # the split and count, before loading anything
+    scen = scenario if scenario is not None or fams else "normal"
     # a bad store fails here, not after the days are evaluated
     rejections = None if feedback is None else read_rejections(feedback, case)
+    n_pol = len(names) + (model != "none")
     progress = Progress(
         TextColumn("[bold]evaluate"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
         console=err_console, transient=True, disable=not err_console.is_terminal,
     )  # fmt: skip
     with progress:
-        task = progress.add_task("days", total=(1 + len(POLICY_NAMES)) * days)
+        task = progress.add_task("days", total=n_pol * days * max(len(fams), 1))
         result = evaluate_agent(
-            model, case, scenario, days, seed, progress=lambda n: progress.advance(task, n)
-        )
-    if rejections is not None:
-        result["feedback"] = _feedback_check(model, case, scenario, rejections, result["days"],
+            None if model == "none" else model, case, scenario=scen, families=fams,
+            days=days, split=days_split, seed=seed, yardsticks=names,
+            progress=lambda n: progress.advance(task, n),
+        )  # fmt: skip
+    if rejections is not None and scen is not None:
+        result["feedback"] = _feedback_check(model, case, scen, rejections, result["days"],
                                              seed, (radius_pu, hours))  # fmt: skip
     if json_out:
         print_json(result)
         return
-    table = Table("policy", *METRICS, title=f"{case} / {scenario}, {days} held-out days")
-    for name, m in result["policies"].items():
-        table.add_row(name, *(f"{m[k]:.4g}" for k in METRICS))
-    console.print(table)
+    tables = (
+        {scen: result["policies"]} if scen is not None
+        else {f: r["policies"] for f, r in result["families"].items()}
+    )  # fmt: skip
+    for label, pols in tables.items():
+        title = f"{case} / {label}, {days} {days_split} days"
+        table = Table("policy", *METRICS, "score", title=title)
+        for name, m in pols.items():
+            score = "–" if m["score"] is None else f"{m['score']:.3f}"
+            table.add_row(name, *(f"{m[k]:.4g}" for k in METRICS), score)
+        console.print(table)
     for name, chk in result.get("feedback", {}).items():
         console.print(f"feedback ({name}): rejected action in {chk['commanded_hours']} of "
                       f"{chk['near_hours']} rejected-state hours (rate {chk['rate']:.3f}), "

@@ -70,6 +70,13 @@ def run(
             "without it, an unfinished run of the same options is resumed",
         ),
     ] = False,
+    policy: Annotated[
+        str,
+        typer.Option(
+            help="pretrained (the case's trained policy, refined by the greedy planner, the "
+            "best by predicted objective kept each hour) or greedy (the planner alone)"
+        ),
+    ] = "pretrained",
     json_out: Annotated[bool, typer.Option("--json")] = False,
 ) -> None:
     """Run the response engine against the plant hour by hour; score the day from the truth.
@@ -91,6 +98,10 @@ def run(
     checks.port("--port", port, allow_zero=True)
     checks.seconds("--decision-timeout", decision_timeout)
     checks.port("--live-port", live_port, allow_zero=True)
+    from gridresponder.respond.policy_step import ENGINE_POLICIES
+
+    if policy not in ENGINE_POLICIES:
+        raise InputError(f"--policy must be one of {', '.join(ENGINE_POLICIES)}, got {policy!r}")
     if hmi and not auto_apply and decision_timeout <= 0:
         raise InputError(
             "--hmi without --auto-apply needs --decision-timeout > 0 "
@@ -163,6 +174,7 @@ def run(
             use_rid=rid,
             use_detector=detector,
             base_port=live_port,
+            policy=policy,
         )
         for d in run_days
     ]

@@ -130,6 +130,41 @@ class DayTable:
         self.unreachable[row], self.forced[row], self.injection[row] = down, forced, value
         self.any_injection[row] = forced.any()
 
+    def copy_row(self, source: DayTable, row: int, rows: _I64 | None = None) -> None:
+        """Write ``source``'s row ``row`` (a day filled there) into ``rows`` (None: every row).
+
+        ``source`` must be a table of the same case; its day is copied as it is (loads,
+        dispatch, outages, DoS, injections).
+        """
+        r = _ALL if rows is None else rows
+        self.day[r] = source.day[row]
+        self.load_p_mw[r] = source.load_p_mw[row]
+        self.load_q_mvar[r] = source.load_q_mvar[row]
+        self.gen_p_mw[r] = source.gen_p_mw[row]
+        self.sgen_p_mw[r] = source.sgen_p_mw[row]
+        self.unreachable[r] = source.unreachable[row]
+        self.forced[r] = source.forced[row]
+        self.injection[r] = source.injection[row]
+        self.any_injection[r] = source.any_injection[row]
+        outages = source.outages[row]
+        for i in range(len(self.outages)) if rows is None else rows.tolist():
+            self.outages[i] = outages
+
+    def same_row(self, source: DayTable, row: int, mine: int = 0) -> bool:
+        """Whether row ``mine`` holds the same day as ``source``'s row ``row`` (every array)."""
+        return bool(
+            self.day[mine] == source.day[row]
+            and self.any_injection[mine] == source.any_injection[row]
+            and self.outages[mine] == source.outages[row]
+            and np.array_equal(self.load_p_mw[mine], source.load_p_mw[row])
+            and np.array_equal(self.load_q_mvar[mine], source.load_q_mvar[row])
+            and np.array_equal(self.gen_p_mw[mine], source.gen_p_mw[row])
+            and np.array_equal(self.sgen_p_mw[mine], source.sgen_p_mw[row])
+            and np.array_equal(self.unreachable[mine], source.unreachable[row])
+            and np.array_equal(self.forced[mine], source.forced[row])
+            and np.array_equal(self.injection[mine], source.injection[row])
+        )
+
     def _scenario_arrays(self, scenario: ResolvedScenario) -> tuple[_B, _B, _F64]:
         key = id(scenario)
         if key not in self._scenario_cache:

@@ -232,6 +232,7 @@ def build_observation(
     soc: list[float],
     hour_frac: float,
     link: CommsLink | None,
+    closed: npt.NDArray[np.float64] | None = None,
 ) -> npt.NDArray[np.float32]:
     """The float32 observation vector (layout in :mod:`gridresponder.cases.layout`).
 
@@ -247,9 +248,10 @@ def build_observation(
         soc: (n_bat,) SoC seen.
         hour_frac: hour the next action controls / 24.
         link: the comms link when its blocks are observed, else None.
+        closed: (n_branch,) the topology block when observed, else None.
 
     Returns:
         The (size,) float32 observation.
     """
     comms = None if link is None else (link.reachable, link.rtt_ms, link.age_s)
-    return observation_vector(vm_pu, n_bus, cap, tap, tap_norm, soc, hour_frac, comms)
+    return observation_vector(vm_pu, n_bus, cap, tap, tap_norm, soc, hour_frac, comms, closed)

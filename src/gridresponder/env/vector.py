@@ -41,12 +41,19 @@ from gridresponder.cases import Case, load_case
 from gridresponder.cases.calendar import HOURS
 from gridresponder.cases.layout import N_BATTERY_LEVELS, ActionLayout, ObservationLayout
 from gridresponder.cases.observation import observation_batch
-from gridresponder.cases.profiles import day_profile
-from gridresponder.cases.scenarios import DeviceUnreachable, ResolvedScenario, get_scenario, resolve
+from gridresponder.cases.profiles import LoadPerturbation, day_profile
+from gridresponder.cases.scenarios import (
+    DeviceUnreachable,
+    ResolvedScenario,
+    Scenario,
+    get_scenario,
+    resolve,
+)
 from gridresponder.env import reward as rw
 from gridresponder.env.batch import TERM_COLUMNS, DosTelemetry, GridBatch
 from gridresponder.env.day import check_days
 from gridresponder.env.spaces import check_battery_mode
+from gridresponder.env.topology import BranchStatus, observed_hour
 from gridresponder.errors import InputError
 from gridresponder.grid.operating import InjectionBase
 
@@ -122,12 +129,15 @@ class VoltVarVecEnv(gym.vector.VectorEnv[_Obs, npt.NDArray[Any], npt.NDArray[Any
 
     Args:
         case: case name or :class:`Case`.
-        scenario: a scenario name, or several: each reset draws one uniformly (after the
-            day, from the env's generator).
+        scenario: a scenario (a name, a file path or a :class:`Scenario`, e.g. one of
+            :mod:`gridresponder.env.families`), or several: each reset draws one uniformly
+            (after the day, from the env's generator).
         n_envs: number of envs.
         days: days to sample (default the training split), as ``VoltVarEnv``.
         comms: ``"auto"`` (``"dos"`` when a scenario has a DoS), ``"ideal"`` or ``"dos"``.
         observe_comms: include the cyber blocks (default: with the DoS channel).
+        observe_topology: include the ``closed`` block (breaker status of every branch).
+        load_perturbation: per-day load perturbation ranges (as ``VoltVarEnv``), or None.
         battery: ``"discrete"`` or ``"continuous"``.
         weights: the reward weights.
         seed: env ``i`` is seeded ``seed + i`` at the first :meth:`reset` (None: fresh entropy).
@@ -143,12 +153,14 @@ class VoltVarVecEnv(gym.vector.VectorEnv[_Obs, npt.NDArray[Any], npt.NDArray[Any
     def __init__(
         self,
         case: str | Case,
-        scenario: str | Sequence[str] = "normal",
+        scenario: str | Scenario | Sequence[str | Scenario] = "normal",
         n_envs: int = 8,
         *,
         days: Sequence[int] | str | None = None,
         comms: str = "auto",
         observe_comms: bool | None = None,
+        observe_topology: bool = False,
+        load_perturbation: LoadPerturbation | None = None,
         battery: str = "discrete",
         weights: rw.RewardWeights | None = None,
         seed: int | None = None,
@@ -156,13 +168,14 @@ class VoltVarVecEnv(gym.vector.VectorEnv[_Obs, npt.NDArray[Any], npt.NDArray[Any
         if n_envs < 1:
             raise InputError(f"n_envs must be >= 1, got {n_envs}")
         self.case = load_case(case) if isinstance(case, str) else case
-        names = (scenario,) if isinstance(scenario, str) else tuple(scenario)
-        if not names:
+        given = (scenario,) if isinstance(scenario, str | Scenario) else tuple(scenario)
+        if not given:
             raise InputError("scenario: name at least one")
         self.scenarios: tuple[ResolvedScenario, ...] = tuple(
-            resolve(get_scenario(self.case.name, s), self.case) for s in names
+            resolve(get_scenario(self.case.name, s) if isinstance(s, str) else s, self.case)
+            for s in given
         )
-        self.scenario_names = names
+        self.scenario_names = tuple(r.scenario.name for r in self.scenarios)
         has_dos = any(
             isinstance(e, DeviceUnreachable) for r in self.scenarios for e in r.scenario.events
         )
@@ -180,7 +193,9 @@ class VoltVarVecEnv(gym.vector.VectorEnv[_Obs, npt.NDArray[Any], npt.NDArray[Any
         self.layout = ActionLayout.of(self.case, check_battery_mode(battery))
         self.discrete_layout = ActionLayout.of(self.case, continuous=False)
         obs_comms = comms == "dos" if observe_comms is None else bool(observe_comms)
-        self.obs_layout = ObservationLayout.of(self.case, obs_comms)
+        self.obs_layout = ObservationLayout.of(self.case, obs_comms, observe_topology)
+        self._branches = BranchStatus(self.case) if observe_topology else None
+        self.load_perturbation = load_perturbation
         self.single_action_space = self.layout.space()
         self.single_observation_space = self.obs_layout.space()
         self.action_space = batch_space(self.single_action_space, n_envs)
@@ -227,7 +242,7 @@ class VoltVarVecEnv(gym.vector.VectorEnv[_Obs, npt.NDArray[Any], npt.NDArray[Any
             day = self.days[int(rng.integers(len(self.days)))]
             k = int(rng.integers(len(self.scenarios))) if len(self.scenarios) > 1 else 0
             self._scenario_of[i] = k
-            profile = day_profile(self.case.spec.profile, day, n_load, rng)
+            profile = day_profile(self.case.spec.profile, day, n_load, rng, self.load_perturbation)
             resolved = self.scenarios[k]
             self.batch.days.fill(i, day, self._injections.day(profile, resolved), resolved)
         self.batch.start(rows)
@@ -351,9 +366,15 @@ class VoltVarVecEnv(gym.vector.VectorEnv[_Obs, npt.NDArray[Any], npt.NDArray[Any
         comms = (tel.reachable[r], tel.rtt_ms[r], tel.age_s[r]) if self.obs_layout.comms else None
         out = self._obs if rows is None else np.empty((len(r), self._obs.shape[1]), np.float32)
         cols = b.cols
+        closed = None
+        if self._branches is not None:
+            out_sets = b.days.outages
+            h = observed_hour(b.hour[r]).tolist()
+            rows_h = zip(r.tolist(), h, strict=True)
+            closed = self._branches.closed([out_sets[i][hh] for i, hh in rows_h])
         observation_batch(out, b.vm_pu[r], b.converged[r], tel.setting[r, cols.cap],
                           tel.setting[r, cols.tap], self._tap_lo, self._tap_span, tel.soc[r],
-                          b.hour[r] / HOURS, comms)  # fmt: skip
+                          b.hour[r] / HOURS, comms, closed)  # fmt: skip
         if rows is not None:
             self._obs[r] = out
 

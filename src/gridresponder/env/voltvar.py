@@ -13,11 +13,18 @@ from gridresponder.band import VoltageBand
 from gridresponder.cases import Case, load_case
 from gridresponder.cases.calendar import HOURS
 from gridresponder.cases.observation import observation_batch
-from gridresponder.cases.profiles import day_profile
-from gridresponder.cases.scenarios import DeviceUnreachable, ResolvedScenario, get_scenario, resolve
+from gridresponder.cases.profiles import LoadPerturbation, day_profile
+from gridresponder.cases.scenarios import (
+    DeviceUnreachable,
+    ResolvedScenario,
+    Scenario,
+    get_scenario,
+    resolve,
+)
 from gridresponder.cyber.channel import CommChannel, DosChannel, IdealChannel
 from gridresponder.env import reward as rw
 from gridresponder.env.batch import BatchStep, DosTelemetry, GridBatch
+from gridresponder.env.candidates import CandidateBatch, CandidateOutcomes
 from gridresponder.env.comms import PLANT_COMMS, CommsLink, make_channel
 from gridresponder.env.day import DayArrays, check_days, day_arrays, setpoints_of
 from gridresponder.env.plant_link import PlantLink, PlantView
@@ -29,6 +36,7 @@ from gridresponder.env.spaces import (
     hold_mask,
     observation_vector,
 )
+from gridresponder.env.topology import BranchStatus, observed_hour
 from gridresponder.env.transition import (
     Transition,
     build_observation,
@@ -148,14 +156,19 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
 
     ## Arguments
     * ``case``: case name (``wscc9``, ``ieee24``, ``ieee24-rid``) or a :class:`Case`.
-    * ``scenario``: scenario name (``normal``, ``dos-battery1``, ``uc1``, ...);
-      ``options["scenario"]`` overrides it for one episode.
+    * ``scenario``: scenario name (``normal``, ``dos-battery1``, ``uc1``, ...), a scenario
+      file's path or a :class:`~gridresponder.cases.scenarios.Scenario` (e.g. from
+      :mod:`gridresponder.env.families`); ``options["scenario"]`` overrides it from then on.
     * ``days``: days of the year to sample (default ``TRAIN_DAYS``; ``TEST_DAYS`` held out).
     * ``comms``: ``"auto"`` (``"dos"`` when the scenario has a DoS, else ``"ideal"``),
       ``"ideal"``, ``"dos"``, ``"dnp3"`` (a simulated DNP3 channel that carries commands
       and device telemetry; the env applies the physics), ``"plant"`` (see above) or a
       ``CommChannel`` object (one per env).
     * ``observe_comms``: include the cyber blocks (default: unless the channel is ideal).
+    * ``observe_topology``: include the ``closed`` block (every line's and transformer's
+      breaker status, as the RTUs report it with the voltages; not in the plant mode).
+    * ``load_perturbation``: a :class:`~gridresponder.cases.profiles.LoadPerturbation`
+      (peak and valley scales and per-load variation drawn per day), or None.
     * ``battery``: ``"discrete"`` or ``"continuous"``.
     * ``weights``: :class:`RewardWeights`.
     * ``solver``: ``"lightsim2grid"`` or ``"pandapower"`` (reference, same semantics, ~500x slower).
@@ -170,20 +183,23 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
     def __init__(
         self,
         case: str | Case = "wscc9",
-        scenario: str = "normal",
+        scenario: str | Scenario = "normal",
         *,
         days: Sequence[int] | None = None,
         comms: str | CommChannel = "auto",
         observe_comms: bool | None = None,
+        observe_topology: bool = False,
+        load_perturbation: LoadPerturbation | None = None,
         battery: str = "discrete",
         weights: rw.RewardWeights | None = None,
         solver: str = "lightsim2grid",
         render_mode: str | None = None,
     ) -> None:
         self.case = load_case(case) if isinstance(case, str) else case
-        self.scenario_name = scenario
-        self._resolved: dict[str, ResolvedScenario] = {}
+        self._resolved: dict[str | Scenario, ResolvedScenario] = {}
         scen = self._scenario(scenario)
+        self.scenario_name = scen.scenario.name
+        self._scenario_given: str | Scenario = scenario
         self.days = check_days(days)
         if comms == "auto":
             dos = any(isinstance(e, DeviceUnreachable) for e in scen.scenario.events)
@@ -207,9 +223,12 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
         self.weights = weights or rw.RewardWeights()
         self.layout = ActionLayout.of(self.case, check_battery_mode(battery))
         c = self.case
-        self.obs_layout = ObservationLayout(
-            c.n_bus, len(c.capacitors), len(c.oltcs), len(c.batteries), bool(observe_comms)
-        )
+        if observe_topology and isinstance(self.link, PlantLink):
+            msg = "observe_topology is not available with comms='plant' (its view has no breakers)"
+            raise InputError(msg)
+        self.obs_layout = ObservationLayout.of(c, bool(observe_comms), observe_topology)
+        self._branches = BranchStatus(c) if observe_topology else None
+        self.load_perturbation = load_perturbation
         self._discrete_layout = ActionLayout.of(self.case, continuous=False)
         self.action_space = self.layout.space()
         self.observation_space: gym.spaces.Box = self.obs_layout.space()  # type: ignore[assignment]
@@ -236,25 +255,34 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
         self._tap_span = np.array([span for _, span in self._tap_norm], dtype=np.float64)
         self._all_delivered = np.ones(len(self._names), dtype=bool)
         self._pf_full: PowerFlow | None = None
+        self._candidates: CandidateBatch | None = None
         self._day: DayArrays | None = None
         self._hour = 0
         self._done = False
         self._renderer: Any = None
 
     # -- episode -------------------------------------------------------------------------
-    def _scenario(self, name: str) -> ResolvedScenario:
-        if name not in self._resolved:
-            self._resolved[name] = resolve(get_scenario(self.case.name, name), self.case)
-        return self._resolved[name]
+    def _scenario(self, given: str | Scenario) -> ResolvedScenario:
+        if given not in self._resolved:
+            scen = get_scenario(self.case.name, given) if isinstance(given, str) else given
+            self._resolved[given] = resolve(scen, self.case)
+        return self._resolved[given]
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[npt.NDArray[np.float32], dict[str, Any]]:
-        """Start a day: ``options`` may hold ``"day"`` (0..363) and ``"scenario"`` (a name)."""
+        """Start a day: ``options`` may hold ``"day"`` (0..363) and ``"scenario"``.
+
+        The scenario is a name, a file path or a :class:`Scenario`.
+        """
         super().reset(seed=seed)
         opts = options or {}
-        self.scenario_name = str(opts.get("scenario", self.scenario_name))
-        resolved = self._scenario(self.scenario_name)
+        given = opts.get("scenario", self._scenario_given)
+        if not isinstance(given, str | Scenario):
+            raise InputError(f"options['scenario'] must be a name or a Scenario, got {given!r}")
+        self._scenario_given = given
+        resolved = self._scenario(given)
+        self.scenario_name = resolved.scenario.name
         link = self.link
         if isinstance(link, CommsLink) and link.fast and any(resolved.unreachable):
             msg = (
@@ -271,7 +299,8 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
         if isinstance(link, PlantLink):
             plant_seed = int(rng.integers(2**32))
             rng = np.random.default_rng(plant_seed)  # the plant's own draw of the day
-        profile = day_profile(self.case.spec.profile, day, len(self.case.net.load), rng)
+        profile = day_profile(self.case.spec.profile, day, len(self.case.net.load), rng,
+                              self.load_perturbation)  # fmt: skip
         inj = self._injections.day(profile, resolved)
         self._day = day_arrays(profile.day, inj, resolved)
         self._core.days.fill(0, day, inj, resolved)
@@ -424,13 +453,22 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
             comms_t = (tel.reachable, tel.rtt_ms, tel.age_s) if self.obs_layout.comms else None
             observation_batch(out, c.vm_pu, c.converged, tel.setting[:, cols.cap],
                               tel.setting[:, cols.tap], cols.tap_min, self._tap_span, tel.soc,
-                              c.hour / HOURS, comms_t)  # fmt: skip
+                              c.hour / HOURS, comms_t, self._closed())  # fmt: skip
             return out[0].copy()
         vm = c.vm_pu[0] if c.converged[0] else None
         cap, tap, soc = self._seen
         comms_link = link if self.obs_layout.comms else None
+        closed = self._closed()
         return build_observation(vm, self.case.n_bus, cap, tap, self._tap_norm, soc,
-                                 self._hour / HOURS, comms_link)  # fmt: skip
+                                 self._hour / HOURS, comms_link,
+                                 None if closed is None else closed[0])  # fmt: skip
+
+    def _closed(self) -> npt.NDArray[np.float64] | None:
+        """(1, n_branch) the topology block of the observation, or None when not observed."""
+        if self._branches is None:
+            return None
+        h = int(observed_hour(np.array([self._hour]))[0])
+        return self._branches.closed([self._core.days.outages[0][h]])
 
     # -- for agents and baselines --------------------------------------------------------
     @property
@@ -516,6 +554,31 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
             raise InputError(msg)
         down = self._core.days.unreachable[0, self._hour]
         return row_transition(self._transition(self._commands(action), ~down), 0, self._core.cols)
+
+    def simulate_many(self, actions: npt.ArrayLike) -> CandidateOutcomes:
+        """:meth:`simulate` for many actions at once: (m, n_dev) rows of the action space.
+
+        Returns a :class:`~gridresponder.env.candidates.CandidateOutcomes` (``reward``,
+        ``violations``, ``converged``, ``losses_mw``, ... per row), scored by a
+        :class:`~gridresponder.env.candidates.CandidateBatch` of the env's own (256 rows,
+        built on the first call) from the env's day, current settings, SoC and hour; nothing
+        of the env changes (its own power flow is not used). Same rules as :meth:`simulate`
+        (commands to this hour's DoS targets lost); rewards agree with it to ~1e-12.
+
+        Raises:
+            InputError: before :meth:`reset` or after the episode ended, or actions outside
+                the action space.
+        """
+        if self._day is None or self._done:
+            msg = "call reset() before simulate_many()"
+            raise InputError(msg)
+        a = np.asarray(actions)
+        if a.ndim != 2 or a.shape[1] != self.layout.size:
+            msg = f"simulate_many needs (m, {self.layout.size}) actions, got shape {a.shape}"
+            raise InputError(msg)
+        if self._candidates is None:
+            self._candidates = CandidateBatch(self.case, self.weights, solver=self.solver)
+        return self._candidates.evaluate_row(self._core, self.layout.settings_batch(a), 0)
 
     def _setpoints(self, hour: int) -> Setpoints:
         """The :class:`Setpoints` of ``hour`` at the current true device states."""

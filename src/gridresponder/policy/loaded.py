@@ -66,6 +66,7 @@ class PolicyMeta:
         rid: the RID reduction trained on, or None.
         tap_delta_steps: largest relative tap step (0: absolute taps).
         toggle_caps: capacitor entries as hold/switch.
+        observe_topology: the observation has the ``closed`` block.
     """
 
     algo: str
@@ -75,6 +76,7 @@ class PolicyMeta:
     rid: ReducedSpace | None
     tap_delta_steps: int
     toggle_caps: bool
+    observe_topology: bool = False
 
     @classmethod
     def from_sidecar(cls, d: Mapping[str, object]) -> PolicyMeta:
@@ -96,6 +98,7 @@ class PolicyMeta:
                 ReducedSpace.from_dict(rid) if rid else None,
                 int(cfg.get("tap_delta_steps", 0)),
                 bool(cfg.get("toggle_caps", False)),
+                bool(cfg.get("observe_topology", False)),
             )
         except KeyError as exc:
             raise InputError(f"malformed sidecar: no {exc} entry") from None
@@ -114,6 +117,7 @@ class LoadedPolicy:
         sidecar: the whole sidecar JSON (entries beyond :attr:`meta`: config, evaluation...).
         action_layout: the full action layout (derived).
         observes_comms: whether the observation has the comms blocks (derived).
+        observes_topology: whether it has the ``closed`` (breaker status) block (derived).
         reduction: the RID reduction, or the identity (derived).
         delta: the relative-step coding, or None (derived).
     """
@@ -124,6 +128,7 @@ class LoadedPolicy:
     sidecar: Mapping[str, object] = field(default_factory=dict)
     action_layout: ActionLayout = field(init=False)
     observes_comms: bool = field(init=False)
+    observes_topology: bool = field(init=False)
     reduction: Reduction = field(init=False)
     delta: TapDeltaCoding | None = field(init=False)
 
@@ -131,26 +136,31 @@ class LoadedPolicy:
         m, case = self.meta, self.case
         lay = ActionLayout.of(case, isinstance(self.model.action_space, spaces.Box))
         shape = self.model.observation_space.shape
-        cands: dict[bool, Reduction] = {}
+        cands: dict[tuple[bool, bool], Reduction] = {}
         for observed in (False, True):
-            obs = ObservationLayout.of(case, observed)
-            cands[observed] = (Reduction.of(lay, obs, m.rid.acting, m.rid.monitored_buses)
-                               if m.rid else Reduction.identity(lay, obs))  # fmt: skip
+            for topology in (False, True):
+                obs = ObservationLayout.of(case, observed, topology)
+                cands[observed, topology] = (
+                    Reduction.of(lay, obs, m.rid.acting, m.rid.monitored_buses)
+                    if m.rid else Reduction.identity(lay, obs))  # fmt: skip
         fits = [c for c, r in cands.items() if shape == (len(r.obs_index),)]
         if not fits:
-            sizes = " or ".join(f"({len(r.obs_index)},)" for r in cands.values())
+            sizes = " or ".join(sorted({f"({len(r.obs_index)},)" for r in cands.values()}))
             msg = (f"model expects observations of shape {shape}, case {case.name} gives "
                    f"{sizes} (trained on {m.case}/{m.scenario}, comms={m.comms})")  # fmt: skip
             raise InputError(msg)
         declared = _COMMS_OBSERVED.get(m.comms)
-        comms = declared if declared is not None and declared in fits else fits[0]
-        red = cands[comms]
+        picks = [c for c in fits if c[1] == m.observe_topology] or fits
+        picks = [c for c in picks if declared is None or c[0] == declared] or picks
+        comms, topology = picks[0]
+        red = cands[comms, topology]
         delta = None
         if m.tap_delta_steps > 0 or m.toggle_caps:
             delta = TapDeltaCoding.of(lay, red.acting_index, m.tap_delta_steps, m.toggle_caps)
         put = object.__setattr__
         put(self, "action_layout", lay)
         put(self, "observes_comms", comms)
+        put(self, "observes_topology", topology)
         put(self, "reduction", red)
         put(self, "delta", delta)
         n_act = len(red.acting_index)
@@ -175,7 +185,7 @@ class LoadedPolicy:
         if case.devices.names != self.case.devices.names or case.n_bus != self.case.n_bus:
             raise InputError(f"the policy acts on case {self.case.name}'s devices and buses, "
                              f"not {case.name}'s")  # fmt: skip
-        return ObservationLayout.of(case, self.observes_comms)
+        return ObservationLayout.of(case, self.observes_comms, self.observes_topology)
 
     def predict(
         self, obs: npt.NDArray[np.float32], mask: npt.NDArray[np.bool_] | None = None
@@ -282,9 +292,7 @@ def load_policy(path: str | Path, case: Case | None = None) -> LoadedPolicy:
 def case_policy_path(case_name: str) -> Path | None:
     """The shipped policy for a *case* (any scenario): ``agents/pretrained/<case>.zip``.
 
-    No per-case policy is shipped yet (the shipped ones are per case *and* scenario,
-    ``<case>__<scenario>.zip``; a later change trains one per case), so this returns None
-    until one is.
+    None where the case has none.
 
     Raises:
         InputError: ``case_name`` is not a plain case name.

@@ -17,9 +17,12 @@ grid. Each hour (:meth:`ResponseEngine.step_hour`):
 5. **Alerts and RID**: the hour's alerts (:mod:`gridresponder.respond.alerts`); if abnormal,
    an alert for a new abnormal state and RID at the estimated operating point without the
    unreachable devices (cached per topology and reachability).
-   **Policy**, every hour the estimate converged: the greedy planner on the engine's own model
-   (:mod:`gridresponder.respond.plan`), over the reachable devices (RID's acting ones with
-   ``use_rid``); it proposes nothing when nothing improves.
+   **Policy**, every hour the estimate converged, over the reachable devices (RID's acting
+   ones with ``use_rid``): with ``policy="pretrained"`` the case's trained policy, the greedy
+   planner started from its proposal and the greedy planner alone are each predicted on the
+   engine's own model and the best is kept; with ``policy="greedy"`` the planner alone
+   (:mod:`gridresponder.respond.policy_step`, :mod:`gridresponder.respond.plan`). It
+   proposes nothing when nothing improves; the hour's record says which candidate decided.
 6. **Plan**: the hour's commands form one plan (one command per device that changes),
    checked as a whole by the model (:mod:`gridresponder.respond.proposal`); a plan predicted
    to worsen the band is ``held``, never offered. It supersedes the previous hour's plan if
@@ -63,6 +66,8 @@ from gridresponder.cases.calendar import HOURS
 from gridresponder.cyber.channel import Telemetry
 from gridresponder.cyber.ids import Alert
 from gridresponder.errors import InputError
+from gridresponder.policy import LoadedPolicy, load_policy
+from gridresponder.policy.loaded import case_policy_path
 from gridresponder.respond.alerts import AlertRules, LoadStepRule, alert, state_alert_claims
 from gridresponder.respond.carry import (
     EngineCarry,
@@ -90,6 +95,7 @@ from gridresponder.respond.payloads import (
     finite,
 )
 from gridresponder.respond.plan import GreedyPlanner
+from gridresponder.respond.policy_step import ENGINE_POLICIES, HourDecider
 from gridresponder.respond.proposal import check_plan, draft_plan
 from gridresponder.respond.reading import (
     CyberReading,
@@ -141,6 +147,9 @@ class EngineConfig:
             of its share of the load beyond the system-wide change in one hour is alerted on
             (load loss, feeder trip).
         load_step_min_mw: the smallest such move alerted on, MW.
+        policy: ``greedy`` (the planner alone) or ``pretrained`` (the case's trained policy,
+            refined by the planner, the best candidate by predicted objective:
+            :mod:`gridresponder.respond.policy_step`).
     """
 
     case: str = "wscc9"
@@ -153,6 +162,24 @@ class EngineConfig:
     chi2_confidence: float = 0.999
     load_step_fraction: float = 0.3
     load_step_min_mw: float = 10.0
+    policy: str = "greedy"
+
+
+def _case_policy(config: EngineConfig) -> LoadedPolicy | None:
+    """The trained policy ``config.policy`` asks for (None: the planner alone).
+
+    Raises:
+        InputError: an unknown policy name, or ``pretrained`` where the case ships none.
+    """
+    if config.policy not in ENGINE_POLICIES:
+        known = ", ".join(ENGINE_POLICIES)
+        raise InputError(f"unknown engine policy {config.policy!r} (known: {known})")
+    if config.policy == "greedy":
+        return None
+    path = case_policy_path(config.case)
+    if path is None:
+        raise InputError(f"no trained policy is shipped for case {config.case}: use policy greedy")
+    return load_policy(path)
 
 
 class EngineStoppedError(Exception):
@@ -199,6 +226,7 @@ class ResponseEngine:
         )
         self.model = GridModel(self.case)
         self.planner = GreedyPlanner(self.case, self.model)
+        self.decider = HourDecider(self.case, self.planner, _case_policy(config))
         self.rid = RidAdvisor(self.case)
         self.rules = AlertRules(
             self.case,
@@ -282,8 +310,8 @@ class ResponseEngine:
             free = [n for n in case.devices.names if n not in self.unreachable]
             if self.config.use_rid and advice.acting:
                 free = [n for n in free if n in advice.acting]
-            policy = self.planner.name
-            changes = self.planner.plan(grid.settings, grid.soc, free)
+            decision = self.decider.decide(h, est.vm_pu, grid, cyber, free)
+            policy, changes = decision.policy, dict(decision.changes)
             draft = draft_plan(
                 case,
                 self.model,

@@ -127,8 +127,19 @@ class GreedyPlanner:
                 levels.add(v)
         return sorted(levels)
 
+    def battery_limits(self, soc: tuple[float, ...]) -> dict[str, tuple[float, float]]:
+        """Battery → (lowest, highest) set-point, MW, the reported SoC allows for one hour."""
+        return {
+            b.name: feasible_range_mw(BatteryLimits.of(b), s)
+            for b, s in zip(self.case.batteries, soc, strict=True)
+        }
+
     def plan(
-        self, current: DeviceSettings, soc: tuple[float, ...], free: Collection[str]
+        self,
+        current: DeviceSettings,
+        soc: tuple[float, ...],
+        free: Collection[str],
+        start: DeviceSettings | None = None,
     ) -> dict[str, float]:
         """New settings (device → value) for the ``free`` devices that improve the objective.
 
@@ -136,22 +147,25 @@ class GreedyPlanner:
             current: the settings the devices report now.
             soc: (n_bat,) reported state of charge.
             free: devices the planner may move (reachable, and in RID's acting set if used).
+            start: where the search starts (e.g. a trained policy's proposal; its settings
+                of devices not in ``free`` are ignored); default ``current``.
 
         Returns:
-            Only the devices whose setting changes.
+            Only the devices whose setting differs from ``current``.
         """
         c = self.case
-        lim = {
-            b.name: feasible_range_mw(BatteryLimits.of(b), s)
-            for b, s in zip(c.batteries, soc, strict=True)
-        }
+        lim = self.battery_limits(soc)
         base = settings_of(c, current)
         best: dict[str, float] = {}
+        if start is not None:
+            begin = settings_of(c, start)
+            best = {n: begin[n] for n in free if not math.isclose(begin[n], base[n], abs_tol=1e-9)}
         for name in free:  # a battery outside its SoC window is first brought inside it
             if name in lim:
                 lo, hi = lim[name]
-                v = min(max(base[name], lo), hi)
-                if v != base[name]:
+                was = best.get(name, base[name])
+                v = min(max(was, lo), hi)
+                if v != was:
                     best[name] = v
         best_j = self.cost(current, with_settings(c, current, best))
         order = [n for n in c.devices.names if n in set(free)]

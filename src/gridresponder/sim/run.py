@@ -83,6 +83,8 @@ class RunConfig:
         use_detector: hand the engine the case's online detector, fitted here on training days
             only (:func:`gridresponder.sim.detector.fit_case_detector`; cached per case).
         base_port: first outstation port in live mode (0: free ports).
+        policy: the engine's policy: ``pretrained`` (the case's trained policy, refined by
+            the greedy planner, best kept) or ``greedy`` (the planner alone).
     """
 
     case: str = "wscc9"
@@ -95,6 +97,7 @@ class RunConfig:
     use_rid: bool = False
     use_detector: bool = False
     base_port: int = 0
+    policy: str = "pretrained"
 
 
 @dataclass(frozen=True, slots=True)
@@ -286,6 +289,7 @@ def _drive(
             auto_apply=cfg.auto_apply,
             decision_timeout_s=cfg.decision_timeout_s,
             use_rid=cfg.use_rid,
+            policy=cfg.policy,
         ),
         store,
         JournaledWire(base, journal),

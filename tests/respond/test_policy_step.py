@@ -1,0 +1,112 @@
+"""The engine's hour decision: candidates predicted on the engine's model, the best kept."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gridresponder.cases import load_case
+from gridresponder.cases.calendar import TEST_DAYS
+from gridresponder.cases.observation import ObservationLayout, branch_keys
+from gridresponder.cases.scenarios import get_scenario
+from gridresponder.errors import InputError
+from gridresponder.plant import Plant
+from gridresponder.respond.carry import telemetry_of
+from gridresponder.respond.engine import EngineConfig, ResponseEngine
+from gridresponder.respond.policy_step import HourDecider
+from gridresponder.respond.reading import settings_of, with_settings
+from gridresponder.respond.store import EventStore
+
+DAY = TEST_DAYS[3]
+
+
+class StubPolicy:
+    """A policy that proposes fixed settings and records the observation it was given."""
+
+    def __init__(self, case, proposal: dict[str, float], comms: bool, topology: bool) -> None:
+        self.case, self.proposal = case, proposal
+        self.layout = ObservationLayout.of(case, comms, topology)
+        self.seen: list[np.ndarray] = []
+
+    def obs_layout(self, case):
+        return self.layout
+
+    def act(self, obs, current, reachable):
+        self.seen.append(obs)
+        return {n: v for n, v in self.proposal.items() if reachable[n]}
+
+
+@pytest.fixture
+def hour0(tmp_path: Path):
+    """An engine (greedy) after hour 0 of wscc9 / line-outage: its model holds hour 0's point."""
+    case = load_case("wscc9")
+    plant = Plant(case, get_scenario("wscc9", "line-outage"), day=DAY, seed=0)
+    store = EventStore.open(tmp_path / "s.sqlite")
+    engine = ResponseEngine(EngineConfig(case="wscc9", auto_apply=True), store, plant.wire())
+    for h in range(8):  # past the 06:00 outage
+        plant.begin_hour(h)
+        engine.step_hour(h)
+        plant.end_hour()
+    doc = store.journal_get(engine.run_id, 7, "telemetry")
+    telemetry, alerts = telemetry_of(doc)
+    grid = engine.reader.grid(telemetry)
+    cyber = engine.reader.cyber(telemetry, alerts)
+    est = engine.estimator.estimate(grid.measurements, grid.settings, grid.open_branches)
+    engine.model.set_operating_point(est, grid.settings)
+    yield case, engine, grid, cyber, est
+    store.close()
+
+
+def test_the_kept_candidate_is_the_cheapest_and_never_worse_than_greedy(hour0):
+    case, engine, grid, cyber, est = hour0
+    free = list(case.devices.names)
+    planner = engine.planner
+    greedy = planner.plan(grid.settings, grid.soc, free)
+    greedy_cost = planner.cost(grid.settings, with_settings(case, grid.settings, greedy))
+    bad = {"OLTC 1-4": 16.0, "OLTC 2-8": -16.0, "Capacitor 1": 1.0, "Capacitor 2": 1.0}
+    for proposal in (bad, greedy):
+        stub = StubPolicy(case, proposal, comms=True, topology=True)
+        d = HourDecider(case, planner, stub).decide(8, est.vm_pu, grid, cyber, free)  # type: ignore[arg-type]
+        got = planner.cost(grid.settings, with_settings(case, grid.settings, dict(d.changes)))
+        assert got == pytest.approx(d.predicted_cost)
+        assert d.predicted_cost <= greedy_cost + 1e-12
+        if proposal is greedy:  # a tie keeps the policy's own plan, the first candidate
+            assert d.policy == "pretrained"
+        base = settings_of(case, grid.settings)
+        assert all(v != base[n] for n, v in d.changes.items())
+    alone = HourDecider(case, planner, None).decide(8, est.vm_pu, grid, cyber, free)
+    assert alone.policy == "greedy" and dict(alone.changes) == greedy
+
+
+def test_the_policy_sees_what_arrived_topology_and_reachability(hour0):
+    case, engine, grid, cyber, est = hour0
+    stub = StubPolicy(case, {}, comms=True, topology=True)
+    HourDecider(case, engine.planner, stub).decide(8, est.vm_pu, grid, cyber, ["Capacitor 1"])  # type: ignore[arg-type]
+    obs = stub.seen[-1]
+    sl = stub.layout.slices()
+    keys = branch_keys(case)
+    closed = obs[sl["closed"]]
+    assert grid.open_branches  # the breaker of the outaged line reads open
+    for key, c in zip(keys, closed, strict=True):
+        assert c == (0.0 if key in grid.open_branches else 1.0)
+    reach = obs[sl["reachable"]]
+    for name, r in zip(case.devices.names, reach, strict=True):
+        assert r == (0.0 if cyber.device_timed_out[name] else 1.0)
+    vm = np.clip(est.vm_pu, 0.8, 1.2)
+    np.testing.assert_allclose(obs[sl["vm_pu"]], vm, atol=1e-6)
+    assert obs[sl["hour"]][0] == pytest.approx(8 / 24)
+
+
+def test_engine_policy_names_are_checked(tmp_path):
+    case = load_case("wscc9")
+    plant = Plant(case, get_scenario("wscc9", "normal"), day=DAY, seed=0)
+    store = EventStore.open(tmp_path / "s.sqlite")
+    with pytest.raises(InputError, match="unknown engine policy"):
+        ResponseEngine(EngineConfig(case="wscc9", policy="search"), store, plant.wire())
+    rid_case = load_case("ieee24-rid")
+    plant24 = Plant(rid_case, get_scenario("ieee24-rid", "normal"), day=DAY, seed=0)
+    with pytest.raises(InputError, match="no trained policy"):
+        ResponseEngine(EngineConfig(case="ieee24-rid", policy="pretrained"), store, plant24.wire())
+    store.close()
