@@ -9,7 +9,7 @@ from gridresponder.agents.evaluate import METRICS
 from gridresponder.agents.evaluate_agent import evaluate_agent, evaluation_days
 from gridresponder.agents.policy import AgentPolicy, load_agent, load_pretrained
 from gridresponder.agents.train import train
-from gridresponder.cases.calendar import TEST_DAYS
+from gridresponder.cases.calendar import TEST_DAYS, TRAIN_DAYS
 from gridresponder.cli import commands_agents
 from gridresponder.env.voltvar import VoltVarEnv
 from gridresponder.errors import InputError
@@ -72,6 +72,14 @@ def test_evaluate_errors(tiny_run, tmp_path):
         evaluation_days("test", 1000, load_agent(tiny_run))
     with pytest.raises(InputError, match="days-split"):
         evaluation_days("train", 2, None)
+    with pytest.raises(InputError, match="not a test day"):
+        evaluation_days("test", [TRAIN_DAYS[0]], None)
+    legacy = {**TINY, "holdout_every": 5}  # trains on every test day with d % 5 != 4
+    legacy_run = tmp_path / "legacy"
+    train(make_config(legacy), legacy_run)
+    trained_test_day = next(d for d in TEST_DAYS if d % 5 != 4)
+    with pytest.raises(InputError, match="training day"):
+        evaluation_days("test", [trained_test_day], load_agent(legacy_run))
     with pytest.raises(InputError, match="not both"):
         evaluate_agent(None, "wscc9", scenario="normal", families=("dos",), days=1)
     with pytest.raises(InputError, match="unknown yardstick"):

@@ -33,6 +33,11 @@ def test_score_is_reward_normalised_between_noop_and_mpc():
     assert out["noop"]["score"] == 0.0 and out["mpc"]["score"] == 1.0
     assert out["agent"]["score"] == pytest.approx(0.75)  # (-0.2 + 0.5) / (-0.1 + 0.5)
     assert with_scores({"agent": {"mean_reward": -0.2}})["agent"]["score"] is None
+    # mpc no better than noop (or by a hair): no score rather than flipped or inflated ones
+    for r_mpc in (-0.6, -0.5, -0.5 + 1e-5):
+        out = with_scores({"noop": {"mean_reward": -0.5}, "mpc": {"mean_reward": r_mpc},
+                           "agent": {"mean_reward": -0.2}})  # fmt: skip
+        assert out["agent"]["score"] is None, r_mpc
 
 
 def test_family_days_are_paired_with_the_family_scenarios_in_order():
@@ -46,11 +51,11 @@ def test_family_days_are_paired_with_the_family_scenarios_in_order():
     assert res["scenario"] == "dos" and res["days"] == DAYS
 
 
-def test_perturbed_load_family_differs_from_normal_days_and_rule_reacts():
+def test_perturbed_load_family_changes_the_days_loads():
     pols = {"noop": NoOpPolicy(), "rule": RulePolicy()}
     plain = evaluate_family("wscc9", "normal", pols, DAYS, seed=0)["policies"]
     pert = evaluate_family("wscc9", PERTURBED_LOAD, pols, DAYS, seed=0)["policies"]
-    assert pert["noop"]["mean_reward"] != plain["noop"]["mean_reward"]
+    assert abs(pert["noop"]["mean_reward"] - plain["noop"]["mean_reward"]) > 1e-3
     assert PERTURBED_LOAD in eval_families("wscc9") and "held-out" in eval_families("ieee24")
 
 

@@ -39,7 +39,7 @@ class TrainConfig:
     scenario_mix: int = 0
     """train on this many generated scenarios (:func:`gridresponder.env.families.training_mixture`:
     the case's training families, never its held-out family), each reset drawing one; 0 =
-    the one ``scenario``. Needs the batched env"""
+    the one ``scenario``"""
     mix_seed: int = 0
     """seed of the generated training scenarios"""
     observe_topology: bool = False
@@ -138,6 +138,8 @@ class TrainConfig:
             (self.scenario_mix >= 0, "scenario_mix must be >= 0"),
             (self.mix_seed >= 0, "mix_seed must be >= 0"),
             (self.bc_teacher in ("", "greedy", "rule"), "bc_teacher: '', 'greedy' or 'rule'"),
+            (not (self.rid and self.observe_topology), "rid drops the topology block: choose one"),
+            (not (self.rid and self.bc_teacher), "bc_teacher does not support rid yet"),
             (self.bc_days >= 1 and self.bc_epochs >= 1, "bc_days and bc_epochs must be >= 1"),
             (self.n_steps >= 2 and self.a2c_n_steps >= 1, "n_steps >= 2 and a2c_n_steps >= 1"),
             (self.batch_size >= 2, "batch_size must be >= 2"),

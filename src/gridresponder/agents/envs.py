@@ -31,7 +31,7 @@ from gridresponder.agents.config import TrainConfig
 from gridresponder.agents.reduction import RidReduction, monitored_buses_of
 from gridresponder.cases import load_case
 from gridresponder.cases.profiles import LoadPerturbation
-from gridresponder.cases.scenarios import Scenario
+from gridresponder.cases.scenarios import DeviceUnreachable, Scenario, get_scenario
 from gridresponder.env.families import training_mixture
 from gridresponder.env.vector import VoltVarVecEnv
 from gridresponder.env.voltvar import VoltVarEnv
@@ -134,7 +134,7 @@ def _build_env(
     scen = training_scenarios(cfg)
     perturb = LoadPerturbation() if cfg.load_perturbation else None
     base = VoltVarEnv(cfg.case, scen if isinstance(scen, str) else scen[0], days=days,
-                      comms=cfg.comms, observe_topology=cfg.observe_topology,
+                      comms=training_comms(cfg), observe_topology=cfg.observe_topology,
                       load_perturbation=perturb)  # fmt: skip
     view = agent_view(base, rid, cfg.tap_delta_steps, cfg.toggle_caps)
     if not isinstance(scen, str):
@@ -144,18 +144,22 @@ def _build_env(
     return Monitor(TrainingView(view, cfg.reward_scale))
 
 
-class ScenarioMixture(gym.Wrapper[_Obs, _Act, _Obs, _Act]):
-    """Each reset draws one of ``scenarios`` (uniformly, from its own generator).
+_MIXTURE_STREAM = 0x5CE7
 
-    The single-env counterpart of the batched env's scenario draw (:class:`VoltVarVecEnv`
-    draws a day, then a scenario); used where single env copies train (e.g. fine-tuning
-    with the feedback penalty).
+
+class ScenarioMixture(gym.Wrapper[_Obs, _Act, _Obs, _Act]):
+    """Each reset draws one of ``scenarios`` (uniformly, from a generator of its own).
+
+    Used where single env copies train on a mixture (e.g. fine-tuning with the feedback
+    penalty). The draw comes from its own stream (seeded from the reset seed), so it is
+    reproducible but not the batched env's order (day, then scenario, from one generator):
+    the two paths train on the same distribution, not bit for bit the same episodes.
     """
 
     def __init__(self, env: gym.Env[_Obs, _Act], scenarios: tuple[Scenario, ...]) -> None:
         super().__init__(env)
         self.scenarios = scenarios
-        self._rng = np.random.default_rng()
+        self._rng = np.random.default_rng(np.random.SeedSequence([0, _MIXTURE_STREAM]))
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -164,8 +168,8 @@ class ScenarioMixture(gym.Wrapper[_Obs, _Act, _Obs, _Act]):
 
         ``seed`` reseeds the draw too.
         """
-        if seed is not None:
-            self._rng = np.random.default_rng(seed)
+        if seed is not None:  # a stream of its own, not the env's day draw
+            self._rng = np.random.default_rng(np.random.SeedSequence([seed, _MIXTURE_STREAM]))
         opts = dict(options or {})
         if "scenario" not in opts:
             opts["scenario"] = self.scenarios[int(self._rng.integers(len(self.scenarios)))]
@@ -228,7 +232,8 @@ def batched_vec_env(cfg: TrainConfig) -> VecEnv:
     """
     perturb = LoadPerturbation() if cfg.load_perturbation else None
     venv = VoltVarVecEnv(cfg.case, training_scenarios(cfg), cfg.n_envs, days=cfg.train_days,
-                         comms=cfg.comms, seed=cfg.seed, observe_topology=cfg.observe_topology,
+                         comms=training_comms(cfg), seed=cfg.seed,
+                         observe_topology=cfg.observe_topology,
                          load_perturbation=perturb)  # fmt: skip
     coding = None
     if cfg.tap_delta_steps > 0 or cfg.toggle_caps:
@@ -242,6 +247,23 @@ def batched_vec_env(cfg: TrainConfig) -> VecEnv:
         action_map=lambda a, v: c.absolute_batch(a, v.hold_actions()),
         action_space=gym.spaces.MultiDiscrete(c.nvec),
         mask_map=lambda masks: [c.mask(m) for m in masks],
+    )
+
+
+def training_comms(cfg: TrainConfig) -> str:
+    """The channel the config trains on: ``auto`` resolved over *every* training scenario.
+
+    ``dos`` when any of them has a DoS (the DoS channel carries the others too), else
+    ``ideal``; any other value as given.
+    """
+    if cfg.comms != "auto":
+        return cfg.comms
+    scen = training_scenarios(cfg)
+    names = [scen] if isinstance(scen, str) else list(scen)
+    case = load_case(cfg.case)
+    scens = [get_scenario(case.name, s) if isinstance(s, str) else s for s in names]
+    return (
+        "dos" if any(isinstance(e, DeviceUnreachable) for s in scens for e in s.events) else "ideal"
     )
 
 

@@ -100,13 +100,25 @@ def run_day(
     }
 
 
+#: ``mpc`` must beat ``noop`` by at least this fraction of ``|R_noop|`` for a score: a
+#: smaller (or negative) gap would inflate or flip every score.
+SCORE_MIN_GAP = 1e-3
+
+
 def with_scores(policies: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
-    """``policies`` with each entry's ``score`` (None without ``noop`` and ``mpc``)."""
+    """``policies`` with each entry's ``score``.
+
+    None without ``noop`` and ``mpc``, or when mpc does not beat noop by
+    :data:`SCORE_MIN_GAP` of noop's reward.
+    """
     noop, mpc = policies.get("noop"), policies.get("mpc")
-    den = None if noop is None or mpc is None else mpc["mean_reward"] - noop["mean_reward"]
+    r0: float | None = None if noop is None else float(noop["mean_reward"])
+    den = None
+    if r0 is not None and mpc is not None:
+        gap = float(mpc["mean_reward"]) - r0
+        den = gap if gap > max(1e-9, SCORE_MIN_GAP * abs(r0)) else None
     for m in policies.values():
-        ok = noop is not None and den is not None and abs(den) > 1e-12
-        m["score"] = (m["mean_reward"] - noop["mean_reward"]) / den if ok else None  # type: ignore[index, operator]
+        m["score"] = None if den is None or r0 is None else (m["mean_reward"] - r0) / den
     return policies
 
 

@@ -24,7 +24,7 @@ from gridresponder.agents.config import make_config
 from gridresponder.agents.evaluate import FAMILY_COMMS, evaluate_family, evaluate_policies
 from gridresponder.agents.policy import AgentPolicy, load_agent, load_pretrained
 from gridresponder.agents.yardsticks import YARDSTICK_NAMES, make_yardstick
-from gridresponder.cases.calendar import spread_days
+from gridresponder.cases.calendar import days_of, spread_days
 from gridresponder.errors import InputError
 
 logger = logging.getLogger(__name__)
@@ -54,15 +54,26 @@ def resolve_agent(model: str | Path | AgentPolicy, case: str, scenario: str | No
     return agent
 
 
-def evaluation_days(split: str, n: int, agent: AgentPolicy | None) -> tuple[int, ...]:
-    """``n`` days spread over ``split``, none of them a day ``agent`` trained on.
+def evaluation_days(
+    split: str, n: int | Sequence[int], agent: AgentPolicy | None
+) -> tuple[int, ...]:
+    """The evaluation days: ``n`` spread over ``split``, or the days ``n`` lists.
+
+    Every day must belong to ``split`` and none may be a day ``agent`` trained on.
 
     Raises:
-        InputError: a split other than validation/test, a bad ``n``, or a training day.
+        InputError: a split other than validation/test, a bad ``n``, a listed day outside the
+            split, or a training day.
     """
     if split not in EVAL_SPLITS:
         raise InputError(f"--days-split must be one of {', '.join(EVAL_SPLITS)}, got {split!r}")
-    days = spread_days(split, n)
+    if isinstance(n, int):
+        days = spread_days(split, n)
+    else:
+        days = tuple(n)
+        outside = sorted(set(days) - set(days_of(split)))
+        if outside:
+            raise InputError(f"day {outside[0]} is not a {split} day")
     if agent is not None:
         trained_on = set(make_config(dict(agent.meta.get("config", {}))).train_days)
         leaked = sorted(set(days) & trained_on)
@@ -108,14 +119,10 @@ def evaluate_agent(
         msg = f"unknown yardstick {unknown[0]!r} (known: {', '.join(YARDSTICK_NAMES)})"
         raise InputError(msg)
     agent = None if model is None else resolve_agent(model, case, scenario)
-    if isinstance(days, int):
-        day_list = list(evaluation_days(split, days, agent))
-    else:
-        day_list = list(days)
-        evaluation_days(split, 1, agent)  # checks the split name
+    day_list = list(evaluation_days(split, days, agent))
     pols: dict[str, Any] = {} if agent is None else {"agent": agent}
     pols.update({y: make_yardstick(y) for y in yardsticks})
-    agent_kwargs = {} if agent is None else {"agent": agent.env_kwargs()}
+    agent_kwargs = {} if agent is None else {"agent": agent.observation_kwargs()}
     result: dict[str, Any]
     if scenario is not None:
         kw = {"comms": FAMILY_COMMS}

@@ -1,10 +1,11 @@
 """A warm start for the case policy: behaviour cloning of a yardstick on training days.
 
 PPO from scratch on a case's whole scenario distribution learns slowly: on wscc9, 1.2 M
-steps (25 min) left 13.5 violation bus-hours a day on normal validation days where the rule
-baseline leaves 0.75 (``docs/agents.md``). So the case policy first imitates a teacher
-(``greedy`` or ``rule`` of :mod:`gridresponder.agents.baselines`), then PPO improves on it
-from there (:func:`gridresponder.agents.train.train` with ``bc_teacher`` set).
+steps (25 min) left 13.5 violation bus-hours a day on 4 normal validation days where the
+rule baseline leaves 0.75 (``docs/agents.md``, "The case policies"). So the case policy
+first imitates a teacher (``greedy`` or ``rule`` of :mod:`gridresponder.agents.baselines`),
+then PPO improves on it from there (:func:`gridresponder.agents.train.train` with
+``bc_teacher`` set).
 
 The teacher runs on **training days only** (``cfg.train_days``) and on the config's own
 training scenarios (:func:`~gridresponder.agents.envs.training_scenarios`), in the env the
@@ -30,7 +31,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 
 from gridresponder.agents.baselines import GreedyPolicy, Policy, RulePolicy
 from gridresponder.agents.config import TrainConfig
-from gridresponder.agents.envs import training_scenarios
+from gridresponder.agents.envs import training_comms, training_scenarios
 from gridresponder.cases.profiles import LoadPerturbation
 from gridresponder.env.voltvar import VoltVarEnv
 from gridresponder.errors import InputError
@@ -83,7 +84,7 @@ def demonstrate(cfg: TrainConfig, progress: Callable[[int], None] | None = None)
     scen = training_scenarios(cfg)
     scens = [scen] if isinstance(scen, str) else list(scen)
     perturb = LoadPerturbation() if cfg.load_perturbation else None
-    env = VoltVarEnv(cfg.case, scens[0], days=cfg.train_days, comms=cfg.comms,
+    env = VoltVarEnv(cfg.case, scens[0], days=cfg.train_days, comms=training_comms(cfg),
                      observe_topology=cfg.observe_topology, load_perturbation=perturb)  # fmt: skip
     coding = TapDeltaCoding.of(env.layout, list(range(env.layout.size)), cfg.tap_delta_steps,
                                cfg.toggle_caps)  # fmt: skip

@@ -30,7 +30,10 @@ every hour, of which the current hour is applied.
   nominal profile **without the per-load variation** (``day_profile(..., rng=None)``:
   base load × the system multiplier; a load perturbation or a load loss shows in the
   current hour only) and dispatch (base × multiplier, exact), with the current hour's
-  outages persisting.
+  outages persisting. The hour it controls is thus known exactly (its loads, outages,
+  true device states and SoC): like ``greedy`` and ``exhaustive-local``, mpc is an oracle
+  for the current hour, which a policy (seeing the hour before) is not; an attacker's
+  forced setting is not carried into later hours.
 * Reachability: only what the control centre knows. A device whose last poll timed out
   (``reachable == 0`` in the observation's comms block; all reachable when the
   observation has no comms blocks) is taken as unreachable for the rest of the day

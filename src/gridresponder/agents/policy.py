@@ -57,7 +57,14 @@ class AgentPolicy:
 
     def env_kwargs(self) -> dict[str, Any]:
         """The VoltVarEnv arguments the model was trained with (beyond case and scenario)."""
-        return {"comms": self.comms, "observe_topology": self.policy.observes_topology}
+        return {"comms": self.comms, **self.observation_kwargs()}
+
+    def observation_kwargs(self) -> dict[str, Any]:
+        """The VoltVarEnv arguments that give the model's observation on any channel."""
+        return {
+            "observe_comms": self.policy.observes_comms,
+            "observe_topology": self.policy.observes_topology,
+        }
 
     def reset(self, env: VoltVarEnv) -> None:
         """Bind to ``env``, checking that its layouts are the ones the model was trained on.
@@ -100,8 +107,7 @@ class AgentPolicy:
         """The full env's action for this hour (greedy; unreachable devices masked if so trained).
 
         "Unreachable" is what the observation says (its ``reachable`` block: the devices
-        whose last poll timed out) when comms are observed; without comms blocks, the env's
-        :meth:`~VoltVarEnv.unreachable_now` (older models trained so).
+        whose last poll timed out); without comms blocks no device is held.
         """
         if self._env is not env:
             self.reset(env)
@@ -111,12 +117,12 @@ class AgentPolicy:
 def held_devices(obs: npt.NDArray[np.float32], env: VoltVarEnv) -> frozenset[str]:
     """Devices the control centre finds unreachable, from what it observed.
 
-    ``reachable`` 0 in ``obs`` when comms are observed, else the env's
-    :meth:`~VoltVarEnv.unreachable_now`.
+    ``reachable`` 0 in ``obs`` when comms are observed; none without the comms blocks (the
+    scenario's true DoS set is not the control centre's to know).
     """
     sl = env.obs_layout.slices().get("reachable")
     if sl is None:
-        return env.unreachable_now()
+        return frozenset()
     return frozenset(n for n, r in zip(env.device_names, obs[sl], strict=True) if r < 0.5)
 
 

@@ -48,6 +48,7 @@ from gridresponder.agents.sweep_report import (
     aggregate,
     write_outputs,
 )
+from gridresponder.cases.calendar import days_of
 from gridresponder.errors import InputError
 
 logger = logging.getLogger(__name__)
@@ -202,10 +203,9 @@ def parse_sweep(data: Mapping[str, Any]) -> SweepSpec:
         SweepJob(c, s, a, r, seed, steps, days, eval_seed, train)
         for c, s in pairs for a in algos for r in rids for seed in seeds
     )  # fmt: skip
-    for job in jobs:
-        pool = job.config().held_out_days
-        if days > len(pool):
-            raise InputError(f"sweep: eval_days must be <= {len(pool)} (held-out days)")
+    pool = days_of("validation")  # a sweep chooses: it is scored on validation days
+    if days > len(pool):
+        raise InputError(f"sweep: eval_days must be <= {len(pool)} (validation days)")
     return SweepSpec(jobs)
 
 
@@ -268,7 +268,8 @@ def run_job(task: JobTask) -> dict[str, Any]:
     trained = train(cfg, run_dir, command=f"gridresponder sweep (job {job.id})")
     t0 = time.perf_counter()
     ev = evaluate_agent(trained.model_path, job.case, scenario=job.scenario,
-                        days=job.eval_days, seed=job.eval_seed, yardsticks=())  # fmt: skip
+                        days=job.eval_days, split="validation", seed=job.eval_seed,
+                        yardsticks=())  # fmt: skip
     row: dict[str, Any] = {"id": job.id, **{k: getattr(job, k) for k in JOB_DIMS}}
     row.update(
         eval_days=job.eval_days,

@@ -74,9 +74,10 @@ def run(
         str,
         typer.Option(
             help="pretrained (the case's trained policy, refined by the greedy planner, the "
-            "best by predicted objective kept each hour) or greedy (the planner alone)"
+            "best by predicted objective kept each hour), greedy (the planner alone) or auto "
+            "(pretrained where the case ships a policy, else greedy)"
         ),
-    ] = "pretrained",
+    ] = "auto",
     json_out: Annotated[bool, typer.Option("--json")] = False,
 ) -> None:
     """Run the response engine against the plant hour by hour; score the day from the truth.

@@ -150,7 +150,11 @@ class LoadedPolicy:
                    f"{sizes} (trained on {m.case}/{m.scenario}, comms={m.comms})")  # fmt: skip
             raise InputError(msg)
         declared = _COMMS_OBSERVED.get(m.comms)
-        picks = [c for c in fits if c[1] == m.observe_topology] or fits
+        picks = [c for c in fits if c[1] == m.observe_topology]
+        if not picks:  # the sidecar's topology flag (False for older sidecars) must fit
+            msg = (f"model expects observations of shape {shape}, which case {case.name} "
+                   f"gives only with observe_topology={not m.observe_topology}")  # fmt: skip
+            raise InputError(msg)
         picks = [c for c in picks if declared is None or c[0] == declared] or picks
         comms, topology = picks[0]
         red = cands[comms, topology]

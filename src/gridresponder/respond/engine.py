@@ -67,7 +67,6 @@ from gridresponder.cyber.channel import Telemetry
 from gridresponder.cyber.ids import Alert
 from gridresponder.errors import InputError
 from gridresponder.policy import LoadedPolicy, load_policy
-from gridresponder.policy.loaded import case_policy_path
 from gridresponder.respond.alerts import AlertRules, LoadStepRule, alert, state_alert_claims
 from gridresponder.respond.carry import (
     EngineCarry,
@@ -95,7 +94,7 @@ from gridresponder.respond.payloads import (
     finite,
 )
 from gridresponder.respond.plan import GreedyPlanner
-from gridresponder.respond.policy_step import ENGINE_POLICIES, HourDecider
+from gridresponder.respond.policy_step import HourDecider, engine_policy_path
 from gridresponder.respond.proposal import check_plan, draft_plan
 from gridresponder.respond.reading import (
     CyberReading,
@@ -147,9 +146,10 @@ class EngineConfig:
             of its share of the load beyond the system-wide change in one hour is alerted on
             (load loss, feeder trip).
         load_step_min_mw: the smallest such move alerted on, MW.
-        policy: ``greedy`` (the planner alone) or ``pretrained`` (the case's trained policy,
+        policy: ``greedy`` (the planner alone), ``pretrained`` (the case's trained policy,
             refined by the planner, the best candidate by predicted objective:
-            :mod:`gridresponder.respond.policy_step`).
+            :mod:`gridresponder.respond.policy_step`) or ``auto`` (``pretrained`` where the
+            case ships a policy, else ``greedy``).
     """
 
     case: str = "wscc9"
@@ -162,7 +162,7 @@ class EngineConfig:
     chi2_confidence: float = 0.999
     load_step_fraction: float = 0.3
     load_step_min_mw: float = 10.0
-    policy: str = "greedy"
+    policy: str = "auto"
 
 
 def _case_policy(config: EngineConfig) -> LoadedPolicy | None:
@@ -171,15 +171,8 @@ def _case_policy(config: EngineConfig) -> LoadedPolicy | None:
     Raises:
         InputError: an unknown policy name, or ``pretrained`` where the case ships none.
     """
-    if config.policy not in ENGINE_POLICIES:
-        known = ", ".join(ENGINE_POLICIES)
-        raise InputError(f"unknown engine policy {config.policy!r} (known: {known})")
-    if config.policy == "greedy":
-        return None
-    path = case_policy_path(config.case)
-    if path is None:
-        raise InputError(f"no trained policy is shipped for case {config.case}: use policy greedy")
-    return load_policy(path)
+    path = engine_policy_path(config.case, config.policy)
+    return None if path is None else load_policy(path)
 
 
 class EngineStoppedError(Exception):

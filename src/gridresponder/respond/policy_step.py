@@ -10,14 +10,15 @@ hour's estimated operating point) and keeps the one with the lowest predicted ob
 2. ``pretrained+greedy`` — the greedy planner's coordinate search started from (1);
 3. ``greedy`` — the greedy planner from the reported settings.
 
-With ``policy="greedy"`` only (3) is made. The candidate kept is the hour's
+With ``policy="greedy"`` only (3) is made (``auto``: ``pretrained`` where the case ships a
+policy, else ``greedy``). The candidate kept is the hour's
 ``policy_used``. Ties keep the earlier candidate (the policy's own plan first).
 
 The observation (the env's, :mod:`gridresponder.cases.observation`): the *estimated* bus
 voltages, the device settings and SoC as reported, the hour, and, when the policy observes
-them, per device reachability (its last poll answered), RTT and telemetry age (hours since
-its values were last fresh, counted by this object: after a resume it restarts from the
-hour's staleness), and the breaker status of every branch.
+them, per device reachability (its last poll answered), RTT and the age of its values as
+the master holds them (all from the hour's journaled poll, so a resumed hour sees what the
+first attempt saw), and the breaker status of every branch.
 """
 
 from __future__ import annotations
@@ -25,19 +26,40 @@ from __future__ import annotations
 import math
 from collections.abc import Collection, Mapping
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
 
 from gridresponder.cases import Case
 from gridresponder.cases.observation import ObservationLayout
+from gridresponder.errors import InputError
 from gridresponder.policy import LoadedPolicy
+from gridresponder.policy.loaded import case_policy_path
 from gridresponder.respond.plan import GreedyPlanner
 from gridresponder.respond.reading import CyberReading, GridReading, settings_of, with_settings
 
-#: Engine policies (``run --policy``).
-ENGINE_POLICIES = ("pretrained", "greedy")
-_S_PER_H = 3600.0
+#: Engine policies (``run --policy``): ``auto`` is ``pretrained`` where the case ships a
+#: policy, else ``greedy``.
+ENGINE_POLICIES = ("auto", "pretrained", "greedy")
+
+
+def engine_policy_path(case_name: str, policy: str) -> Path | None:
+    """The trained policy file ``policy`` means for the case (None: the planner alone).
+
+    Raises:
+        InputError: an unknown policy, or ``pretrained`` where the case ships none.
+    """
+    if policy not in ENGINE_POLICIES:
+        known = ", ".join(ENGINE_POLICIES)
+        raise InputError(f"unknown engine policy {policy!r} (known: {known})")
+    if policy == "greedy":
+        return None
+    path = case_policy_path(case_name)
+    if path is None and policy == "pretrained":
+        msg = f"no trained policy is shipped for case {case_name}: use --policy greedy or auto"
+        raise InputError(msg)
+    return path
 
 
 @dataclass(frozen=True, slots=True)
@@ -69,7 +91,6 @@ class HourDecider:
         self.case = case
         self.planner = planner
         self.policy = policy
-        self._stale_h = {n: 0 for n in case.devices.names}
         self._layout: ObservationLayout | None = None if policy is None else policy.obs_layout(case)
 
     def policy_observation(
@@ -89,8 +110,6 @@ class HourDecider:
         """
         assert self._layout is not None
         lay, c, names = self._layout, self.case, self.case.devices.names
-        for n in names:
-            self._stale_h[n] = self._stale_h[n] + 1 if n in grid.stale else 0
         vm = np.where(np.isfinite(vm_pu), vm_pu, 1.0)
         s = grid.settings
         comms = {}
@@ -98,7 +117,7 @@ class HourDecider:
             comms = {
                 "reachable": [0.0 if cyber.device_timed_out.get(n, False) else 1.0 for n in names],
                 "rtt_ms": [cyber.device_rtt_ms.get(n, math.inf) for n in names],
-                "age_s": [self._stale_h[n] * _S_PER_H for n in names],
+                "age_s": [cyber.device_age_s.get(n, math.inf) for n in names],
             }
         topo = {"open_branches": grid.open_branches, "case": c} if lay.topology else {}
         return lay.build(
@@ -128,7 +147,10 @@ class HourDecider:
             cands.append(("pretrained", mine))
             start = with_settings(c, current, mine)
             refined = planner.plan(current, grid.soc, free, start=start)
-            cands.append(("pretrained+greedy", {**mine, **refined}))
+            # plan() names only what differs from ``current``: a policy change the search
+            # undid is back at its current value
+            undone = {n: base[n] for n in mine if n not in refined}
+            cands.append(("pretrained+greedy", {**undone, **refined}))
         cands.append(("greedy", planner.plan(current, grid.soc, free)))
         best: HourDecision | None = None
         for name, changes in cands:

@@ -43,6 +43,7 @@ from gridresponder.respond.engine import (
     ResponseEngine,
 )
 from gridresponder.respond.events import RunIdentity
+from gridresponder.respond.policy_step import engine_policy_path
 from gridresponder.respond.reading import MasterWire
 from gridresponder.respond.store import EventStore
 from gridresponder.sim.field import (
@@ -84,7 +85,9 @@ class RunConfig:
             only (:func:`gridresponder.sim.detector.fit_case_detector`; cached per case).
         base_port: first outstation port in live mode (0: free ports).
         policy: the engine's policy: ``pretrained`` (the case's trained policy, refined by
-            the greedy planner, best kept) or ``greedy`` (the planner alone).
+            the greedy planner, best kept), ``greedy`` (the planner alone) or ``auto``
+            (``pretrained`` where the case ships a policy, else ``greedy``). The policy file's
+            SHA-256 is part of the run's identity.
     """
 
     case: str = "wscc9"
@@ -97,7 +100,7 @@ class RunConfig:
     use_rid: bool = False
     use_detector: bool = False
     base_port: int = 0
-    policy: str = "pretrained"
+    policy: str = "auto"
 
 
 @dataclass(frozen=True, slots=True)
@@ -141,6 +144,10 @@ def run_identity(cfg: RunConfig, scenario: Scenario) -> RunIdentity:
     settings = {k: v for k, v in asdict(cfg).items() if k not in ("case", "scenario", "day")}
     settings.pop("seed")
     settings.pop("base_port")
+    path = engine_policy_path(cfg.case, cfg.policy)  # a bad policy fails here, before any run
+    settings["policy_sha256"] = (
+        None if path is None else hashlib.sha256(path.read_bytes()).hexdigest()
+    )
     blob = json.dumps(settings, sort_keys=True)
     return RunIdentity(
         case=cfg.case,
