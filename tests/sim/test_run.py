@@ -37,7 +37,8 @@ def test_dos_day_is_scored_from_the_truth(dos_day) -> None:
     # the engine learned of the DoS from its own timeouts: at most one command lost per onset
     assert s.commands_to_unreachable <= 1
     assert s.detection_delays_hours[0] is not None and s.detection_delays_hours[0] <= 1
-    assert s.policy_used and set(s.policy_used) <= {"greedy"}
+    # policy auto: wscc9 ships a case policy, so its candidates are in the running
+    assert s.policy_used and set(s.policy_used) <= {"greedy", "pretrained", "pretrained+greedy"}
     assert s.commands_delivered <= s.commands_sent
     # the engine never commanded Battery 1 after it found it unreachable
     found = next(r.hour for r in result.hours if "Battery 1" in r.unreachable)

@@ -203,6 +203,8 @@ def parse_sweep(data: Mapping[str, Any]) -> SweepSpec:
         SweepJob(c, s, a, r, seed, steps, days, eval_seed, train)
         for c, s in pairs for a in algos for r in rids for seed in seeds
     )  # fmt: skip
+    for job in jobs:
+        job.config()  # each job's config checked (algo, values) before any training
     pool = days_of("validation")  # a sweep chooses: it is scored on validation days
     if days > len(pool):
         raise InputError(f"sweep: eval_days must be <= {len(pool)} (validation days)")

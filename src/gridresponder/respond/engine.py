@@ -303,7 +303,8 @@ class ResponseEngine:
             free = [n for n in case.devices.names if n not in self.unreachable]
             if self.config.use_rid and advice.acting:
                 free = [n for n in free if n in advice.acting]
-            decision = self.decider.decide(h, est.vm_pu, grid, cyber, free)
+            history = [r.unreachable for r in self.hours]
+            decision = self.decider.decide(h, est.vm_pu, grid, cyber, free, history)
             policy, changes = decision.policy, dict(decision.changes)
             draft = draft_plan(
                 case,

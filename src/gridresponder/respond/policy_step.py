@@ -16,15 +16,20 @@ policy, else ``greedy``). The candidate kept is the hour's
 
 The observation (the env's, :mod:`gridresponder.cases.observation`): the *estimated* bus
 voltages, the device settings and SoC as reported, the hour, and, when the policy observes
-them, per device reachability (its last poll answered), RTT and the age of its values as
-the master holds them (all from the hour's journaled poll, so a resumed hour sees what the
-first attempt saw), and the breaker status of every branch.
+them, per device reachability (its last poll answered), RTT in the terms of the DoS channel
+the policies trained on (its healthy RTT, or its timeout for a poll that timed out: the
+wire's own RTTs, sub-millisecond on loopback and tens of ms on the simulated network, are a
+distribution the policy never saw, and live and simulated runs must decide alike), the age
+of its values in whole hours as in training (0 when this poll answered, else 1 + the run of
+earlier hours the engine found it unreachable: its hour records, which a resumed run
+restores; the wire's own ages are wall-clock seconds in live mode), and the breaker status
+of every branch.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Collection, Mapping
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -33,11 +38,18 @@ import numpy.typing as npt
 
 from gridresponder.cases import Case
 from gridresponder.cases.observation import ObservationLayout
+from gridresponder.cyber.channel import DosChannel
 from gridresponder.errors import InputError
 from gridresponder.policy import LoadedPolicy
 from gridresponder.policy.loaded import case_policy_path
 from gridresponder.respond.plan import GreedyPlanner
 from gridresponder.respond.reading import CyberReading, GridReading, settings_of, with_settings
+
+#: The channel the case policies were trained on: its RTTs are what the policy knows (a
+#: healthy transaction's and the timeout), so the engine reports a poll to it in those terms.
+_TRAINED = DosChannel()
+
+_S_PER_H = 3600.0
 
 #: Engine policies (``run --policy``): ``auto`` is ``pretrained`` where the case ships a
 #: policy, else ``greedy``.
@@ -99,6 +111,7 @@ class HourDecider:
         vm_pu: npt.NDArray[np.float64],
         grid: GridReading,
         cyber: CyberReading,
+        history: Sequence[Collection[str]] = (),
     ) -> npt.NDArray[np.float32]:
         """The trained policy's observation from what arrived (module docstring).
 
@@ -107,6 +120,9 @@ class HourDecider:
             vm_pu: (n_bus,) estimated voltages, p.u. (NaN entries read as 1.0).
             grid: the hour's physical reading.
             cyber: the hour's cyber reading.
+            history: the devices found unreachable in each earlier hour of the day, in order
+                (the engine's hour records): a device that timed out now has values as old
+                as its run of unreachable hours plus this one.
         """
         assert self._layout is not None
         lay, c, names = self._layout, self.case, self.case.devices.names
@@ -114,10 +130,14 @@ class HourDecider:
         s = grid.settings
         comms = {}
         if lay.comms:
+            down = [cyber.device_timed_out.get(n, True) for n in names]
             comms = {
-                "reachable": [0.0 if cyber.device_timed_out.get(n, False) else 1.0 for n in names],
-                "rtt_ms": [cyber.device_rtt_ms.get(n, math.inf) for n in names],
-                "age_s": [cyber.device_age_s.get(n, math.inf) for n in names],
+                "reachable": [0.0 if d else 1.0 for d in down],
+                "rtt_ms": [_TRAINED.timeout_ms if d else _TRAINED.rtt_ms for d in down],
+                "age_s": [
+                    _S_PER_H * _hours_down(n, history) if d else 0.0
+                    for n, d in zip(names, down, strict=True)
+                ],  # fmt: skip
             }
         topo = {"open_branches": grid.open_branches, "case": c} if lay.topology else {}
         return lay.build(
@@ -133,13 +153,17 @@ class HourDecider:
         grid: GridReading,
         cyber: CyberReading,
         free: Collection[str],
+        history: Sequence[Collection[str]] = (),
     ) -> HourDecision:
-        """The hour's best candidate plan for the ``free`` devices (module docstring)."""
+        """The hour's best candidate plan for the ``free`` devices (module docstring).
+
+        ``history``: as :meth:`policy_observation`'s.
+        """
         c, planner, current = self.case, self.planner, grid.settings
         base = settings_of(c, current)
         cands: list[tuple[str, dict[str, float]]] = []
         if self.policy is not None:
-            obs = self.policy_observation(hour, vm_pu, grid, cyber)
+            obs = self.policy_observation(hour, vm_pu, grid, cyber, history)
             reachable = {n: n in free for n in c.devices.names}
             proposal = self.policy.act(obs, base, reachable)
             mine = {n: v for n, v in proposal.items() if n in free}
@@ -162,6 +186,16 @@ class HourDecider:
                 best = HourDecision(real, name, cost)
         assert best is not None
         return best
+
+
+def _hours_down(name: str, history: Sequence[Collection[str]]) -> int:
+    """Hours ``name``'s values have aged if it timed out now: 1 + its run of earlier ones."""
+    run = 0
+    for down in reversed(history):
+        if name not in down:
+            break
+        run += 1
+    return run + 1
 
 
 def _clip_batteries(

@@ -104,8 +104,6 @@ class CyberReading:
         alerts: IDS alerts since the previous hour.
         rtt_ms: largest RTT over the controllable devices, ms.
         timed_out: any controllable device timed out.
-        device_age_s: controllable device → age of its values as the master holds them, s
-            (``inf``: never received).
     """
 
     device_rtt_ms: Mapping[str, float]
@@ -114,7 +112,6 @@ class CyberReading:
     alerts: tuple[AlertRecord, ...]
     rtt_ms: float
     timed_out: bool
-    device_age_s: Mapping[str, float]
 
 
 @dataclass(frozen=True, slots=True)
@@ -175,12 +172,10 @@ class TelemetryReader:
         """Per-device RTT and reachability (controllable devices), and the hour's alerts."""
         rtt: dict[str, float] = {}
         out: dict[str, bool] = {}
-        age: dict[str, float] = {}
         for name in self.case.devices.names:
             t = telemetry.get(name)
             out[name] = t is None or t.timed_out
             rtt[name] = float(t.rtt_ms) if t is not None else math.inf
-            age[name] = float(t.age_s) if t is not None else math.inf
         records = tuple(
             AlertRecord(int(a.sid), a.msg, int(a.priority), a.to_fast_alert()) for a in alerts
         )
@@ -195,7 +190,6 @@ class TelemetryReader:
             records,
             max(finite, default=0.0),
             any(out.values()),
-            age,
         )
 
     def grid(self, telemetry: Mapping[str, Telemetry]) -> GridReading:
