@@ -66,7 +66,7 @@ def test_bad_events(scenario, message):
 def test_unknown_or_misplaced_scenario():
     with pytest.raises(InputError, match="unknown scenario 'zzz'"):
         get_scenario("wscc9", "zzz")
-    with pytest.raises(InputError, match="defined for ieee24, ieee24-rid, not wscc9"):
+    with pytest.raises(InputError, match="defined for ieee24, ieee24-rid, ieee24-sized, not wscc9"):
         get_scenario("wscc9", "uc1")
 
 
