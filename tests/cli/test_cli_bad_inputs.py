@@ -598,12 +598,15 @@ def test_run_hmi_on_a_taken_port_fails_before_the_run():
 
 def test_ctrl_c_is_exit_130_and_the_run_resumes(tmp_path):
     db = tmp_path / "s.sqlite"
-    # --policy greedy: with the default (auto: the case policy) this test failed twice in full
-    # CI runs (exit 0, as if the SIGINT never arrived) and passed alone, under load and with
-    # its module; the cause is not found yet (the note of issue 13 says so)
     cmd = [sys.executable, "-m", "gridresponder.cli.main", "run", "--auto-apply", f"--db={db}",
-           f"--report={tmp_path / 'r'}", "--policy=greedy", "--json"]  # fmt: skip
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+           f"--report={tmp_path / 'r'}", "--json"]  # fmt: skip
+    # a user's shell delivers Ctrl-C: SIGINT at its default, even where the test runner was
+    # started in the background (which ignores SIGINT, and a child inherits that)
+    def default_sigint() -> None:
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=default_sigint)  # fmt: skip
     store_path = db.with_name(db.name + ".run1.field.jsonl")
     deadline = time.monotonic() + 120
     while not (store_path.exists() and store_path.read_text().count('"op":"end"') >= 3):
