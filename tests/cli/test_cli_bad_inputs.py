@@ -600,6 +600,7 @@ def test_ctrl_c_is_exit_130_and_the_run_resumes(tmp_path):
     db = tmp_path / "s.sqlite"
     cmd = [sys.executable, "-m", "gridresponder.cli.main", "run", "--auto-apply", f"--db={db}",
            f"--report={tmp_path / 'r'}", "--json"]  # fmt: skip
+
     # a user's shell delivers Ctrl-C: SIGINT at its default, even where the test runner was
     # started in the background (which ignores SIGINT, and a child inherits that)
     def default_sigint() -> None:
