@@ -14,12 +14,18 @@ from gridresponder.cases.scenario_files import (
 )
 from gridresponder.cases.scenarios import (
     BreakerTrip,
+    Congestion,
     DeviceUnreachable,
     LoadLoss,
+    MaintenanceTraffic,
     MeasurementInjection,
     Outage,
+    OutstationRestart,
+    PortScan,
     Scenario,
     SetpointInjection,
+    TelemetryDropout,
+    UnsolicitedSpoof,
     get_scenario,
     resolve,
     scenario_names,
@@ -64,6 +70,37 @@ def test_odd_strings_and_numbers_round_trip(tmp_path):
     text = scenario_to_toml(s)
     assert "cases" not in tomllib.loads(text)
     assert load_scenario_file(_write(tmp_path, text)) == s
+
+
+NETWORK_EVENTS = (
+    PortScan(2, 5),
+    UnsolicitedSpoof("Battery 1", 7),
+    OutstationRestart("Bus 4", 8, 90.0),
+    OutstationRestart("OLTC 2-8", 23),
+    Congestion("Capacitor 1", 2, 4),
+    MaintenanceTraffic("OLTC 2-8", 9, 11),
+    TelemetryDropout("Battery 1", 12),
+)
+
+
+def test_network_event_kinds_round_trip(tmp_path):
+    s = Scenario("net", "every network kind", NETWORK_EVENTS)
+    text = scenario_to_toml(s, ("wscc9",))
+    assert load_scenario_file(_write(tmp_path, text)) == s
+    doc = tomllib.loads(text)
+    assert [e["kind"] for e in doc["event"]] == [
+        "port_scan", "unsolicited_spoof", "outstation_restart", "outstation_restart",
+        "congestion", "maintenance_traffic", "telemetry_dropout",
+    ]  # fmt: skip
+    assert "end_hour" not in doc["event"][1] and "end_hour" not in doc["event"][2]
+    assert doc["event"][2]["down_minutes"] == 90.0
+    resolve(s, load_case("wscc9"))  # every device is a SCADA device of the case
+
+
+def test_restart_without_down_minutes_takes_the_default(tmp_path):
+    text = 'name = "r"\n[[event]]\nkind = "outstation_restart"\ndevice = "B"\nstart_hour = 4\n'
+    (e,) = load_scenario_file(_write(tmp_path, text)).events
+    assert e == OutstationRestart("B", 4, 2.0) and (e.start_hour, e.end_hour) == (4, 5)
 
 
 def test_events_keep_the_file_order(tmp_path):
@@ -166,6 +203,42 @@ BAD = [
         "value must be a finite number, got 'hi'",
     ),
     ('name = "x\n[[event]\n', "TOML syntax error"),
+    (
+        'name = "x"\n[[event]]\nkind = "port_scan"\nstart_hour = 3\ndevice = "B"\n',
+        "event 1: unknown key 'device' (known for port_scan: kind, start_hour, end_hour)",
+    ),
+    (
+        'name = "x"\n[[event]]\nkind = "unsolicited_spoof"\ndevice = "B"\nstart_hour = 3\n'
+        "end_hour = 5\n",
+        "unknown key 'end_hour' (known for unsolicited_spoof: kind, device, start_hour)",
+    ),
+    (
+        'name = "x"\n[[event]]\nkind = "unsolicited_spoof"\ndevice = "B"\nstart_hour = 24\n',
+        "event 1: need 0 <= start_hour < 24, got 24",
+    ),
+    (
+        'name = "x"\n[[event]]\nkind = "outstation_restart"\ndevice = "B"\nstart_hour = 3\n'
+        "down_minutes = 0\n",
+        "event 1: down_minutes must be > 0, got 0.0",
+    ),
+    (
+        'name = "x"\n[[event]]\nkind = "outstation_restart"\ndevice = "B"\nstart_hour = 3\n'
+        'down_minutes = "2"\n',
+        "down_minutes must be a finite number, got '2'",
+    ),
+    (
+        'name = "x"\n[[event]]\nkind = "congestion"\nstart_hour = 3\n',
+        "event 1: missing key 'device'",
+    ),
+    (
+        'name = "x"\n[[event]]\nkind = "maintenance_traffic"\ndevice = ""\nstart_hour = 3\n',
+        "device must be a non-empty string, got ''",
+    ),
+    (
+        'name = "x"\n[[event]]\nkind = "telemetry_dropout"\ndevice = "B"\nstart_hour = 6\n'
+        "end_hour = 6\n",
+        "event 1: need 0 <= start_hour < end_hour <= 24, got 6, 6",
+    ),
 ]
 
 

@@ -1,5 +1,7 @@
 import re
+import typing
 
+import numpy as np
 import pytest
 
 from gridresponder.cases import load_case
@@ -148,3 +150,69 @@ def test_a_file_limited_to_other_cases_is_refused(tmp_path):
     with pytest.raises(InputError, match=r"x\.toml is for ieee24, not wscc9"):
         get_scenario("wscc9", str(f))
     assert get_scenario("ieee24", str(f)).events == ()
+
+
+def test_every_event_class_has_its_nature():
+    from gridresponder.cases import scenarios as sc
+
+    want = {
+        sc.DeviceUnreachable: "cyber",
+        sc.MeasurementInjection: "cyber",
+        sc.PortScan: "cyber",
+        sc.UnsolicitedSpoof: "cyber",
+        sc.SetpointInjection: "cyber_physical",
+        sc.BreakerTrip: "cyber_physical",
+        sc.Outage: "physical",
+        sc.LoadLoss: "physical",
+        sc.OutstationRestart: "benign",
+        sc.Congestion: "benign",
+        sc.MaintenanceTraffic: "benign",
+        sc.TelemetryDropout: "benign",
+    }
+    assert set(want) == set(typing.get_args(sc.Event))
+    for cls, nature in want.items():
+        assert cls.nature == nature and nature in sc.NATURES
+
+
+def test_network_events_change_nothing_physical_and_benign_ones_are_not_cyber():
+    from gridresponder.cases import scenarios as sc
+
+    case = load_case("wscc9")
+    benign = (
+        sc.OutstationRestart("Battery 1", 3, 200.0),
+        sc.Congestion("Capacitor 1", 2, 4),
+        sc.MaintenanceTraffic("Bus 4", 9, 11),
+        sc.TelemetryDropout("Line 4-5", 12),
+    )
+    attacks = (sc.PortScan(1, 3), sc.UnsolicitedSpoof("OLTC 2-8", 7))
+    quiet = resolve(sc.Scenario("q", ""), case)
+    for events, cyber in ((benign, False), (attacks, True), (benign + attacks, True)):
+        s = sc.Scenario("n", "", events)
+        assert s.cyber is cyber
+        r = resolve(s, case)
+        assert r.outages == quiet.outages and r.unreachable == quiet.unreachable
+        assert r.injections == quiet.injections
+        assert r.measurement_offsets == quiet.measurement_offsets
+        np.testing.assert_array_equal(r.load_factor, quiet.load_factor)
+    assert sc.Scenario("d", "", (sc.DeviceUnreachable("Battery 1", 1),)).cyber
+    assert [e.end_hour for e in benign] == [7, 4, 11, 24]  # 200 min down: hours 3..6
+
+
+@pytest.mark.parametrize(
+    ("event", "message"),
+    [
+        (
+            lambda sc: sc.Congestion("Nope 1", 2, 4),
+            "event 1: case wscc9 has no SCADA device 'Nope 1'",
+        ),
+        (lambda sc: sc.UnsolicitedSpoof("Nope 2", 2), "has no SCADA device 'Nope 2'"),
+        (lambda sc: sc.OutstationRestart("Bus 4", 2, -1.0), "down_minutes must be a finite"),
+        (lambda sc: sc.PortScan(5, 5), "need 0 <= start_hour < end_hour <= 24"),
+    ],
+)
+def test_bad_network_events(event, message):
+    from gridresponder.cases import scenarios as sc
+
+    with pytest.raises(InputError, match=re.escape(message)) as err:
+        resolve(sc.Scenario("bad", "", (event(sc),)), load_case("wscc9"))
+    assert "\n" not in str(err.value)

@@ -49,3 +49,46 @@ def test_live_and_simulated_wire_agree_and_dos_times_out() -> None:
         )
     finally:
         live.close()
+
+
+def test_live_wire_sees_dropout_restart_and_the_plants_tap() -> None:
+    from gridresponder.cases.scenarios import (
+        OutstationRestart,
+        PortScan,
+        Scenario,
+        TelemetryDropout,
+    )
+
+    case = load_case("wscc9")
+    events = (
+        TelemetryDropout("Battery 1", 1, 2),
+        OutstationRestart("Capacitor 2", 2),
+        PortScan(3, 4),
+    )
+    plant = Plant(case, Scenario("x", "", events), day=9, seed=0, noise=MeasurementNoise.off())
+    live = LivePlant(plant)
+    try:
+        wire = live.master_wire()
+        wire.traffic()  # the plant's simulated start-up sequence at its construction
+        n_out = len(plant.outstations)
+        got = []
+        for h in range(5):
+            live.begin_hour(h)
+            n = len(wire.records)
+            tel = wire.poll()
+            got.append((tel, wire.records[n:], wire.traffic(), wire.drain_alerts()))
+            live.end_hour()
+        cap = plant.scada.outstation_of("Capacitor 2")
+        for h, (tel, recs, traffic, alerts) in enumerate(got):
+            assert tel["Battery 1"].timed_out == (h == 1)
+            assert tel["Capacitor 2"].timed_out == (h == 2)
+            (r,) = [r for r in recs if r.outstation == cap]
+            assert bool(r.iin1 & 0x80) == (h >= 3)  # the live master does not clear it
+            assert traffic.frames_by_fc[0x01] == n_out  # the live master's class-0 READs
+            answered = n_out - (h in (1, 2))
+            assert traffic.frames_by_fc.get(0x81, 0) == answered
+            scan = 3600 * 20 if h == 3 else 0  # the plant's simulated tap adds the probes
+            assert traffic.packets == n_out + answered + scan
+            assert {a.gsr for a in alerts} == ({"122:1:1"} if h == 3 else set())
+    finally:
+        live.close()

@@ -39,7 +39,7 @@ def test_public_api_has_no_direct_command(wscc9) -> None:  # type: ignore[no-unt
     }  # fmt: skip
     wire = p.wire()
     assert {n for n in dir(wire) if not n.startswith("_")} == {
-        "drain_alerts", "poll", "records", "send",
+        "drain_alerts", "poll", "records", "send", "traffic",
     }  # fmt: skip
     assert not hasattr(wire, "__dict__")  # slots only: nothing else hangs off it
 

@@ -68,3 +68,38 @@ def test_breaker_trip_is_a_frame_and_an_outage() -> None:
     # the operator cannot close it while the scenario holds the transformer out
     out = wire.send({"OLTC 24-3 (branch)": 1.0})
     assert not out["OLTC 24-3 (branch)"].delivered and p.log.commands[-1].status == 6
+
+
+def test_cyber_trace_maps_the_network_events_to_their_outstations() -> None:
+    from gridresponder.cases import scenarios as sc
+    from gridresponder.cyber import attacks as ca
+
+    w9 = load_case("wscc9")
+    spec = ScadaSpec.of(w9)
+    events = (
+        sc.PortScan(2, 4),
+        sc.UnsolicitedSpoof("Battery 1", 7),
+        sc.OutstationRestart("Bus 4", 8, 3.0),
+        sc.Congestion("Capacitor 1", 2, 4),
+        sc.MaintenanceTraffic("OLTC 2-8", 9, 11),
+        sc.TelemetryDropout("Line 4-5", 12),
+    )
+    trace = cyber_trace(sc.Scenario("n", "", events), w9, spec)
+    assert trace == (
+        ca.PortScan(7200.0, 14400.0),
+        ca.UnsolicitedSpoof("C/Battery 1", 7 * 3600 + 0.5),
+        ca.OutstationRestart(spec.outstation_of("Bus 4"), 8 * 3600.0, 180.0),
+        ca.Congestion(outstation=spec.outstation_of("Capacitor 1"), start_s=7200.0, end_s=14400.0),
+        ca.MaintenanceTraffic(spec.outstation_of("OLTC 2-8"), 9 * 3600.0, 11 * 3600.0),
+        ca.TelemetryDropout(spec.outstation_of("Line 4-5"), 12 * 3600.0, 24 * 3600.0),
+    )
+    assert spec.outstation_of("Line 4-5") == spec.outstation_of("Bus 4")  # its from-bus RTU
+    p = Plant(w9, sc.Scenario("n", "", events), day=9, seed=0, noise=MeasurementNoise.off())
+    assert p.attacks == trace
+    for h in range(9):
+        p.begin_hour(h)
+        p.end_hour()
+    kinds = [(o.kind, o.hour) for o in p.log.onsets]
+    assert kinds == [
+        ("PortScan", 2), ("Congestion", 2), ("UnsolicitedSpoof", 7), ("OutstationRestart", 8),
+    ]  # fmt: skip

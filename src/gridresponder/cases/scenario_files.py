@@ -19,7 +19,14 @@ Event kinds and their keys (besides ``kind``, ``start_hour`` and the optional ``
 * ``setpoint_injection``: ``device`` and ``value`` (cap 0/1, tap position, battery MW);
 * ``load_loss``: ``bus`` and ``fraction`` (0 < fraction <= 1);
 * ``measurement_injection``: ``bus`` and ``offset_pu`` (added to the voltage an outstation
-  reports for that bus).
+  reports for that bus);
+* ``port_scan``: nothing else (the attacker scans every outstation);
+* ``congestion``, ``maintenance_traffic``, ``telemetry_dropout``: ``device`` (its outstation's
+  link, or the outstation read);
+* ``unsolicited_spoof``: ``device`` (whose outstation is impersonated), and no ``end_hour``
+  (a burst in ``start_hour``);
+* ``outstation_restart``: ``device`` and optionally ``down_minutes`` (> 0, default 2), and no
+  ``end_hour`` (the restart is at ``start_hour``).
 
 Events keep the file's order: the k-th ``[[event]]`` table is ``scenario.events[k - 1]`` and
 messages call it "event k". Every key is checked here (types, ranges, unknown keys); whether
@@ -44,17 +51,24 @@ from typing import Literal
 from gridresponder.cases.calendar import HOURS
 from gridresponder.cases.scenarios import (
     BreakerTrip,
+    Congestion,
     DeviceUnreachable,
     Event,
     LoadLoss,
+    MaintenanceTraffic,
     MeasurementInjection,
     Outage,
+    OutstationRestart,
+    PortScan,
     Scenario,
     SetpointInjection,
+    TelemetryDropout,
+    UnsolicitedSpoof,
 )
 from gridresponder.errors import InputError
 
-#: Event kind (the ``kind`` key) → the keys it takes besides ``kind`` and the hours.
+#: Event kind (the ``kind`` key) → the keys it takes besides ``kind`` and the hours (all
+#: required but ``outstation_restart``'s ``down_minutes``).
 EVENT_KEYS: dict[str, tuple[str, ...]] = {
     "outage": ("element", "buses"),
     "breaker_trip": ("element", "buses"),
@@ -62,7 +76,15 @@ EVENT_KEYS: dict[str, tuple[str, ...]] = {
     "setpoint_injection": ("device", "value"),
     "load_loss": ("bus", "fraction"),
     "measurement_injection": ("bus", "offset_pu"),
+    "port_scan": (),
+    "unsolicited_spoof": ("device",),
+    "outstation_restart": ("device", "down_minutes"),
+    "congestion": ("device",),
+    "maintenance_traffic": ("device",),
+    "telemetry_dropout": ("device",),
 }
+#: Kinds at one instant: they take ``start_hour`` but no ``end_hour``.
+INSTANT_KINDS = frozenset({"unsolicited_spoof", "outstation_restart"})
 _KIND_OF: dict[type, str] = {
     Outage: "outage",
     BreakerTrip: "breaker_trip",
@@ -70,6 +92,12 @@ _KIND_OF: dict[type, str] = {
     SetpointInjection: "setpoint_injection",
     LoadLoss: "load_loss",
     MeasurementInjection: "measurement_injection",
+    PortScan: "port_scan",
+    UnsolicitedSpoof: "unsolicited_spoof",
+    OutstationRestart: "outstation_restart",
+    Congestion: "congestion",
+    MaintenanceTraffic: "maintenance_traffic",
+    TelemetryDropout: "telemetry_dropout",
 }
 _TOP_KEYS = ("name", "description", "cases", "event")
 _ELEMENTS: dict[str, Literal["line", "trafo", "gen"]] = {
@@ -167,11 +195,32 @@ def _event(raw: object, where: str) -> Event:
         msg = f"{where}: unknown kind {_show(kind)} (known: {', '.join(EVENT_KEYS)})"
         raise InputError(msg)
     assert isinstance(kind, str)
+    if kind in INSTANT_KINDS:
+        t.check_keys(("kind", *EVENT_KEYS[kind], "start_hour"), kind)
+        start = t.integer("start_hour")
+        if not 0 <= start < HOURS:
+            raise t.fail(f"need 0 <= start_hour < {HOURS}, got {start}")
+        if kind == "unsolicited_spoof":
+            return UnsolicitedSpoof(t.string("device"), start)
+        if "down_minutes" not in raw:
+            return OutstationRestart(t.string("device"), start)
+        down = t.number("down_minutes")
+        if down <= 0:
+            raise t.fail(f"down_minutes must be > 0, got {down}")
+        return OutstationRestart(t.string("device"), start, down)
     t.check_keys(("kind", *EVENT_KEYS[kind], "start_hour", "end_hour"), kind)
     start = t.integer("start_hour")
     end = t.integer("end_hour") if "end_hour" in raw else HOURS
     if not 0 <= start < end <= HOURS:
         raise t.fail(f"need 0 <= start_hour < end_hour <= {HOURS}, got {start}, {end}")
+    if kind == "port_scan":
+        return PortScan(start, end)
+    if kind == "congestion":
+        return Congestion(t.string("device"), start, end)
+    if kind == "maintenance_traffic":
+        return MaintenanceTraffic(t.string("device"), start, end)
+    if kind == "telemetry_dropout":
+        return TelemetryDropout(t.string("device"), start, end)
     if kind in ("outage", "breaker_trip"):
         name = t.string("element")
         if name not in _ELEMENTS:
@@ -290,7 +339,8 @@ def scenario_to_toml(scenario: Scenario, cases: Sequence[str] = ()) -> str:
     for e in scenario.events:
         kind = _KIND_OF[type(e)]
         lines += ["", "[[event]]", f"kind = {_toml_str(kind)}"]
-        for key in (*EVENT_KEYS[kind], "start_hour", "end_hour"):
+        hours = ("start_hour",) if kind in INSTANT_KINDS else ("start_hour", "end_hour")
+        for key in (*EVENT_KEYS[kind], *hours):
             lines.append(f"{key} = {_toml_value(getattr(e, key))}")
     text = "\n".join(lines) + "\n"
     parse_scenario_text(text, f"written for scenario {scenario.name!r}")

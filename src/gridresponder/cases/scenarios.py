@@ -14,6 +14,13 @@ triggered by a malicious DIRECT_OPERATE; ``line-outage``, ``load-loss``), whose 
 ``cases = ["ieee24", "ieee24-rid"]`` so both cases share them. Events start at 06:00 (the
 morning ramp), so every day shows the grid before and after. :func:`get_scenario` also takes
 the path of any scenario file.
+
+Every event class has a ``nature`` (class attribute): ``"cyber"``, ``"physical"``,
+``"cyber_physical"`` or ``"benign"``. The cyber-only and benign network events
+(:class:`PortScan`, :class:`UnsolicitedSpoof`, :class:`OutstationRestart`, :class:`Congestion`,
+:class:`MaintenanceTraffic`, :class:`TelemetryDropout`) have no physical effect: ``resolve``
+only checks them, and the plant turns them into network phenomena
+(``gridresponder.plant.attacker.cyber_trace``).
 """
 
 from __future__ import annotations
@@ -21,26 +28,44 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import ClassVar, Literal
 
 import numpy as np
 import numpy.typing as npt
 
 from gridresponder.cases.calendar import HOURS
+from gridresponder.cases.network_events import (
+    NATURES,
+    Congestion,
+    MaintenanceTraffic,
+    Nature,
+    OutstationRestart,
+    PortScan,
+    TelemetryDropout,
+    UnsolicitedSpoof,
+)
 from gridresponder.cases.registry import Case
 from gridresponder.errors import InputError
 
 __all__ = [
     "HOURS",
+    "NATURES",
     "BreakerTrip",
+    "Congestion",
     "DeviceUnreachable",
     "Event",
     "LoadLoss",
+    "MaintenanceTraffic",
     "MeasurementInjection",
+    "Nature",
     "Outage",
+    "OutstationRestart",
+    "PortScan",
     "ResolvedScenario",
     "Scenario",
     "SetpointInjection",
+    "TelemetryDropout",
+    "UnsolicitedSpoof",
     "get_scenario",
     "resolve",
     "scenario_names",
@@ -54,6 +79,7 @@ class Outage:
     ``buses`` is the branch's two bus numbers (either order) or the generator's bus.
     """
 
+    nature: ClassVar[Nature] = "physical"
     element: Literal["line", "trafo", "gen"]
     buses: tuple[int, ...]
     start_hour: int = 0
@@ -68,6 +94,7 @@ class BreakerTrip:
     command frame (and the IDS may alert on it).
     """
 
+    nature: ClassVar[Nature] = "cyber_physical"
     element: Literal["line", "trafo", "gen"]
     buses: tuple[int, ...]
     start_hour: int = 0
@@ -76,8 +103,12 @@ class BreakerTrip:
 
 @dataclass(frozen=True, slots=True)
 class SetpointInjection:
-    """A malicious command that forces a device to ``value`` (cap 0/1, tap position, MW)."""
+    """A malicious command that forces a device to ``value`` (cap 0/1, tap position, MW).
 
+    Its nature is cyber-physical; one the device refused (out of range) has no physical effect.
+    """
+
+    nature: ClassVar[Nature] = "cyber_physical"
     device: str
     value: float
     start_hour: int = 0
@@ -88,6 +119,7 @@ class SetpointInjection:
 class LoadLoss:
     """A fraction of the load at a bus is lost (feeder trip, customer disconnection)."""
 
+    nature: ClassVar[Nature] = "physical"
     bus: int
     fraction: float
     start_hour: int = 0
@@ -101,6 +133,7 @@ class DeviceUnreachable:
     The device holds its last setpoint and its telemetry goes stale.
     """
 
+    nature: ClassVar[Nature] = "cyber"
     device: str
     start_hour: int = 0
     end_hour: int = HOURS
@@ -114,6 +147,7 @@ class MeasurementInjection:
     receives for that bus is falsified (see ``ResolvedScenario.measurement_offsets``).
     """
 
+    nature: ClassVar[Nature] = "cyber"
     bus: int
     offset_pu: float
     start_hour: int = 0
@@ -121,9 +155,27 @@ class MeasurementInjection:
 
 
 Event = (
-    Outage | BreakerTrip | SetpointInjection | LoadLoss | DeviceUnreachable | MeasurementInjection
+    Outage
+    | BreakerTrip
+    | SetpointInjection
+    | LoadLoss
+    | DeviceUnreachable
+    | MeasurementInjection
+    | PortScan
+    | UnsolicitedSpoof
+    | OutstationRestart
+    | Congestion
+    | MaintenanceTraffic
+    | TelemetryDropout
 )
-_CYBER = (DeviceUnreachable, BreakerTrip, SetpointInjection, MeasurementInjection)
+#: Network events without physical effect that name a device (its outstation is meant).
+_NETWORK_DEVICE_EVENTS = (
+    UnsolicitedSpoof,
+    OutstationRestart,
+    Congestion,
+    MaintenanceTraffic,
+    TelemetryDropout,
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -136,8 +188,11 @@ class Scenario:
 
     @property
     def cyber(self) -> bool:
-        """Does the scenario include a cyber event (DoS or malicious command)?"""
-        return any(isinstance(e, _CYBER) for e in self.events)
+        """Does the scenario include an attack (nature cyber or cyber-physical)?
+
+        Benign network events (congestion, restarts, ...) do not count.
+        """
+        return any(e.nature in ("cyber", "cyber_physical") for e in self.events)
 
     @property
     def first_event_hour(self) -> int | None:
@@ -207,9 +262,26 @@ def resolve(scenario: Scenario, case: Case) -> ResolvedScenario:
     offsets: list[dict[int, float]] = [{} for _ in range(HOURS)]
     load_factor = np.ones((HOURS, len(case.net.load)))
     names = set(case.devices.names)
+    served: set[str] | None = None  # every SCADA device (buses, branches too), when needed
     for k, e in enumerate(scenario.events):
         what = f"scenario {scenario.name}, event {k + 1}"
         hours = _hours(e, what)
+        if isinstance(e, PortScan):
+            continue
+        if isinstance(e, _NETWORK_DEVICE_EVENTS):
+            if served is None:
+                from gridresponder.cases.scada import ScadaSpec
+
+                served = {r.device for r in ScadaSpec.of(case).rows}
+            if e.device not in served:
+                msg = f"{what}: case {case.name} has no SCADA device '{e.device}'"
+                raise InputError(msg)
+            if isinstance(e, OutstationRestart) and not (
+                math.isfinite(e.down_minutes) and e.down_minutes > 0
+            ):
+                msg = f"{what}: down_minutes must be a finite number > 0, got {e.down_minutes}"
+                raise InputError(msg)
+            continue
         if isinstance(e, Outage | BreakerTrip):
             idx = _branch_index(case, e.element, e.buses, what)
             for h in hours:

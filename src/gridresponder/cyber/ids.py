@@ -1,6 +1,6 @@
 """A Snort-style IDS over the DNP3 traffic the simulated network or the live server sees.
 
-Rules (gid:sid:rev):
+Rules (gid:sid:rev; the list as data: :data:`~gridresponder.cyber.alerts.RULES`):
 
 * 1:5000001:1 TCP SYN flood: ≥ 20 SYNs to one destination within 10 s (Igbe ``local.rules``;
   Snort threshold tracked by_dst; reported once per window and destination, Snort type *both*,
@@ -9,6 +9,12 @@ Rules (gid:sid:rev):
 * 1:1111203:1 DNP3 unsolicited-response storm: ≥ 5 UNSOLICITED_RESPONSE per 10 s (Quickdraw).
 * 1:5000010:1 DNP3 SELECT/OPERATE/DIRECT_OPERATE from an address that is not the master.
 * 1:5000011:1 / 1:5000012:1 DNP3 cold / warm restart.
+* 122:1:1 (portscan) TCP Portscan, Snort sfPortscan style: one source's TCP connection
+  attempts (SYNs) touch >= ``IdsConfig.scan_count`` (25) distinct (destination ip, port)
+  pairs within a ``scan_window_s`` (60 s) window. The tracker is per source with fixed
+  windows (opened by the source's first attempt, closed ``scan_window_s`` later), one alert
+  per window. 25 is above the pairs a SCADA master's own connections touch (one DNP3 port per
+  outstation: 9 on WSCC-9, 21 on IEEE-24), and a SYN flood hits one pair, so neither is a scan.
 * 145:1 bad link CRC, 145:2 link frame dropped, 145:3 transport segment dropped,
   145:5 reserved address, 145:6 reserved function code (Snort 3 dnp3 inspector GID 145).
 """
@@ -18,8 +24,8 @@ from __future__ import annotations
 from collections import Counter, deque
 from collections.abc import Iterable
 from dataclasses import dataclass
-from datetime import UTC, datetime, timedelta
 
+from gridresponder.cyber.alerts import RULES, Alert, IdsRule
 from gridresponder.cyber.dnp3.crc import strip_block_crcs
 from gridresponder.cyber.dnp3.errors import BadCrc, Dnp3DecodeError, TransportError
 from gridresponder.cyber.dnp3.link import (
@@ -28,60 +34,22 @@ from gridresponder.cyber.dnp3.link import (
     decode_frame_cached,
     frame_size,
 )
-from gridresponder.cyber.points import MASTER_ADDRESS
+from gridresponder.cyber.points import ENGINEERING_ADDRESS, MASTER_ADDRESS
+
+__all__ = [
+    "ENGINEERING_ADDRESS",
+    "RULES",
+    "Alert",
+    "Ids",
+    "IdsConfig",
+    "IdsRule",
+    "fast_alert_lines",
+]
 
 _KNOWN_APP_FC = frozenset({*range(0x00, 0x22), 0x81, 0x82, 0x83})
 _PRIMARY_FC = frozenset({0, 2, 3, 4, 9})
 _SECONDARY_FC = frozenset({0, 1, 11, 15})
 _OPERATE_FC = frozenset({0x03, 0x04, 0x05, 0x06})
-_EPOCH = datetime(2024, 1, 1, tzinfo=UTC)
-
-
-@dataclass(frozen=True, slots=True)
-class Alert:
-    """One IDS alert.
-
-    Attributes:
-        timestamp_s: time of the triggering packet, s (simulated: since the episode start).
-        gid: generator id (1 = text rules, 145 = DNP3 inspector).
-        sid: signature id.
-        rev: rule revision.
-        msg: the rule message.
-        priority: 1 (high) … 4 (low).
-        src: ``ip:port`` of the sender.
-        dst: ``ip:port`` of the receiver.
-        proto: protocol shown in braces.
-        classification: Snort classtype text (may be empty).
-    """
-
-    timestamp_s: float
-    gid: int
-    sid: int
-    rev: int
-    msg: str
-    priority: int
-    src: str
-    dst: str
-    proto: str = "TCP"
-    classification: str = ""
-
-    @property
-    def gsr(self) -> str:
-        """``gid:sid:rev``."""
-        return f"{self.gid}:{self.sid}:{self.rev}"
-
-    def to_fast_alert(self, epoch: datetime = _EPOCH) -> str:
-        """Snort fast-alert line: ``MM/DD-hh:mm:ss.uuuuuu [**] [g:s:r] msg [**] ...``.
-
-        Args:
-            epoch: wall-clock time of ``timestamp_s == 0`` (simulated runs start 2024-01-01).
-        """
-        ts = (epoch + timedelta(seconds=self.timestamp_s)).strftime("%m/%d-%H:%M:%S.%f")
-        cls = f" [Classification: {self.classification}]" if self.classification else ""
-        return (
-            f"{ts}  [**] [{self.gsr}] {self.msg} [**]{cls} [Priority: {self.priority}] "
-            f"{{{self.proto}}} {self.src} -> {self.dst}"
-        )
 
 
 @dataclass(frozen=True, slots=True)
@@ -89,18 +57,23 @@ class IdsConfig:
     """IDS parameters.
 
     Attributes:
-        masters: link addresses allowed to send operate-class functions.
+        masters: link addresses allowed to send operate-class functions (the SCADA master
+            and the engineering workstation).
         syn_count: SYN threshold count (per destination and window).
         syn_window_s: SYN threshold window, s.
         unsol_count: unsolicited-response storm threshold.
         check_crc: verify data-block CRCs (Snort 3 ``check_crc``; header CRC always checked).
+        scan_count: portscan threshold: distinct (destination ip, port) pairs per source.
+        scan_window_s: portscan window, s.
     """
 
-    masters: frozenset[int] = frozenset({MASTER_ADDRESS})
+    masters: frozenset[int] = frozenset({MASTER_ADDRESS, ENGINEERING_ADDRESS})
     syn_count: int = 20
     syn_window_s: float = 10.0
     unsol_count: int = 5
     check_crc: bool = True
+    scan_count: int = 25
+    scan_window_s: float = 60.0
 
 
 class Ids:
@@ -132,6 +105,7 @@ class Ids:
         self._syn: dict[str, deque[tuple[float, int]]] = {}
         self._syn_alerted: dict[str, float] = {}
         self._unsol: dict[str, deque[float]] = {}
+        self._scan: dict[str, _ScanWindow] = {}
         self._parsers: dict[tuple[str, str], LinkStreamParser] = {}
         self._clean: set[bytes] = clean if clean is not None else set()
         self._clean_max = clean_max
@@ -174,6 +148,39 @@ class Ids:
                     classification="Attempted Denial of Service",
                 )
             )
+
+    def observe_probes(self, t_s: float, src: str, targets: Iterable[str]) -> None:
+        """TCP connection attempts from ``src`` to each ``ip:port`` of ``targets`` at ``t_s``.
+
+        The portscan rule (122:1, see the module docstring). Once the window has alerted, the
+        rest of ``targets`` is not read (nothing more to learn until the window closes), so a
+        caller can hand over a long lazy sweep.
+        """
+        cfg = self.config
+        win = self._scan.get(src)
+        if win is None or t_s - win.start_s >= cfg.scan_window_s:
+            win = self._scan[src] = _ScanWindow(t_s)
+        if win.alerted:
+            return
+        seen = win.pairs
+        for dst in targets:
+            seen.add(dst)
+            if len(seen) >= cfg.scan_count:
+                win.alerted = True
+                self._raise(
+                    Alert(
+                        t_s,
+                        122,
+                        1,
+                        1,
+                        "(portscan) TCP Portscan",
+                        2,
+                        src,
+                        dst,
+                        classification="Attempted Information Leak",
+                    )
+                )
+                return
 
     # ---- DNP3 -------------------------------------------------------------------------------
 
@@ -321,6 +328,17 @@ class Ids:
                         dst,
                     )
                 )
+
+
+class _ScanWindow:
+    """One source's portscan window: its start, the pairs touched, whether it alerted."""
+
+    __slots__ = ("alerted", "pairs", "start_s")
+
+    def __init__(self, start_s: float) -> None:
+        self.start_s = start_s
+        self.pairs: set[str] = set()
+        self.alerted = False
 
 
 def _crcs_check(frame: bytes) -> bool:

@@ -23,6 +23,7 @@ from gridresponder.cyber.ids import Ids
 from gridresponder.cyber.master import MasterConfig, MasterSession, Request
 from gridresponder.cyber.outstation import Outstation
 from gridresponder.cyber.points import OutstationMap
+from gridresponder.cyber.traffic import TrafficCounter
 from gridresponder.errors import InputError
 
 log = logging.getLogger(__name__)
@@ -138,12 +139,21 @@ class LiveMaster:
         omap: the outstation's point map (address and point names).
         port: server port on 127.0.0.1.
         config: master parameters (response timeout).
+        traffic: when given, counts every frame the master writes and every frame it reads.
     """
 
-    def __init__(self, omap: OutstationMap, port: int, config: MasterConfig | None = None) -> None:
+    def __init__(
+        self,
+        omap: OutstationMap,
+        port: int,
+        config: MasterConfig | None = None,
+        *,
+        traffic: TrafficCounter | None = None,
+    ) -> None:
         self.session = MasterSession(omap, config)
         self.port = port
         self.config = self.session.config
+        self.traffic = traffic
         self.rtt_ms: list[float] = []
         self.decode_errors = 0
         self._parser = LinkStreamParser()
@@ -182,6 +192,8 @@ class LiveMaster:
             for item in self._parser.feed(data):
                 if isinstance(item, LinkFrame):
                     pending.append(item)
+                    if self.traffic is not None:
+                        self.traffic.link(item)
                 else:
                     self.decode_errors += 1
         self._pending = pending
@@ -191,6 +203,9 @@ class LiveMaster:
         """Send ``req``; wait for the response with its SEQ (response timeout applies)."""
         assert self._writer is not None
         t0 = time.perf_counter()
+        if self.traffic is not None:
+            for f in req.frames:
+                self.traffic.frame(f)
         self._writer.write(b"".join(req.frames))
         await self._writer.drain()
 

@@ -18,6 +18,9 @@ runs on a background asyncio loop in its own thread; the channel's methods block
 * ``drain_alerts`` — the IDS alerts of the outstation side (``alert_source``) plus the
   channel's own: an outstation that stops answering (connection refused or closed) raises one
   alert when it goes down.
+* ``drain_traffic`` — the master's own frames (written and read), counted as the simulated
+  network tap counts them (:mod:`gridresponder.cyber.traffic`); ``iin`` holds each
+  outstation's IIN octets of its latest answer.
 
 Hooks (``clock``) let the owner of the outstations keep its simulated clock in step with the
 channel's (reset, each ``send``, each ``poll``); the channel itself knows nothing physical.
@@ -43,6 +46,7 @@ from gridresponder.cyber.ids import Alert
 from gridresponder.cyber.live import LOOPBACK, LiveMaster, LiveResult, flood_connections
 from gridresponder.cyber.master import MasterConfig
 from gridresponder.cyber.points import OutstationMap, PointMap
+from gridresponder.cyber.traffic import TrafficCounter, TrafficSummary
 from gridresponder.errors import InputError
 
 log = logging.getLogger(__name__)
@@ -150,6 +154,9 @@ class LiveDnp3Channel:
         self._timed_out: dict[str, bool] = {}
         #: outstation → RTT of its latest transaction, ms (the timeout when it timed out).
         self.rtt_ms: dict[str, float] = {}
+        #: outstation → (IIN1, IIN2) of its latest answer ((0, 0) before any).
+        self.iin: dict[str, tuple[int, int]] = {}
+        self._traffic = TrafficCounter()
         self._loop = asyncio.new_event_loop()
         self._thread = threading.Thread(
             target=self._loop.run_forever, name="live-dnp3-master", daemon=True
@@ -169,7 +176,7 @@ class LiveDnp3Channel:
         m = self._masters[name]
         if m is not None and m.connected:
             return m
-        m = LiveMaster(self._maps[name], self.ports[name], self._mcfg)
+        m = LiveMaster(self._maps[name], self.ports[name], self._mcfg, traffic=self._traffic)
         try:
             await asyncio.wait_for(m.connect(), self.config.connect_timeout_s)
         except (OSError, TimeoutError) as exc:
@@ -217,6 +224,8 @@ class LiveDnp3Channel:
             with contextlib.suppress(Exception):
                 await m.close()
             return LiveResult(None, timeout_ms, True)
+        if res.apdu is not None:
+            self.iin[name] = (res.apdu.iin1, res.apdu.iin2)
         wan = self.config.wan_rtt_ms
         if not res.timed_out and res.rtt_ms < wan:
             await asyncio.sleep((wan - res.rtt_ms) / 1e3)
@@ -363,6 +372,14 @@ class LiveDnp3Channel:
         if self._alert_source is not None:
             out += self._alert_source()
         return out
+
+    def drain_traffic(self, now_s: float) -> TrafficSummary:
+        """The master's frames since the previous call, up to the caller's clock ``now_s``."""
+
+        async def drain() -> TrafficSummary:  # on the loop, where the masters count
+            return self._traffic.drain(now_s)
+
+        return self._call(drain())
 
     def down(self) -> frozenset[str]:
         """Outstations that stopped answering (connection refused or lost)."""

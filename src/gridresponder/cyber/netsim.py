@@ -35,6 +35,8 @@ from gridresponder.errors import InputError
 
 __all__ = [
     "CALIBRATED_FLOOD",
+    "CONGESTION_FLOOD",
+    "LOSE_ALL_FLOOD",
     "LAN_LINK",
     "SEVERE_FLOOD",
     "WAN_LINK",
@@ -114,6 +116,13 @@ class _Path:
 CALIBRATED_FLOOD = Flood()
 #: A saturating flood (50× link rate): 98 % drop, so most transactions time out.
 SEVERE_FLOOD = Flood(flood_multiple=50.0)
+#: Benign congestion (other traffic sharing a link): 20 / 60 ms queueing modes, 1 % tail drop
+#: (a lost frame's TCP retransmission after 3 s still beats the master's 5 s timeout).
+CONGESTION_FLOOD = Flood(
+    flood_multiple=1.0 / 0.99, delay_modes_s=(0.02, 0.06), mode_weights=(0.7, 0.3), delay_sd_s=0.005
+)
+#: A dead link: every frame entering it is lost.
+LOSE_ALL_FLOOD = Flood(flood_multiple=math.inf)
 
 
 class _Rand:

@@ -18,6 +18,8 @@ DeviceKind = Literal["capacitor", "oltc", "battery", "bus", "branch", "generator
 PointType = Literal["ai", "bi", "ao", "crob"]
 
 MASTER_ADDRESS = 1
+#: An engineering workstation's link address (an authorised master besides the SCADA master).
+ENGINEERING_ADDRESS = 2
 FIRST_OUTSTATION_ADDRESS = 10
 
 #: kind → (analog inputs g30v5, binary inputs g1v2, analog outputs g41v3, CROBs g12v1)

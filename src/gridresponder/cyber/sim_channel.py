@@ -10,6 +10,10 @@ Served mode (:meth:`Dnp3Channel.serving`): the outstations come from outside (a 
 the clock (:meth:`Dnp3Channel.advance_to`), delivers the attacker's frames
 (:meth:`Dnp3Channel.deliver_injections`) and the master reads with :meth:`Dnp3Channel.read`,
 which writes nothing into the outstations.
+
+Scheduled phenomena (:meth:`Dnp3Channel.schedule`, :mod:`gridresponder.cyber.attacks`) are
+applied by simulated time in both modes (how: :mod:`gridresponder.cyber.phenomena`); the
+network tap's counts come from :meth:`Dnp3Channel.drain_traffic`.
 """
 
 from __future__ import annotations
@@ -18,11 +22,10 @@ import logging
 import math
 from collections import deque
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import replace
 
 import numpy as np
 
-from gridresponder.cyber.attacks import CommandInjection, DosAttack
+from gridresponder.cyber.attacks import CommandInjection, DosAttack, Phenomenon
 from gridresponder.cyber.channel import CommandOutcome, Telemetry
 from gridresponder.cyber.dnp3.app import decode_apdu
 from gridresponder.cyber.ids import Alert
@@ -39,6 +42,7 @@ from gridresponder.cyber.netsim import (
 )
 from gridresponder.cyber.outstation import Outstation
 from gridresponder.cyber.outstation_fast import FastOutstation
+from gridresponder.cyber.phenomena import _Phenomena
 from gridresponder.cyber.points import DeviceSpec, PointMap, build_point_map
 from gridresponder.cyber.sim_fast import _FastTransport
 from gridresponder.cyber.sim_parts import (
@@ -56,7 +60,7 @@ log = logging.getLogger(__name__)
 __all__ = ["Dnp3Channel", "Dnp3ChannelConfig", "InjectionOutcome", "MasterWire", "WireTap"]
 
 
-class Dnp3Channel(_FastTransport):
+class Dnp3Channel(_FastTransport, _Phenomena):
     """Real DNP3 frames over a simulated SCADA network.
 
     With ``config.fast`` the exchanges take the fast path of :mod:`gridresponder.cyber.sim_fast`
@@ -99,6 +103,7 @@ class Dnp3Channel(_FastTransport):
         self.rtt_ms: dict[str, float] = {}
         self.now_s = 0.0
         self._attacks: list[DosAttack] = []
+        self._syn_until_s = 0.0  # floods' SYNs are reported up to here
         self._injections: list[CommandInjection] = []
         self._attacked_devices: frozenset[str] = frozenset()
         self._stations: dict[str, _Station] = {}
@@ -106,7 +111,10 @@ class Dnp3Channel(_FastTransport):
         self._master_ip = self.topology.ip_of["scada-master"] + ":50000"
         self._master_node = self.topology.master
         self._processing_s = self.config.outstation_processing_s
-        self.tap: WireTap | None = None
+        counting = self.config.count_traffic
+        if counting is None:
+            counting = self._served is not None
+        self._init_phenomena(counting)
         self._build()
 
     @classmethod
@@ -205,9 +213,11 @@ class Dnp3Channel(_FastTransport):
         self._log.clear()
         self.rtt_ms = {}
         self.now_s = 0.0
+        self._syn_until_s = 0.0
         self._attacks = []
         self._injections = []
         self._attacked_devices = frozenset()
+        self._init_phenomena(self._counting)
         self._build()
         if self.config.startup:
             self._startup()
@@ -215,6 +225,7 @@ class Dnp3Channel(_FastTransport):
     def _startup(self) -> None:
         """The opendnp3 start-up sequence per outstation: integrity poll, clear restart."""
         for st in self._station_list:
+            st.clears_restart = True  # such a master also clears a later restart's IIN1.7
             if st.fast_session is not None:
                 self._fixed_exchange(st, "integrity", self.now_s)
                 self._fixed_exchange(st, "clear_restart", self.now_s)
@@ -236,17 +247,23 @@ class Dnp3Channel(_FastTransport):
             )
         self._apply_attacks(self.now_s)
 
-    def schedule(self, attack: DosAttack | CommandInjection) -> None:
-        """Add an attack to the scenario (applied by simulated time)."""
+    def schedule(self, attack: Phenomenon) -> None:
+        """Add an attack or another phenomenon to the scenario (applied by simulated time).
+
+        Raises:
+            InputError: an outstation, device or link the network does not have.
+        """
         if isinstance(attack, DosAttack):
             if attack.outstation is not None and attack.outstation not in self._stations:
                 raise InputError(f"no outstation {attack.outstation!r}")
             self._attacks.append(attack)
-        else:
+        elif isinstance(attack, CommandInjection):
             if attack.device not in self._device_station:
                 raise InputError(f"no device {attack.device!r}")
             self._injections.append(attack)
             self._injections.sort(key=lambda a: a.at_s)
+        else:
+            self._schedule_phenomenon(attack)
 
     def _flood_link(self, attack: DosAttack) -> tuple[str, str]:
         if attack.link is not None:
@@ -259,6 +276,8 @@ class Dnp3Channel(_FastTransport):
         for a in self._attacks:
             if a.active(t_s):
                 wanted[self._flood_link(a)] = a.flood
+        if self._link_events:
+            self._merge_floods(wanted, t_s)
         for key in set(self.network.flooded_links()) - wanted.keys():
             self.network.set_flood(*key, None)
         for key, fl in wanted.items():
@@ -272,7 +291,10 @@ class Dnp3Channel(_FastTransport):
             if hi > lo or (a.active(t1) and hi == lo):
                 span = max(hi - lo, 1e-3)
                 dst = ip[self._flood_link(a)[1]] + ":20000"
-                self.ids.observe_syn(lo, ip["attacker"] + ":40512", dst, int(a.syn_rate_pps * span))
+                n_syn = int(a.syn_rate_pps * span)
+                self.ids.observe_syn(lo, ip["attacker"] + ":40512", dst, n_syn)
+                if self.traffic is not None:
+                    self.traffic.syn(n_syn)
 
     def send(self, commands: Mapping[str, float]) -> dict[str, CommandOutcome]:
         """DIRECT_OPERATE every commanded device; outcome per device.
@@ -392,16 +414,24 @@ class Dnp3Channel(_FastTransport):
         if t_s < t_prev:
             raise InputError(f"Dnp3Channel clock cannot go back ({t_s} s < {t_prev} s)")
         self.now_s = t_s
-        if self._attacks:
+        if self._attacks or self._timed:
             self._apply_attacks(t_s)
-            self._observe_floods(t_prev, t_s)
+            if t_s > self._syn_until_s:
+                self._observe_floods(max(t_prev, self._syn_until_s), t_s)
+                self._syn_until_s = t_s
+            if self._restarts:
+                self._apply_restarts(t_s)
 
-    def deliver_injections(self, until_s: float) -> tuple[InjectionOutcome, ...]:
-        """Send the attacker's frames scheduled at or before ``until_s``, each at its own time."""
-        out: list[InjectionOutcome] = []
-        while self._injections and self._injections[0].at_s <= until_s:
-            out.append(self._inject(self._injections.pop(0)))
-        return tuple(out)
+    def report_floods_until(self, t_s: float) -> None:
+        """Report the floods' SYNs up to ``t_s`` now (to the IDS and the tap), ahead of the clock.
+
+        The plant calls this as an hour begins, as it delivers the hour's attacker frames:
+        the hour's flood traffic is then in that hour's alerts and tap counts, not the next
+        hour's. Moving the clock later reports nothing twice.
+        """
+        if t_s > self._syn_until_s and self._attacks:
+            self._observe_floods(max(self.now_s, self._syn_until_s), t_s)
+        self._syn_until_s = max(self._syn_until_s, t_s)
 
     def read(self) -> dict[str, Telemetry]:
         """Class-0 READ of every outstation at the current time; nothing is written to them.
@@ -435,6 +465,8 @@ class Dnp3Channel(_FastTransport):
                     groups = [(d, meas.get(d, {})) for d in st.names]
                 st.last = dict(groups)
                 st.age_s = age = 0.0
+                if frag[2] & 0x80 and st.clears_restart:  # IIN1.7: the outstation restarted
+                    self._transact(st, st.session.clear_restart(), t_now + rtt_ms / 1e3)
             else:
                 st.age_s = age = st.age_s + step
             last = st.last
@@ -460,21 +492,3 @@ class Dnp3Channel(_FastTransport):
     def outstation(self, name: str) -> Outstation:
         """The simulated outstation ``name`` (e.g. to hook ``on_command``)."""
         return self._stations[name].outstation
-
-    def _inject(self, inj: CommandInjection) -> InjectionOutcome:
-        st = self._device_station[inj.device]
-        attacker = MasterSession(st.map, replace(self.config.master, address=inj.source_address))
-        req = attacker.direct_operate(attacker.command_points({inj.device: inj.value}))
-        t = inj.at_s
-        arrived: float | None = None
-        for f in req.frames:
-            arr = self.network.transmit("attacker", st.rtu, len(f), t)
-            if self.tap is not None:
-                self.tap("attacker", st.rtu, t, arr, f)
-            if arr is None:
-                arrived = None
-                continue
-            self.ids.inspect_frame(arr, self.topology.ip_of["attacker"] + ":40513", st.ip, f)
-            st.outstation.handle_bytes(f, arr, peer="attacker")
-            arrived = arr
-        return InjectionOutcome(inj, st.map.name, arrived)

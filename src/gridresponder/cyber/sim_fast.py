@@ -90,9 +90,9 @@ class _FastTransport(_Transport):
         :meth:`_exchange`.
         """
         up, down, fast, sess = st.up, st.down, st.respond_fast, st.fast_session
-        if fast is None or sess is None or not (up.simple and down.simple):
+        if fast is None or sess is None or st.offline or not (up.simple and down.simple):
             return self._exchange(st, kind, seq, (frame,), t0, fast)
-        net, tap = self.network, self.tap
+        net, tap = self.network, self._wire_tap
         arr = net.send_simple(up, len(frame), t0)
         if tap is not None:
             tap(self._master_node, st.rtu, t0, arr, frame)
@@ -165,6 +165,8 @@ class _FastTransport(_Transport):
                 last = {d: meas.get(d, {}) for d in st.names}
             st.last = last
             st.age_s = 0.0
+            if frag[2] & 0x80 and st.clears_restart:  # IIN1.7: the outstation restarted
+                self._fixed_exchange(st, "clear_restart", t_now + rtt_ms / 1e3)
         else:
             st.age_s += step_s
         st.rtt_ms, st.timed_out = rtt_ms, timed_out

@@ -32,6 +32,7 @@ from gridresponder.cyber.netsim import (
 )
 from gridresponder.cyber.outstation import Outstation
 from gridresponder.cyber.points import OutstationMap
+from gridresponder.cyber.traffic import TrafficCounter, TrafficSummary
 
 log = logging.getLogger("gridresponder.cyber.sim_channel")
 
@@ -47,11 +48,16 @@ class Dnp3ChannelConfig:
         dos_flood: flood model used by ``set_attacked`` (default: saturating).
         outstation_processing_s: request handling time in an RTU, s.
         ids: IDS parameters.
-        startup: run the opendnp3 start-up sequence (integrity poll, clear restart) on reset.
+        startup: run the opendnp3 start-up sequence (integrity poll, clear restart) on reset;
+            such a master also clears DEVICE_RESTART again (WRITE g80v1) whenever a later
+            class-0 response shows it (an outstation restart), as opendnp3's master does.
         fast: the training fast path (:mod:`gridresponder.cyber.sim_fast`): templated request
             frames, memoised block CRCs, outstations that decode the usual requests in a few
             steps, templates kept across episodes. The same frames on the wire and the same
             outcomes as the codec path (``fast=False``).
+        count_traffic: keep the network tap's counts (``Dnp3Channel.drain_traffic``). None:
+            on in served mode (a plant's network), off otherwise (the env's channels, codec
+            and fast path, pay nothing for it).
     """
 
     master: MasterConfig = field(default_factory=MasterConfig)
@@ -62,6 +68,7 @@ class Dnp3ChannelConfig:
     ids: IdsConfig = field(default_factory=IdsConfig)
     startup: bool = True
     fast: bool = False
+    count_traffic: bool | None = None
 
 
 #: A frame put on the simulated wire: (sender node, receiver node, sent at s, arrived at s or
@@ -89,6 +96,8 @@ class _Station:
     timed_out: bool = False
     respond_fast: FastResponder | None = None  # the outstation's, when it has one (fast path)
     fast_session: FastMasterSession | None = None  # ``session`` on the fast path
+    offline: bool = False  # restarting now: it answers nothing (an OutstationRestart)
+    clears_restart: bool = False  # the master ran the start-up sequence: it clears IIN1.7
 
 
 @dataclass(frozen=True, slots=True)
@@ -119,18 +128,52 @@ class _Transport:
     """Request/response over the simulated network with the master's timeout and retries.
 
     Attributes:
-        tap: when set, called for every frame put on the simulated wire (requests, responses
-            and injected frames, in the order they are sent); None by default.
+        traffic: the network tap's counter (see :mod:`gridresponder.cyber.traffic`), or None
+            when counting is off.
     """
 
     config: Dnp3ChannelConfig
     network: SimNetwork
     ids: Ids
-    tap: WireTap | None
+    traffic: TrafficCounter | None
     _log: deque[tuple[str, RequestKind, float, float, bool, int, int, int]]
     _master_ip: str
     _processing_s: float
     _master_node: str
+    _user_tap: WireTap | None = None
+    #: what the transport calls per frame: the user's tap and the traffic counter, or None
+    _wire_tap: WireTap | None = None
+
+    @property
+    def tap(self) -> WireTap | None:
+        """The user's tap: called for every frame put on the simulated wire (None: none).
+
+        Requests, responses, the attacker's and the workstation's frames, in the order they
+        are sent. The traffic counter is fed alongside, whatever is set here.
+        """
+        return self._user_tap
+
+    @tap.setter
+    def tap(self, fn: WireTap | None) -> None:
+        self._user_tap = fn
+        self._compose_tap()
+
+    def _compose_tap(self) -> None:
+        """``_wire_tap`` from the user's tap and the traffic counter."""
+        user = self._user_tap
+        counter = self.traffic
+        if counter is None:
+            self._wire_tap = user
+        elif user is None:
+            self._wire_tap = counter.on_wire
+        else:
+            count = counter.on_wire
+
+            def both(a: str, b: str, sent: float, arr: float | None, f: bytes) -> None:
+                user(a, b, sent, arr, f)
+                count(a, b, sent, arr, f)
+
+            self._wire_tap = both
 
     def _transact(self, st: _Station, req: Request, t0: float) -> tuple[bytes | None, float, bool]:
         """One request/response over the network with the master's timeout and retries.
@@ -195,7 +238,7 @@ class _Transport:
         again (frames without known user data are decoded, CRCs checked). A single-frame
         request over lossless, unflooded paths takes a straight-line path.
         """
-        net, ids, session, tap = self.network, self.ids, st.session, self.tap
+        net, ids, session, tap = self.network, self.ids, st.session, self._wire_tap
         up, down = st.up, st.down
         if len(frames) == 1 and up.simple and down.simple:
             f = frames[0]
@@ -204,6 +247,8 @@ class _Transport:
             if tap is not None:
                 tap(self._master_node, st.rtu, t_send, arr, f)
             ids.inspect_frame(arr, self._master_ip, st.ip, f)
+            if st.offline:
+                return None, math.inf
             replies = fast(f, arr) if fast is not None else None
             if replies is None:
                 replies = st.outstation.respond(f, arr)
@@ -229,8 +274,12 @@ class _Transport:
                 return None, math.inf
             arrived = arr
             ids.inspect_frame(arr, self._master_ip, st.ip, f)
+            if st.offline:
+                continue  # restarting: it takes the frames and answers nothing
             got_fast = fast(f, arr) if fast is not None else None
             replies += got_fast if got_fast is not None else st.outstation.respond(f, arr)
+        if st.offline:
+            return None, math.inf
         return self._replies(st, seq, replies, arrived + self._processing_s)
 
     def _replies(
@@ -238,7 +287,7 @@ class _Transport:
     ) -> tuple[bytes | None, float]:
         """Carry response frames back to the master; the last matching fragment and time."""
         frag, t_resp = None, math.inf
-        session, tap = st.session, self.tap
+        session, tap = st.session, self._wire_tap
         for rf, ud in replies:
             arr = self.network.send_on(st.down, len(rf), t_out)
             if tap is not None:
@@ -276,6 +325,10 @@ class MasterWire(Protocol):
 
     def drain_alerts(self) -> list[Alert]:
         """IDS alerts of the network tap since the previous call."""
+        ...
+
+    def traffic(self) -> TrafficSummary:
+        """The network tap's counts since the previous call (packets, octets, DNP3 frames)."""
         ...
 
     @property

@@ -13,8 +13,21 @@
   device nearest the element as the response engine chose it so far (an OLTC on both buses, a
   battery or capacitor on one), commanded to 0. Its physical outage is the plant's, from the
   scenario timeline.
+* ``PortScan`` → a :class:`~gridresponder.cyber.attacks.PortScan` of every outstation from
+  ``3600·start_hour`` to ``3600·end_hour`` s;
+* ``UnsolicitedSpoof`` → an :class:`~gridresponder.cyber.attacks.UnsolicitedSpoof` burst in the
+  name of the device's outstation from ``3600·start_hour + 0.5`` s (as an injection);
+* ``OutstationRestart`` → an :class:`~gridresponder.cyber.attacks.OutstationRestart` of the
+  device's outstation at ``3600·start_hour`` s, down ``60·down_minutes`` s (the hour's first
+  poll finds it down, as a DoS from that hour);
+* ``Congestion``, ``MaintenanceTraffic``, ``TelemetryDropout`` → the phenomenon of the same
+  name on (or, maintenance: reading) the device's outstation from ``3600·start_hour`` to
+  ``3600·end_hour`` s;
 * ``Outage`` and ``LoadLoss`` are physical only (no trace); ``MeasurementInjection`` is the
   plant's business too (the RTU reports the offset voltage, no frame of its own).
+
+The device of an event is found in the SCADA spec (``scada.outstation_of``), which serves
+buses and branches too.
 """
 
 from __future__ import annotations
@@ -22,6 +35,7 @@ from __future__ import annotations
 import logging
 
 from gridresponder.cases import Case
+from gridresponder.cases import scenarios as sc
 from gridresponder.cases.scada import ScadaSpec
 from gridresponder.cases.scenarios import (
     BreakerTrip,
@@ -30,14 +44,16 @@ from gridresponder.cases.scenarios import (
     SetpointInjection,
     resolve,
 )
-from gridresponder.cyber.attacks import CommandInjection, DosAttack
+from gridresponder.cyber import attacks as ca
+from gridresponder.cyber.attacks import CommandInjection, DosAttack, Phenomenon
 from gridresponder.cyber.netsim import SEVERE_FLOOD, Flood
 
 log = logging.getLogger(__name__)
 
 #: Seconds after the event's start hour at which the attacker's frame goes out.
 INJECTION_OFFSET_S = 0.5
-CyberAction = DosAttack | CommandInjection
+#: What :func:`cyber_trace` hands the network (every kind ``Dnp3Channel.schedule`` takes).
+CyberAction = Phenomenon
 
 
 def trip_target(event: BreakerTrip, case: Case, scada: ScadaSpec) -> str | None:
@@ -92,4 +108,26 @@ def cyber_trace(
                 )
                 continue
             out.append(CommandInjection(target, 0.0, at_s=t0 + INJECTION_OFFSET_S))
+        elif isinstance(e, sc.PortScan):
+            out.append(ca.PortScan(t0, 3600.0 * e.end_hour))
+        else:
+            phenomenon = _network_phenomenon(e, t0, scada)
+            if phenomenon is not None:
+                out.append(phenomenon)
     return tuple(out)
+
+
+def _network_phenomenon(e: sc.Event, t0: float, scada: ScadaSpec) -> CyberAction | None:
+    """The phenomenon of a device-bearing network event (None: an event without a trace)."""
+    t1 = 3600.0 * e.end_hour
+    if isinstance(e, sc.UnsolicitedSpoof):
+        return ca.UnsolicitedSpoof(scada.outstation_of(e.device), t0 + INJECTION_OFFSET_S)
+    if isinstance(e, sc.OutstationRestart):
+        return ca.OutstationRestart(scada.outstation_of(e.device), t0, 60.0 * e.down_minutes)
+    if isinstance(e, sc.Congestion):
+        return ca.Congestion(outstation=scada.outstation_of(e.device), start_s=t0, end_s=t1)
+    if isinstance(e, sc.MaintenanceTraffic):
+        return ca.MaintenanceTraffic(scada.outstation_of(e.device), t0, t1)
+    if isinstance(e, sc.TelemetryDropout):
+        return ca.TelemetryDropout(scada.outstation_of(e.device), t0, t1)
+    return None

@@ -11,7 +11,15 @@ like the simulated one. :meth:`LivePlant.master_wire` is the control centre's
 :class:`~gridresponder.cyber.live_channel.LiveDnp3Channel` (emulated 15 ms WAN RTT; a 0.5 s
 response timeout keeps a day with a DoS'd outstation to seconds of timeouts). Its IDS alerts
 are the servers' (real connections and octets) plus the plant's network tap (floods and the
-attacker's frames, which the plant delivers through its simulated network).
+attacker's frames, which the plant delivers through its simulated network); its traffic counts
+(:meth:`LiveMasterWire.traffic`) are the live master's own frames plus the plant's simulated
+tap (floods, scans, the attacker's and the workstation's frames; and the plant's own simulated
+wire's frames, should that be used beside the live one).
+
+The plant's other phenomena, live: a telemetry dropout and an outstation's restart down time
+drop the frames arriving at that outstation's server, as a DoS does; a restarted outstation
+then answers with IIN1.7 (the plant's outstation itself holds the bit), which the live master
+reports in its records and does not clear. Congestion adds no delay to loopback TCP.
 """
 
 from __future__ import annotations
@@ -25,12 +33,14 @@ import threading
 from collections.abc import Callable, Coroutine, Mapping
 from typing import Any, TypeVar
 
+from gridresponder.cyber.attacks import OutstationRestart, TelemetryDropout
 from gridresponder.cyber.channel import CommandOutcome, Telemetry
 from gridresponder.cyber.ids import Alert
 from gridresponder.cyber.live import OutstationServer
 from gridresponder.cyber.live_channel import LiveChannelConfig, LiveDnp3Channel
 from gridresponder.cyber.master import TransactionRecord
 from gridresponder.cyber.points import PointMap
+from gridresponder.cyber.traffic import TrafficSummary
 from gridresponder.errors import InputError
 from gridresponder.plant.plant import Plant
 from gridresponder.plant.records import HourTruth
@@ -49,16 +59,25 @@ class LiveMasterWire:
         channel: the live DNP3 channel to the plant's outstations.
         tap: the plant's command bookkeeping.
         clock_s: the plant's clock, s (stamps the transaction log, ages telemetry).
+        traffic_source: the plant's simulated network tap (its counts since the last call),
+            added to the live master's own in :meth:`traffic`.
     """
 
-    __slots__ = ("__channel", "__clock", "__last_s", "__names", "__records", "__tap")
+    __slots__ = (
+        "__channel", "__clock", "__last_s", "__names", "__records", "__tap", "__traffic_source",
+    )  # fmt: skip
 
     def __init__(
-        self, channel: LiveDnp3Channel, tap: CommandTap, clock_s: Callable[[], float]
+        self,
+        channel: LiveDnp3Channel,
+        tap: CommandTap,
+        clock_s: Callable[[], float],
+        traffic_source: Callable[[], TrafficSummary] | None = None,
     ) -> None:
         self.__channel = channel
         self.__tap = tap
         self.__clock = clock_s
+        self.__traffic_source = traffic_source
         self.__names = {
             d.name: dict.fromkeys(
                 [p.point for p in (*om.ai, *om.bi) if p.device == d.name], math.nan
@@ -98,8 +117,9 @@ class LiveMasterWire:
         return tel
 
     def __log(self, outstation: str, kind: Any, rtt_ms: float, timed_out: bool) -> None:
+        iin1, iin2 = (0, 0) if timed_out else self.__channel.iin.get(outstation, (0, 0))
         self.__records.append(
-            TransactionRecord(outstation, kind, self.__clock(), rtt_ms, timed_out, 1)
+            TransactionRecord(outstation, kind, self.__clock(), rtt_ms, timed_out, 1, iin1, iin2)
         )
         if len(self.__records) > 10_000:
             del self.__records[:5_000]
@@ -107,6 +127,16 @@ class LiveMasterWire:
     def drain_alerts(self) -> list[Alert]:
         """IDS alerts since the previous call (servers, network tap, outstations gone down)."""
         return self.__channel.drain_alerts()
+
+    def traffic(self) -> TrafficSummary:
+        """The network tap's counts since the previous call (``span_s``: plant seconds).
+
+        The live master's frames plus the plant's simulated tap (see the module docstring).
+        """
+        out = self.__channel.drain_traffic(self.__clock())
+        if self.__traffic_source is not None:
+            out = out.merged(self.__traffic_source())
+        return out
 
     @property
     def records(self) -> list[TransactionRecord]:
@@ -168,7 +198,21 @@ class LivePlant:
         log.info("live plant: %d outstations on 127.0.0.1 %s", len(self.servers), self.ports)
 
     def _blocker(self, name: str) -> Callable[[], bool]:
-        return lambda: self.plant.flooded(name)
+        silent = [
+            a
+            for a in self.plant.attacks
+            if isinstance(a, TelemetryDropout | OutstationRestart) and a.outstation == name
+        ]
+
+        def blocked() -> bool:
+            if self.plant.flooded(name):
+                return True
+            t = self.plant.now_s
+            return any(
+                a.active(t) if isinstance(a, TelemetryDropout) else a.down(t) for a in silent
+            )
+
+        return blocked
 
     @property
     def ports(self) -> dict[str, int]:
@@ -190,6 +234,9 @@ class LivePlant:
 
         return self._on_loop(drain)
 
+    def _traffic(self) -> TrafficSummary:
+        return self._on_loop(self.plant.wire().traffic)
+
     def kill_outstation(self, name: str) -> None:
         """Kill one outstation's server (a dead RTU): it stops listening and drops its peers.
 
@@ -208,7 +255,7 @@ class LivePlant:
             pmap, self.ports, config=config or LIVE_WIRE_CONFIG, alert_source=self._alerts
         )
         self._channels.append(ch)
-        return LiveMasterWire(ch, self.plant.tap, lambda: self.plant.now_s)
+        return LiveMasterWire(ch, self.plant.tap, lambda: self.plant.now_s, self._traffic)
 
     def close(self) -> None:
         """Close the master channels, the servers and the loop thread."""

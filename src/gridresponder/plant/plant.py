@@ -33,7 +33,7 @@ from gridresponder.cases.calendar import HOURS, N_DAYS
 from gridresponder.cases.profiles import day_profile
 from gridresponder.cases.scada import ScadaSpec
 from gridresponder.cases.scenarios import Scenario, resolve
-from gridresponder.cyber.attacks import CommandInjection, DosAttack
+from gridresponder.cyber.attacks import DosAttack
 from gridresponder.cyber.dnp3.objects import CommandStatus
 from gridresponder.cyber.outstation import CommandHandler, Outstation
 from gridresponder.cyber.points import build_point_map
@@ -41,7 +41,7 @@ from gridresponder.cyber.sim_channel import Dnp3Channel, Dnp3ChannelConfig
 from gridresponder.errors import InputError
 from gridresponder.grid import PowerFlow, PowerFlowResult, Setpoints
 from gridresponder.grid.operating import DayConditions
-from gridresponder.plant.attacker import cyber_trace
+from gridresponder.plant.attacker import CyberAction, cyber_trace
 from gridresponder.plant.measure import FieldMeasurements
 from gridresponder.plant.records import EventOnset, HourTruth, MeasurementNoise, PlantLog
 from gridresponder.plant.wire import CommandTap, Decoded, SimMasterWire
@@ -124,9 +124,7 @@ class Plant:
         )
         self._net = Dnp3Channel.serving(self.outstations, np.random.default_rng(net_ss), channel)
         #: the scenario's network and attacker actions (plant side: never give these out).
-        self.attacks: tuple[DosAttack | CommandInjection, ...] = cyber_trace(
-            scenario, case, self.scada
-        )
+        self.attacks: tuple[CyberAction, ...] = cyber_trace(scenario, case, self.scada)
         for action in self.attacks:
             self._net.schedule(action)
         self._result: PowerFlowResult = self._flow.solve(self._sp)
@@ -172,6 +170,7 @@ class Plant:
         self._solve()
         self._tap.start()
         self._tap.attacker_sent(self._net.deliver_injections(3600.0 * (hour + 1) - 1e-6))
+        self._net.report_floods_until(3600.0 * (hour + 1))  # the hour's flood, as it begins
 
     def end_hour(self) -> HourTruth:
         """Integrate the batteries over the hour at the current set-points; record the truth.

@@ -7,7 +7,8 @@ the plant's log holds one :class:`~gridresponder.plant.records.CommandRecord` pe
 
 :class:`SimMasterWire` is the :class:`~gridresponder.cyber.sim_channel.MasterWire` over a
 served-mode :class:`~gridresponder.cyber.sim_channel.Dnp3Channel`: it exposes ``send``,
-``poll``, ``drain_alerts`` and ``records`` only, and no attribute leading to the plant.
+``poll``, ``drain_alerts``, ``traffic`` and ``records`` only, and no attribute leading to the
+plant.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from gridresponder.cyber.ids import Alert
 from gridresponder.cyber.master import TransactionRecord
 from gridresponder.cyber.points import COMMAND_POINT
 from gridresponder.cyber.sim_channel import Dnp3Channel, InjectionOutcome
+from gridresponder.cyber.traffic import TrafficSummary
 from gridresponder.plant.records import CommandRecord, CommandSource
 
 
@@ -133,6 +135,16 @@ class SimMasterWire:
     def drain_alerts(self) -> list[Alert]:
         """IDS alerts raised on the network tap since the previous call."""
         return self.__channel.drain_alerts()
+
+    def traffic(self) -> TrafficSummary:
+        """The network tap's counts since the previous call (``span_s``: plant seconds).
+
+        Everything that crossed the control centre's side of the simulated network: the
+        master's frames and the answers, and the attacker's, the workstation's, the floods'
+        and the scans' traffic (the plant sends the attacker's and the workstation's frames
+        of an hour when it begins the hour, so they are in the first call after that).
+        """
+        return self.__channel.drain_traffic()
 
     @property
     def records(self) -> list[TransactionRecord]:

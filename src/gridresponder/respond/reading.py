@@ -30,6 +30,8 @@ from gridresponder.cases import Case
 from gridresponder.cases.scada import ScadaSpec
 from gridresponder.cyber.channel import CommandOutcome, Telemetry
 from gridresponder.cyber.ids import Alert
+from gridresponder.cyber.master import TransactionRecord
+from gridresponder.cyber.traffic import TrafficSummary
 from gridresponder.respond.estimation import DeviceSettings, Measurement
 
 
@@ -46,6 +48,15 @@ class MasterWire(Protocol):
 
     def drain_alerts(self) -> list[Alert]:
         """IDS alerts raised on the network tap since the last call."""
+        ...
+
+    def traffic(self) -> TrafficSummary:
+        """The network tap's counts since the last call (packets, octets, DNP3 frames)."""
+        ...
+
+    @property
+    def records(self) -> list[TransactionRecord]:
+        """The master's transaction log (RTT, retries, IIN bits), oldest first."""
         ...
 
 
