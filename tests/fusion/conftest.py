@@ -6,7 +6,7 @@ import pandas as pd
 import pytest
 
 from gridresponder.fusion.features import FeatureSpec
-from gridresponder.fusion.synthetic import make_synthetic_table
+from gridresponder.fusion.synthetic import make_synthetic_table, make_synthetic_v2_table
 
 
 @pytest.fixture(scope="session")
@@ -24,3 +24,9 @@ def table(spec24: FeatureSpec) -> pd.DataFrame:
 def rtt_only_table(spec24: FeatureSpec) -> pd.DataFrame:
     """No physical signal at all: only the RTT tells unstable from stable."""
     return make_synthetic_table(spec=spec24, n_days=4, physical_shift_pu=0.0, seed=4)
+
+
+@pytest.fixture(scope="session")
+def v2_table() -> pd.DataFrame:
+    """A schema-v2 table: 40 scenario-days of independent cyber/physical events (960 rows)."""
+    return make_synthetic_v2_table(n_days=40, seed=11)

@@ -53,11 +53,16 @@ def test_stability_rule_each_condition() -> None:
     conv = np.array([True, True, True, True, False, True])
     lost = np.array([False, False, False, False, False, True])
     got = stability_labels(vm, i_ka, max_i_ka=[1.0], converged=conv, channel_lost=lost)
+    np.testing.assert_array_equal(got, [0, 1, 1, 1, 1, 0])  # a lost channel is no violation
+    with_loss = LabelRule(use_channel_loss=True)
+    got = stability_labels(
+        vm, i_ka, max_i_ka=[1.0], converged=conv, channel_lost=lost, rule=with_loss
+    )
     np.testing.assert_array_equal(got, [0, 1, 1, 1, 1, 1])
     only_v = LabelRule(use_overload=False, use_divergence=False, use_channel_loss=False)
     got = stability_labels(vm, i_ka, max_i_ka=[1.0], converged=conv, channel_lost=lost, rule=only_v)
     np.testing.assert_array_equal(got, [0, 1, 1, 0, 0, 0])
-    wide = LabelRule(vm_min_pu=0.90, vm_max_pu=1.10)
+    wide = LabelRule(vm_min_pu=0.90, vm_max_pu=1.10, use_channel_loss=True)
     got = stability_labels(vm, i_ka, max_i_ka=[1.0], converged=conv, channel_lost=lost, rule=wide)
     np.testing.assert_array_equal(got, [0, 0, 0, 1, 1, 1])
 
@@ -78,10 +83,12 @@ def test_label_table_uses_timeout_column(table: pd.DataFrame, spec24: FeatureSpe
     sub.loc[sub.index[3], "rtt_timed_out"] = 1
     sub.loc[sub.index[5], "vm_pu_7"] = 0.9
     big = np.full(38, 100.0)
-    got = label_table(sub, spec24, max_i_ka=big)
+    got = label_table(sub, spec24, max_i_ka=big, rule=LabelRule(use_channel_loss=True))
     expect = np.zeros(30, dtype=int)
     expect[[3, 5]] = 1
     np.testing.assert_array_equal(got, expect)
+    expect[3] = 0  # the default rule: the timed-out poll is no violation
+    np.testing.assert_array_equal(label_table(sub, spec24, max_i_ka=big), expect)
 
 
 def _broken(table: pd.DataFrame, how: str) -> pd.DataFrame:

@@ -6,17 +6,17 @@ grouped-CV detectors (:func:`gridresponder.fusion.report.analyze`) and prints th
 With ``--plot DIR`` it also writes ``DIR/fusion_tsne.png`` (one row per ``uc*`` scenario,
 or the whole table when there is none).
 
-``gridresponder fusion dataset --case ieee24 --scenarios normal,uc1,uc2 --samples N --out
-FILE.parquet [--seed K] [--json]`` simulates scenario-days with the DNP3 layer running
-(:func:`gridresponder.env.fusion_data.generate_dataset`) and writes the feature table, with a
-progress bar on stderr.
+``gridresponder fusion dataset --case ieee24 --days N --out FILE.parquet [--split S]
+[--scenarios A,B] [--seed K] [--json]`` runs scenario-days on the plant with the control
+centre's poll, estimator and evidence row (:func:`gridresponder.datasets.generate_dataset`)
+and writes the feature table, with a progress bar on stderr.
 """
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -50,14 +50,28 @@ def analyze_cmd(
             help="PCA over the physical columns before the detectors (default on).",
         ),
     ] = True,
+    importance_repeats: Annotated[
+        int,
+        typer.Option(
+            "--importance-repeats",
+            help="v2 tables: shuffles per column and fold of the permutation importance (0: skip).",
+        ),
+    ] = 3,
 ) -> None:
-    """Paper mode vs HGB vs IsolationForest, physical vs cyber-physical features."""
+    """Paper mode vs HGB vs IsolationForest, physical vs cyber-physical features.
+
+    On a v2 table (with ``cause``) also the four-way cause classifier, the detection delays
+    and false alarms, and the permutation importance; ``--plot DIR`` then also writes
+    ``DIR/fusion_cause_tsne.png`` (the t-SNE maps coloured by cause).
+    """
     checks.input_file("--data", data)
     if plot is not None:
         checks.output_dir("--plot", plot)
     checks.seed("--seed", seed)
     checks.number("--perplexity", perplexity, positive=True)
     checks.count("--tsne-iter", tsne_iter)
+    if importance_repeats < 0:
+        raise InputError(f"--importance-repeats must be >= 0, got {importance_repeats}")
     from gridresponder.fusion.detectors import DetectorConfig
     from gridresponder.fusion.features import read_table
     from gridresponder.fusion.paper import PaperConfig
@@ -80,13 +94,17 @@ def analyze_cmd(
         paper_config=cfg,
         detector_config=DetectorConfig(use_pca=detector_pca),
         use_cases=use_cases,
+        importance_repeats=importance_repeats,
     )
     out = report.to_dict()
     if plot is not None:
-        from gridresponder.fusion.plot import plot_paper_figure
+        from gridresponder.fusion.plot import plot_cause_figure, plot_paper_figure
 
         panels = report.paper_by_use_case or {"all": report.paper}
         out["figure"] = str(plot_paper_figure(panels, plot / "fusion_tsne.png"))
+        if report.causes is not None:
+            cause_png = plot / "fusion_cause_tsne.png"
+            out["cause_figure"] = str(plot_cause_figure(report.paper, report.causes, cause_png))
     if as_json:
         typer.echo(json.dumps(out))
         return
@@ -111,44 +129,108 @@ def analyze_cmd(
                     f"  {uc:4s} {det:16s} {mode:15s} P {s['precision']:.3f}"
                     f"  R {s['recall']:.3f}  F1 {s['f1']:.3f}  PR-AUC {s['pr_auc']:.3f}"
                 )
-    if "figure" in out:
-        typer.echo(f"figure: {out['figure']}")
+    _echo_v2(out)
+    for key in ("figure", "cause_figure"):
+        if key in out:
+            typer.echo(f"{key.replace('_', ' ')}: {out[key]}")
+
+
+def _echo_v2(out: dict[str, Any]) -> None:
+    """Human lines of ``fusion analyze``'s v2 blocks (cause, detection, importance)."""
+    if "cause" in out:
+        typer.echo("four-way cause (out-of-fold, grouped by scenario-day): F1 per cause")
+        for mode, block in out["cause"].items():
+            per = "  ".join(
+                f"{name} {block[name]['f1']:.3f}"
+                for name in ("none", "cyber", "physical", "cyber_physical")
+            )
+            typer.echo(f"  {mode:15s} {per}  macro-F1 {block['macro_f1']:.3f}")
+    for key, mode in (("detection", "cyber_physical"), ("detection_physical", "physical")):
+        if key not in out:
+            continue
+        d = out[key]
+        fa = d["false_alarms_per_day"]
+        med, worst = d["delay_hours_median"], d["delay_hours_max"]
+        typer.echo(
+            f"  detection {mode:15s} F1 {d['f1']:.3f}  false alarms/event-free day "
+            f"{'n/a' if fa is None else f'{fa:.3f}'} ({d['false_alarms']} over "
+            f"{d['event_free_days']:.1f} d)  delay median "
+            f"{'n/a' if med is None else f'{med:g}'} h, max "
+            f"{'n/a' if worst is None else worst} h  missed {d['missed']}/{d['events']}"
+        )
+    if "importance" in out:
+        imp = out["importance"]
+        typer.echo(
+            f"permutation importance (fused cause model, held-out macro-F1 drop): cyber "
+            f"{imp['cyber_total']:.3f}, physical {imp['physical_total']:.3f}"
+        )
+        for f in imp["top"]:
+            typer.echo(f"  {f['feature']:28s} {f['mean']:.4f} ± {f['std']:.4f}")
 
 
 @fusion_app.command("dataset")
 def dataset_cmd(
     out: Annotated[Path, typer.Option("--out", help="Output feature table (.parquet).")],
     case: Annotated[str, typer.Option("--case", help="Case name or spec .toml.")] = "ieee24",
+    days: Annotated[
+        int, typer.Option("--days", help="Scenario-days to draw (24 rows each).")
+    ] = 200,
+    split: Annotated[
+        str,
+        typer.Option(
+            "--split",
+            help="Days of the year to draw from: train+validation (default; the test days are "
+            "the engine's), train, validation or test.",
+        ),
+    ] = "train+validation",
     scenarios: Annotated[
-        str, typer.Option("--scenarios", help="Comma-separated scenario names.")
-    ] = "normal,uc1,uc2",
-    samples: Annotated[
-        int, typer.Option("--samples", help="Rows wanted (rounded up to whole days).")
-    ] = 2000,
+        str | None,
+        typer.Option(
+            "--scenarios",
+            help="Run these scenarios (names or .toml files, comma-separated) instead of "
+            "drawing: each one --days times.",
+        ),
+    ] = None,
     seed: Annotated[int, typer.Option("--seed", help="Seed of every random choice.")] = 0,
+    workers: Annotated[
+        int, typer.Option("--workers", help="Processes (the table is the same for any).")
+    ] = 1,
     as_json: Annotated[
         bool, typer.Option("--json", help="Print one JSON object, nothing else.")
     ] = False,
 ) -> None:
-    """Simulate operating points with the DNP3 network running; write the feature table."""
+    """Scenario-days on the plant, the control centre's evidence as features; write the table."""
     import time
 
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 
     from gridresponder.cases import load_case
+    from gridresponder.cases.calendar import days_of
+    from gridresponder.cases.scenarios import get_scenario
     from gridresponder.cli._common import err_console
-    from gridresponder.env.fusion_data import DatasetConfig, generate_dataset
-    from gridresponder.fusion.features import write_table
+    from gridresponder.datasets import DatasetConfig, generate_dataset
+    from gridresponder.fusion.features import CAUSES, write_table
 
     if out.suffix.lower() != ".parquet":
         raise InputError(f"--out must end in .parquet, got {out.name!r}")
     checks.output_file("--out", out)
-    checks.count("--samples", samples)
+    checks.count("--days", days)
     checks.seed("--seed", seed)
-    names = [s.strip() for s in scenarios.split(",") if s.strip()]
-    if not names:
-        raise InputError("--scenarios names no scenario")
+    checks.count("--workers", workers)
+    splits = {"train+validation": ("train", "validation")} | {
+        s: (s,) for s in ("train", "validation", "test")
+    }
+    if split not in splits:
+        raise InputError(f"--split must be one of {', '.join(splits)}, got {split!r}")
     the_case = load_case(case)
+    pool = tuple(d for s in splits[split] for d in days_of(s))
+    scen = None
+    if scenarios is not None:
+        names = [s.strip() for s in scenarios.split(",") if s.strip()]
+        if not names:
+            raise InputError("--scenarios names no scenario")
+        scen = [get_scenario(the_case.name, n) for n in names for _ in range(days)]
+    total = days if scen is None else len(scen)
     t0 = time.perf_counter()
     with Progress(
         "[progress.description]{task.description}",
@@ -158,30 +240,32 @@ def dataset_cmd(
         console=err_console,
         transient=as_json,
     ) as bar:
-        task = bar.add_task(f"{the_case.name} rows", total=None)
+        task = bar.add_task(f"{the_case.name} scenario-days", total=total)
 
-        def progress(done: int, total: int) -> None:
-            bar.update(task, completed=done, total=total)
+        def progress(done: int, n: int) -> None:
+            bar.update(task, completed=done, total=n)
 
         df = generate_dataset(
             the_case,
-            names,
-            samples,
+            days,
             seed=seed,
-            config=DatasetConfig(),
+            config=DatasetConfig(days=pool),
             progress=progress,
+            scenarios=scen,
+            workers=workers,
         )
     elapsed = time.perf_counter() - t0
     path = write_table(df, out)
     summary = {
         "path": str(path),
         "case": the_case.name,
-        "scenarios": names,
+        "split": split,
         "n_rows": len(df),
         "n_groups": int(df["group"].nunique()),
-        "n_unstable": int(df["label"].sum()),
-        "n_diverged": int((~df["converged"]).sum()),
-        "n_features": sum(c.startswith(("vm_pu_", "va_degree_", "i_ka_")) for c in df.columns) + 1,
+        "causes": {c: int((df["cause"] == k).sum()) for k, c in enumerate(CAUSES)},
+        "n_violating": int(df["violating"].sum()),
+        "n_estimate_diverged": int((~df["converged"]).sum()),
+        "n_features": len([c for c in df.columns if c not in _META]),
         "seed": seed,
         "seconds": round(elapsed, 3),
     }
@@ -190,9 +274,14 @@ def dataset_cmd(
         return
     typer.echo(
         f"wrote {path}: {summary['n_rows']} rows ({summary['n_groups']} scenario-days, "
-        f"{summary['n_unstable']} unstable, {summary['n_features']} features) "
-        f"in {elapsed:.1f} s"
+        f"causes {summary['causes']}, {summary['n_features']} features) in {elapsed:.1f} s"
     )
+
+
+_META = frozenset(
+    {"scenario", "day", "hour", "group", "label", "cause", "violating", "onset", "converged",
+     "day_of_year", "rtt_timed_out"}
+)  # fmt: skip
 
 
 def register(app: typer.Typer) -> None:

@@ -10,8 +10,9 @@
   flagged when its score exceeds the ``if_quantile`` quantile of the training stable scores.
 
 Both see the same preprocessing, fitted on each training fold only: log1p(RTT), standardise,
-PCA (95 %, cap 50) over the physical columns, the cyber columns passed through unrotated
-(a one-column RTT carries little variance and the 95 % rule could otherwise drop it).
+PCA (95 %, cap 50) over |V|, angle and |I|, every other column (the cyber columns, and a v2
+table's breaker statuses and estimator outputs) passed through unrotated (a one-column RTT
+carries little variance and the 95 % rule could otherwise drop it).
 
 Splits come from :class:`~sklearn.model_selection.StratifiedGroupKFold` over ``group`` (the
 scenario-day), so no scenario-day ever sits in both a training and a test fold; the scores
@@ -112,7 +113,8 @@ def grouped_splits(
 
     Args:
         groups: (n,) group ids (scenario-days).
-        labels: (n,) labels 0/1 (stratification target).
+        labels: (n,) integer class labels, the stratification target (0/1, or the
+            four-way cause).
         n_splits: wanted folds; lowered to the number of groups.
         seed: shuffles the groups.
 
@@ -129,15 +131,33 @@ def grouped_splits(
     return tuple((tr, te) for tr, te in cv.split(np.zeros(y.size), y, g))
 
 
-def _fit_pre(
+@dataclass(frozen=True, slots=True, eq=False)
+class OutOfFold:
+    """Pooled out-of-fold output of one detector on one feature set.
+
+    Attributes:
+        score: (n,) each row's score from the fold that held it out (HGB: probability of
+            abnormal; isolation forest: anomaly score).
+        flagged: (n,) 1 where that fold's detector called the row abnormal.
+        n_splits: folds used.
+    """
+
+    score: npt.NDArray[np.float64]
+    flagged: npt.NDArray[np.int64]
+    n_splits: int
+
+
+def fit_detector_preprocessor(
     x: npt.NDArray[np.float64],
     spec: FeatureSpec,
     cols: tuple[str, ...],
     cfg: DetectorConfig,
     seed: int,
 ) -> Preprocessor:
-    passthrough = tuple(c for c in cols if c in spec.cyber_columns + spec.flag_columns)
-    return fit_preprocessor(x, cols, use_pca=cfg.use_pca, passthrough=passthrough, seed=seed)
+    """The detectors' preprocessing on training rows: PCA over |V|/angle/|I| only."""
+    return fit_preprocessor(
+        x, cols, use_pca=cfg.use_pca, passthrough=spec.passthrough(cols), seed=seed
+    )
 
 
 def fit_hgb(
@@ -166,7 +186,8 @@ def hgb_probability(
     return np.asarray(model.predict_proba(z)[:, 1], dtype=np.float64)
 
 
-def _fold_seed(seed: int, fold: int) -> int:
+def fold_seed(seed: int, fold: int) -> int:
+    """The seed of one fold's models, derived from the run's seed."""
     return int(np.random.default_rng([seed, fold]).integers(0, 2**31 - 1))
 
 
@@ -185,9 +206,9 @@ def _run_fold(
     flagged: npt.NDArray[np.int64],
 ) -> None:
     """Fit one fold's detector on ``tr`` and write its test scores/flags at ``te``."""
-    fseed = _fold_seed(seed, fold)
+    fseed = fold_seed(seed, fold)
     if detector == "hgb":
-        pre = _fit_pre(x[tr], spec, cols, cfg, fseed)
+        pre = fit_detector_preprocessor(x[tr], spec, cols, cfg, fseed)
         model = fit_hgb(pre.transform(x[tr]), y[tr], cfg=cfg, seed=fseed)
         prob = hgb_probability(model, pre.transform(x[te]))
         score[te] = prob
@@ -196,7 +217,7 @@ def _run_fold(
     normal = tr[y[tr] == 0]
     if normal.size < 2:
         raise InputError(f"fold {fold} has fewer than 2 stable training rows")
-    pre = _fit_pre(x[normal], spec, cols, cfg, fseed)
+    pre = fit_detector_preprocessor(x[normal], spec, cols, cfg, fseed)
     forest = IsolationForest(n_estimators=cfg.if_n_estimators, random_state=fseed)
     forest.fit(pre.transform(x[normal]))
     train_score = -forest.score_samples(pre.transform(x[normal]))
@@ -206,7 +227,7 @@ def _run_fold(
     flagged[te] = (test_score > cut).astype(np.int64)
 
 
-def evaluate_detector(
+def detector_oof(
     df: pd.DataFrame,
     spec: FeatureSpec,
     detector: str,
@@ -214,14 +235,14 @@ def evaluate_detector(
     *,
     seed: int,
     config: DetectorConfig | None = None,
-) -> DetectorScores:
-    """Grouped-CV scores of one detector on one feature set.
+) -> OutOfFold:
+    """Grouped-CV out-of-fold scores and flags of one detector on one feature set.
 
     Args:
         df: a validated feature table.
         spec: its feature spec.
         detector: ``"hgb"`` or ``"isolation_forest"``.
-        mode: ``"physical"`` (no RTT) or ``"cyber_physical"`` (with RTT).
+        mode: ``"physical"`` (no cyber columns) or ``"cyber_physical"``.
         seed: seeds the folds and the models.
         config: detector settings.
     """
@@ -238,9 +259,35 @@ def evaluate_detector(
     with threadpool_limits(limits=cfg.n_threads):
         for fold, (tr, te) in enumerate(splits):
             _run_fold(detector, fold, tr, te, x, y, spec, cols, cfg, seed, score, flagged)
-    s = precision_recall_f1(y, flagged)
-    ap = average_precision(y, score)
-    logger.info(
-        "%s/%s: F1 %.3f, PR-AUC %.3f over %d grouped folds", detector, mode, s.f1, ap, len(splits)
+    return OutOfFold(score, flagged, len(splits))
+
+
+def scores_of(labels: npt.ArrayLike, oof: OutOfFold) -> DetectorScores:
+    """Eq. (1) scores and PR-AUC of pooled out-of-fold output against (n,) 0/1 labels."""
+    s = precision_recall_f1(labels, oof.flagged)
+    return DetectorScores(
+        s.precision, s.recall, s.f1, average_precision(labels, oof.score), oof.n_splits
     )
-    return DetectorScores(s.precision, s.recall, s.f1, ap, len(splits))
+
+
+def evaluate_detector(
+    df: pd.DataFrame,
+    spec: FeatureSpec,
+    detector: str,
+    mode: str,
+    *,
+    seed: int,
+    config: DetectorConfig | None = None,
+) -> DetectorScores:
+    """Grouped-CV scores of one detector on one feature set (see :func:`detector_oof`)."""
+    oof = detector_oof(df, spec, detector, mode, seed=seed, config=config)
+    out = scores_of(df["label"].to_numpy(np.int64), oof)
+    logger.info(
+        "%s/%s: F1 %.3f, PR-AUC %.3f over %d grouped folds",
+        detector,
+        mode,
+        out.f1,
+        out.pr_auc,
+        out.n_splits,
+    )
+    return out

@@ -1,28 +1,43 @@
-"""The fusion feature table: schema, stability label rule, validation and parquet I/O.
+"""The fusion feature table: schema, validation and parquet I/O (the label rules re-exported).
 
-One row is one observed grid state (one hour of one scenario-day). The table is a pandas
-DataFrame with these columns, in this order:
+One row is one hour of one scenario-day. The table is a pandas DataFrame with these columns,
+in this order:
 
-=================  =======  ==========================================================
-column             dtype    meaning
-=================  =======  ==========================================================
-``scenario``       str      stable scenario name (``normal``, ``uc1``, ``dos-battery1``)
-``day``            int      day index inside the scenario (>= 0)
-``hour``           int      hour of the day, 0..23
-``group``          str      scenario-day id; grouped cross-validation never splits one
-``label``          int      0 stable, 1 unstable (see :func:`stability_labels`)
-``vm_pu_<bus>``    float    voltage magnitude of each bus, per unit
-``va_degree_<b>``  float    voltage angle of each bus, degrees
-``i_ka_<branch>``  float    current magnitude of each branch, kA
-``rtt_ms``         float    DNP3 round-trip time, ms (the timeout when it timed out)
-``rtt_timed_out``  int      1 when the poll got no answer within the timeout, else 0
-=================  =======  ==========================================================
+=====================  =======  =====================================================
+column                 dtype    meaning
+=====================  =======  =====================================================
+``scenario``           str      stable scenario name (``normal``, ``uc1``, ``dos-battery1``)
+``day``                int      day index inside the scenario (>= 0)
+``hour``               int      hour of the day, 0..23
+``group``              str      scenario-day id; grouped cross-validation never splits one
+``label``              int      0 normal, 1 abnormal (v2: ``cause != none``)
+``cause``              int      v2: index into :data:`CAUSES` (none, cyber, physical,
+                                cyber_physical), :func:`cause_labels`
+``violating``          int      v2: 1 when the TRUE state violates (:func:`stability_labels`)
+``onset``              int      v2: 1 when an event starts this hour
+``converged``          bool     optional: the true power flow converged
+``vm_pu_<bus>``        float    voltage magnitude of each bus, per unit
+``va_degree_<b>``      float    voltage angle of each bus, degrees
+``i_ka_<branch>``      float    current magnitude of each branch, kA
+``closed_<branch>``    int      v2: reported breaker status, 1 closed / 0 open
+``se_*``               float    v2: state-estimator outputs (``se_converged``,
+                                ``se_chi2_ratio``, ``se_max_nres``, ``se_flagged``, ...)
+``rtt_ms``             float    DNP3 round-trip time, ms (the timeout when it timed out)
+``cy_*``               float    v2: further cyber features (``cy_timeouts``,
+                                ``cy_ids_<sid>``, ``cy_packets``, ...); the generator's
+                                choice, read back by prefix
+``rtt_timed_out``      int      1 when the poll got no answer within the timeout, else 0
+=====================  =======  =====================================================
 
-On the IEEE 24-bus case that is 24 + 24 + 38 + 1 = 87 *features* (``rtt_timed_out`` is a
-flag column, not one of the paper's 87; the engine-mode detectors may use it).
-An optional boolean ``converged`` column may follow the meta columns. Every feature must be
-finite: a generator writes a diverged power flow's last iterate (and labels it unstable), it
-never writes NaN.
+In v2 the ``vm``/``va``/``i`` columns are the control centre's state estimate, not the
+truth; the truth only enters through the labels. ``cause``, ``violating`` and ``onset`` come
+together (a table with one of them is a v2 table and needs all three); a v1 table has none
+of them and stays valid. :class:`FeatureSpec` infers the extra ``closed_``/``se_``/``dev_``
+columns (physical) and ``cy_`` columns (cyber) from the column names, in table order.
+
+On the IEEE 24-bus case v1 has 24 + 24 + 38 + 1 = 87 *features* (``rtt_timed_out`` is a
+flag column, not one of the paper's 87; the engine-mode detectors may use it). Every
+feature must be finite: a generator writes a diverged power flow's last iterate, never NaN.
 """
 
 from __future__ import annotations
@@ -38,17 +53,61 @@ import numpy.typing as npt
 import pandas as pd
 
 from gridresponder.errors import InputError
+from gridresponder.fusion.labels import (
+    CAUSES,
+    LabelRule,
+    cause_labels,
+    stability_labels,
+)
+
+__all__ = [
+    "CAUSES",
+    "META_COLUMNS",
+    "MODES",
+    "OPTIONAL_META_COLUMNS",
+    "V2_META_COLUMNS",
+    "FeatureSpec",
+    "LabelRule",
+    "cause_labels",
+    "feature_matrix",
+    "is_v2",
+    "label_table",
+    "read_table",
+    "stability_labels",
+    "validate_table",
+    "write_table",
+]
 
 logger = logging.getLogger(__name__)
 
 META_COLUMNS: tuple[str, ...] = ("scenario", "day", "hour", "group", "label")
-OPTIONAL_META_COLUMNS: tuple[str, ...] = ("converged",)
+V2_META_COLUMNS: tuple[str, ...] = ("cause", "violating", "onset")
+OPTIONAL_META_COLUMNS: tuple[str, ...] = (*V2_META_COLUMNS, "converged")
 VM_PREFIX = "vm_pu_"
 VA_PREFIX = "va_degree_"
 I_PREFIX = "i_ka_"
+CLOSED_PREFIX = "closed_"
+SE_PREFIX = "se_"
+DEVICE_PREFIX = "dev_"
+#: Prefixes of the v2 physical extras (breakers, estimator, reported device settings).
+PHYSICAL_EXTRA_PREFIXES = (CLOSED_PREFIX, SE_PREFIX, DEVICE_PREFIX)
+CYBER_PREFIX = "cy_"
 RTT_COLUMN = "rtt_ms"
 TIMEOUT_COLUMN = "rtt_timed_out"
 _NAME_RE = re.compile(r"^[A-Za-z0-9_.\-]+$")
+
+
+def _check_names(kind: str, names: tuple[str, ...], *, required: bool) -> None:
+    if required and not names:
+        msg = f"feature spec needs at least one {kind}"
+        raise InputError(msg)
+    if len(set(names)) != len(names):
+        msg = f"feature spec has duplicate {kind} names"
+        raise InputError(msg)
+    bad = [n for n in names if not _NAME_RE.match(n)]
+    if bad:
+        msg = f"feature spec {kind} name {bad[0]!r} is not [A-Za-z0-9_.-]+"
+        raise InputError(msg)
 
 
 @dataclass(frozen=True, slots=True)
@@ -59,27 +118,33 @@ class FeatureSpec:
         buses: bus labels used in column names (the 1-based bus numbers on the RTS-24,
             e.g. ``("1", ..., "24")``); column names are ``vm_pu_<bus>``, ``va_degree_<bus>``.
         branches: branch labels (``i_ka_<branch>``), e.g. ``("line_0", ..., "trafo_4")``.
+        physical_extras: v2 physical columns beyond |V|, angle and |I|, whole names
+            starting ``closed_``, ``se_`` or ``dev_``, in table order (empty for v1).
+        cyber_extras: v2 cyber columns beyond ``rtt_ms``, whole names starting ``cy_``, in
+            table order (empty for v1).
     """
 
     buses: tuple[str, ...]
     branches: tuple[str, ...]
+    physical_extras: tuple[str, ...] = ()
+    cyber_extras: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
-        for kind, names in (("bus", self.buses), ("branch", self.branches)):
-            if not names:
-                msg = f"feature spec needs at least one {kind}"
-                raise InputError(msg)
-            if len(set(names)) != len(names):
-                msg = f"feature spec has duplicate {kind} names"
-                raise InputError(msg)
-            bad = [n for n in names if not _NAME_RE.match(n)]
+        _check_names("bus", self.buses, required=True)
+        _check_names("branch", self.branches, required=True)
+        for kind, names, prefixes in (
+            ("physical extra", self.physical_extras, PHYSICAL_EXTRA_PREFIXES),
+            ("cyber extra", self.cyber_extras, (CYBER_PREFIX,)),
+        ):
+            _check_names(kind, names, required=False)
+            bad = [n for n in names if not any(n.startswith(p) and n != p for p in prefixes)]
             if bad:
-                msg = f"feature spec {kind} name {bad[0]!r} is not [A-Za-z0-9_.-]+"
+                msg = f"feature spec {kind} {bad[0]!r} must start with {' or '.join(prefixes)}"
                 raise InputError(msg)
 
     @classmethod
     def from_counts(cls, n_bus: int, n_branch: int) -> FeatureSpec:
-        """Spec with buses ``1..n_bus`` (1-based) and branches ``0..n_branch-1``."""
+        """v1 spec with buses ``1..n_bus`` (1-based) and branches ``0..n_branch-1``."""
         return cls(
             tuple(str(b) for b in range(1, n_bus + 1)), tuple(str(k) for k in range(n_branch))
         )
@@ -89,7 +154,9 @@ class FeatureSpec:
         """Read the spec back from a table's column names (order preserved)."""
         buses = tuple(c[len(VM_PREFIX) :] for c in columns if c.startswith(VM_PREFIX))
         branches = tuple(c[len(I_PREFIX) :] for c in columns if c.startswith(I_PREFIX))
-        return cls(buses, branches)
+        physical = tuple(c for c in columns if c.startswith(PHYSICAL_EXTRA_PREFIXES))
+        cyber = tuple(c for c in columns if c.startswith(CYBER_PREFIX))
+        return cls(buses, branches, physical, cyber)
 
     @property
     def vm_columns(self) -> tuple[str, ...]:
@@ -107,18 +174,33 @@ class FeatureSpec:
         return tuple(I_PREFIX + b for b in self.branches)
 
     @property
-    def physical_columns(self) -> tuple[str, ...]:
-        """The physical features: |V|, angle, branch |I| (2 n_bus + n_branch)."""
+    def closed_columns(self) -> tuple[str, ...]:
+        """v2 ``closed_<branch>`` breaker-status columns (0/1), in table order."""
+        return tuple(c for c in self.physical_extras if c.startswith(CLOSED_PREFIX))
+
+    @property
+    def pca_columns(self) -> tuple[str, ...]:
+        """The continuous electrical columns (|V|, angle, |I|) that PCA may rotate.
+
+        Every other feature (breaker statuses, estimator outputs, cyber columns) is
+        standardised and passed around PCA: a rarely opening breaker carries ~1/d of the
+        variance and the 95 % rule would drop it.
+        """
         return self.vm_columns + self.va_columns + self.i_columns
 
     @property
+    def physical_columns(self) -> tuple[str, ...]:
+        """The physical features: |V|, angle, branch |I|, then ``closed_*``/``se_*``."""
+        return self.pca_columns + self.physical_extras
+
+    @property
     def cyber_columns(self) -> tuple[str, ...]:
-        """The paper's cyber feature: the RTT."""
-        return (RTT_COLUMN,)
+        """The cyber features: ``rtt_ms`` then the ``cy_*`` columns."""
+        return (RTT_COLUMN, *self.cyber_extras)
 
     @property
     def cyber_physical_columns(self) -> tuple[str, ...]:
-        """Physical + cyber features (the paper's 87 on the RTS-24)."""
+        """Physical + cyber features (the paper's 87 on a v1 RTS-24 table)."""
         return self.physical_columns + self.cyber_columns
 
     @property
@@ -128,12 +210,12 @@ class FeatureSpec:
 
     @property
     def all_columns(self) -> tuple[str, ...]:
-        """Every column of a table, in the canonical order."""
+        """Every required column of a table (meta, features, flags)."""
         return META_COLUMNS + self.cyber_physical_columns + self.flag_columns
 
     @property
     def n_features(self) -> int:
-        """Number of cyber-physical features (87 on the RTS-24)."""
+        """Number of cyber-physical features (87 on a v1 RTS-24 table)."""
         return len(self.cyber_physical_columns)
 
     def columns_for(self, mode: str, *, with_timeout_flag: bool = False) -> tuple[str, ...]:
@@ -150,94 +232,31 @@ class FeatureSpec:
         msg = f"unknown feature mode {mode!r} (physical, cyber_physical)"
         raise InputError(msg)
 
+    def paper_columns(self, mode: str) -> tuple[str, ...]:
+        """The paper's original subset: |V|, angle, |I| (+ ``rtt_ms`` for cyber_physical)."""
+        if mode == "physical":
+            return self.pca_columns
+        if mode == "cyber_physical":
+            return (*self.pca_columns, RTT_COLUMN)
+        msg = f"unknown feature mode {mode!r} (physical, cyber_physical)"
+        raise InputError(msg)
+
+    def passthrough(self, columns: Sequence[str]) -> tuple[str, ...]:
+        """The columns of ``columns`` kept out of PCA (all but :attr:`pca_columns`)."""
+        rotated = set(self.pca_columns)
+        return tuple(c for c in columns if c not in rotated)
+
+    def is_cyber(self, column: str) -> bool:
+        """True for a cyber column (``rtt_ms``, ``cy_*``, ``rtt_timed_out``)."""
+        return column in self.cyber_columns or column in self.flag_columns
+
 
 MODES: tuple[str, ...] = ("physical", "cyber_physical")
 
 
-@dataclass(frozen=True, slots=True)
-class LabelRule:
-    """The configurable stability rule (the paper's exact rule is unknown; DNP3.md §D.3).
-
-    A state is unstable (label 1) if any *enabled* condition holds.
-
-    Attributes:
-        vm_min_pu: lowest allowed bus voltage, per unit.
-        vm_max_pu: highest allowed bus voltage, per unit.
-        loading_max_percent: a branch is overloaded above this % of its rating.
-        use_voltage: enable the voltage-band condition.
-        use_overload: enable the branch-overload condition.
-        use_divergence: enable the diverged-power-flow condition.
-        use_channel_loss: enable the lost-control-channel condition.
-        tol_pu: a voltage counts as outside the band only beyond it by more than this, pu
-            (PV buses regulated at exactly 1.05 pu solve to 1.05 + 1e-12).
-    """
-
-    vm_min_pu: float = 0.95
-    vm_max_pu: float = 1.05
-    loading_max_percent: float = 100.0
-    use_voltage: bool = True
-    use_overload: bool = True
-    use_divergence: bool = True
-    use_channel_loss: bool = True
-    tol_pu: float = 1e-6
-
-    def __post_init__(self) -> None:
-        if self.tol_pu < 0.0:
-            raise InputError(f"need tol_pu >= 0, got {self.tol_pu}")
-        if not 0.0 < self.vm_min_pu < self.vm_max_pu:
-            msg = f"need 0 < vm_min_pu < vm_max_pu, got {self.vm_min_pu}, {self.vm_max_pu}"
-            raise InputError(msg)
-        if not self.loading_max_percent > 0.0:
-            msg = f"need loading_max_percent > 0, got {self.loading_max_percent}"
-            raise InputError(msg)
-
-
-def stability_labels(
-    vm_pu: npt.ArrayLike,
-    i_ka: npt.ArrayLike,
-    *,
-    max_i_ka: npt.ArrayLike,
-    converged: npt.ArrayLike,
-    channel_lost: npt.ArrayLike,
-    rule: LabelRule | None = None,
-) -> npt.NDArray[np.int64]:
-    """Label states stable (0) or unstable (1) with :class:`LabelRule`.
-
-    Args:
-        vm_pu: (n, n_bus) bus voltage magnitudes, per unit.
-        i_ka: (n, n_branch) branch current magnitudes, kA.
-        max_i_ka: (n_branch,) branch ratings, kA (loading % = 100 * i_ka / max_i_ka).
-        converged: (n,) True where the AC power flow converged.
-        channel_lost: (n,) True where a control channel was lost (e.g. ``rtt_timed_out``).
-        rule: the rule; default :class:`LabelRule()`.
-
-    Returns:
-        (n,) int64 labels, 1 = unstable.
-    """
-    rule = rule or LabelRule()
-    vm = np.atleast_2d(np.asarray(vm_pu, dtype=float))
-    cur = np.atleast_2d(np.asarray(i_ka, dtype=float))
-    rating = np.asarray(max_i_ka, dtype=float).reshape(-1)
-    conv = np.asarray(converged, dtype=bool).reshape(-1)
-    lost = np.asarray(channel_lost, dtype=bool).reshape(-1)
-    n = vm.shape[0]
-    if cur.shape[0] != n or conv.shape[0] != n or lost.shape[0] != n:
-        msg = f"label inputs disagree on the number of states ({n} voltage rows)"
-        raise InputError(msg)
-    if rating.shape[0] != cur.shape[1] or np.any(rating <= 0):
-        msg = f"max_i_ka needs {cur.shape[1]} positive ratings, got shape {rating.shape}"
-        raise InputError(msg)
-    unstable = np.zeros(n, dtype=bool)
-    if rule.use_voltage:
-        lo, hi = rule.vm_min_pu - rule.tol_pu, rule.vm_max_pu + rule.tol_pu
-        unstable |= np.any((vm < lo) | (vm > hi), axis=1)
-    if rule.use_overload:
-        unstable |= np.any(100.0 * cur / rating > rule.loading_max_percent, axis=1)
-    if rule.use_divergence:
-        unstable |= ~conv
-    if rule.use_channel_loss:
-        unstable |= lost
-    return unstable.astype(np.int64)
+def is_v2(df: pd.DataFrame) -> bool:
+    """True when a table carries the v2 labels (``cause``, ``violating``, ``onset``)."""
+    return any(c in df.columns for c in V2_META_COLUMNS)
 
 
 def label_table(
@@ -250,7 +269,7 @@ def label_table(
     """Apply :func:`stability_labels` to a feature table's own columns.
 
     ``converged`` is read from the optional ``converged`` column (all True if absent) and
-    the lost channel from ``rtt_timed_out``.
+    the lost channel from ``rtt_timed_out`` (used only with ``rule.use_channel_loss``).
 
     Returns:
         (n_rows,) int64 labels.
@@ -271,11 +290,38 @@ def _is_integral(values: pd.Series) -> bool:
     return bool(np.all(np.isfinite(arr)) and np.all(arr == np.round(arr)))
 
 
+def _check_v2(df: pd.DataFrame) -> None:
+    """The v2 checks: the three label columns, their ranges and agreement, one row an hour."""
+    absent = [c for c in V2_META_COLUMNS if c not in df.columns]
+    if absent:
+        msg = f"v2 feature table has {', '.join(c for c in V2_META_COLUMNS if c in df)}"
+        raise InputError(f"{msg} but lacks {', '.join(absent)}")
+    for col in V2_META_COLUMNS:
+        if not _is_integral(df[col]):
+            msg = f"feature table column {col!r} must hold integers"
+            raise InputError(msg)
+    if not df["cause"].between(0, len(CAUSES) - 1).all():
+        msg = f"feature table column 'cause' must be in 0..{len(CAUSES) - 1} ({', '.join(CAUSES)})"
+        raise InputError(msg)
+    for col in ("violating", "onset"):
+        if not df[col].isin([0, 1]).all():
+            msg = f"feature table column {col!r} must be 0 or 1"
+            raise InputError(msg)
+    wrong = df["label"].to_numpy(np.int64) != (df["cause"].to_numpy(np.int64) != 0)
+    if wrong.any():
+        msg = f"feature table row {int(np.argmax(wrong))}: label must equal cause != none"
+        raise InputError(msg)
+    if df.duplicated(["group", "hour"]).any():
+        bad = df.loc[df.duplicated(["group", "hour"]), "group"].iloc[0]
+        msg = f"group {bad!r} has two rows for one hour"
+        raise InputError(msg)
+
+
 def validate_table(df: pd.DataFrame, spec: FeatureSpec | None = None) -> FeatureSpec:
     """Check a feature table; raise :class:`InputError` (one line) on the first problem.
 
     Args:
-        df: the table (see the module docstring).
+        df: the table (see the module docstring); v1 or v2.
         spec: the expected spec; inferred from the columns when None.
 
     Returns:
@@ -308,7 +354,7 @@ def validate_table(df: pd.DataFrame, spec: FeatureSpec | None = None) -> Feature
             msg = f"feature table column {col!r} must hold integers"
             raise InputError(msg)
     if not df["label"].isin([0, 1]).all():
-        raise InputError("feature table column 'label' must be 0 (stable) or 1 (unstable)")
+        raise InputError("feature table column 'label' must be 0 (normal) or 1 (abnormal)")
     if not df[TIMEOUT_COLUMN].isin([0, 1]).all():
         raise InputError(f"feature table column {TIMEOUT_COLUMN!r} must be 0 or 1")
     if not df["hour"].between(0, 23).all():
@@ -335,6 +381,12 @@ def validate_table(df: pd.DataFrame, spec: FeatureSpec | None = None) -> Feature
         raise InputError(msg)
     if (df[RTT_COLUMN] < 0).any():
         raise InputError(f"feature table column {RTT_COLUMN!r} must be >= 0 ms")
+    for col in spec.closed_columns:
+        if not df[col].isin([0, 1]).all():
+            msg = f"feature table column {col!r} must be 0 (open) or 1 (closed)"
+            raise InputError(msg)
+    if is_v2(df):
+        _check_v2(df)
     return spec
 
 

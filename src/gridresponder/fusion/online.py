@@ -1,12 +1,14 @@
 """The online detector: fitted once, then scores one state at a time (no t-SNE here).
 
-The fitted path is log1p(RTT) → standardise → PCA over the physical columns (cyber columns
-passed through) → HistGradientBoosting probability of *unstable*. sklearn's
-``predict_proba`` costs about 1 ms for a single row (per-call validation and an OpenMP
-region per tree), so :class:`OnlineDetector` compiles the fitted trees into flat numpy
-arrays and walks all trees at once, level by level. The result equals ``predict_proba`` to
-floating-point rounding (checked in the tests); when the model's internals ever change
-shape, the detector falls back to ``predict_proba``.
+The fitted path is log1p(RTT) → standardise → PCA over |V|/angle/|I| (every other column
+passed through) → HistGradientBoosting probability of *abnormal*; on a v2 table (with a
+``cause`` column) a four-way cause model (:class:`~gridresponder.fusion.cause.CauseModel`,
+same preprocessing) is fitted beside it, and :meth:`OnlineDetector.score_cause` returns both.
+sklearn's ``predict_proba`` costs about 1 ms for a single row, so both models' trees are
+compiled into flat arrays (:mod:`gridresponder.fusion.trees`; multi-class: one tree per
+class per iteration, softmax); the result equals ``predict_proba`` to floating-point
+rounding (checked in the tests), and a model whose internals are not recognised falls
+back to ``predict_proba``.
 """
 
 from __future__ import annotations
@@ -23,88 +25,18 @@ from sklearn.ensemble import HistGradientBoostingClassifier
 from threadpoolctl import threadpool_limits
 
 from gridresponder.errors import InputError
-from gridresponder.fusion.detectors import DetectorConfig, fit_hgb, hgb_probability
+from gridresponder.fusion.cause import N_CAUSES, CauseModel
+from gridresponder.fusion.detectors import (
+    DetectorConfig,
+    fit_detector_preprocessor,
+    fit_hgb,
+    hgb_probability,
+)
 from gridresponder.fusion.features import FeatureSpec, feature_matrix, validate_table
-from gridresponder.fusion.preprocess import Preprocessor, fit_preprocessor
+from gridresponder.fusion.preprocess import Preprocessor
+from gridresponder.fusion.trees import CompiledTrees, compile_trees
 
 logger = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True, slots=True, eq=False)
-class CompiledTrees:
-    """All trees of a binary HGB model as flat arrays (node ids are global).
-
-    Attributes:
-        roots: (n_trees,) root node of each tree.
-        feature: (n_nodes,) split feature.
-        threshold: (n_nodes,) go left when ``x[feature] <= threshold``.
-        missing_left: (n_nodes,) go left when ``x[feature]`` is NaN.
-        left: (n_nodes,) left child (self for a leaf).
-        right: (n_nodes,) right child (self for a leaf).
-        value: (n_nodes,) leaf values (raw log-odds contributions).
-        baseline: raw log-odds of the initial prediction.
-        depth: maximum tree depth (number of levels to walk).
-    """
-
-    roots: npt.NDArray[np.int64]
-    feature: npt.NDArray[np.int64]
-    threshold: npt.NDArray[np.float64]
-    missing_left: npt.NDArray[np.bool_]
-    left: npt.NDArray[np.int64]
-    right: npt.NDArray[np.int64]
-    value: npt.NDArray[np.float64]
-    baseline: float
-    depth: int
-
-    def probability(self, z: npt.NDArray[np.float64]) -> float:
-        """Probability of class 1 for one (d,) preprocessed row."""
-        node = self.roots
-        for _ in range(self.depth):
-            xv = z[self.feature[node]]
-            go_left = np.where(np.isnan(xv), self.missing_left[node], xv <= self.threshold[node])
-            node = np.where(go_left, self.left[node], self.right[node])
-        raw = self.baseline + float(self.value[node].sum())
-        return float(1.0 / (1.0 + np.exp(-raw)))
-
-
-def compile_trees(model: HistGradientBoostingClassifier) -> CompiledTrees | None:
-    """Flatten a fitted binary HGB model; None when its internals are not as expected."""
-    try:
-        # sklearn has no public API for the fitted trees (the fallback covers a change)
-        predictors = [p[0] for p in model._predictors]  # noqa: SLF001
-        baseline = float(np.asarray(model._baseline_prediction).reshape(-1)[0])  # noqa: SLF001
-        roots, feats, thr, miss, lefts, rights, vals = [], [], [], [], [], [], []
-        offset, depth = 0, 0
-        for pred in predictors:
-            nodes = pred.nodes
-            if np.any(nodes["is_categorical"]):
-                return None
-            n = nodes.shape[0]
-            leaf = nodes["is_leaf"].astype(bool)
-            own = np.arange(n, dtype=np.int64) + offset
-            roots.append(offset)
-            feats.append(np.where(leaf, 0, nodes["feature_idx"]).astype(np.int64))
-            thr.append(nodes["num_threshold"].astype(np.float64))
-            miss.append(nodes["missing_go_to_left"].astype(bool))
-            lefts.append(np.where(leaf, own, nodes["left"].astype(np.int64) + offset))
-            rights.append(np.where(leaf, own, nodes["right"].astype(np.int64) + offset))
-            vals.append(np.where(leaf, nodes["value"], 0.0).astype(np.float64))
-            depth = max(depth, int(nodes["depth"].max()))
-            offset += n
-    except (AttributeError, KeyError, IndexError, ValueError, TypeError):
-        logger.warning("HGB internals not recognised; online scoring uses predict_proba")
-        return None
-    return CompiledTrees(
-        np.asarray(roots, dtype=np.int64),
-        np.concatenate(feats),
-        np.concatenate(thr),
-        np.concatenate(miss),
-        np.concatenate(lefts),
-        np.concatenate(rights),
-        np.concatenate(vals),
-        baseline,
-        depth,
-    )
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -117,6 +49,9 @@ class OnlineDetector:
         model: the fitted HGB (or a constant probability if training had one class).
         threshold: probability at or above which a state is abnormal.
         trees: the compiled fast path (None: use ``predict_proba``).
+        cause_model: the four-way cause model (same columns and preprocessing); None when
+            the training table had no ``cause`` column (v1).
+        cause_trees: its compiled fast path (None: ``predict_proba``).
     """
 
     columns: tuple[str, ...]
@@ -124,6 +59,8 @@ class OnlineDetector:
     model: HistGradientBoostingClassifier | float
     threshold: float
     trees: CompiledTrees | None
+    cause_model: CauseModel | None = None
+    cause_trees: CompiledTrees | None = None
 
     @classmethod
     def fit(
@@ -134,10 +71,10 @@ class OnlineDetector:
         mode: str = "cyber_physical",
         config: DetectorConfig | None = None,
     ) -> OnlineDetector:
-        """Fit on every row of a feature table.
+        """Fit on every row of a feature table (and the cause model when it has ``cause``).
 
         Args:
-            df: a feature table (validated here).
+            df: a feature table (validated here), v1 or v2.
             seed: seeds PCA and the boosting.
             mode: ``"physical"`` or ``"cyber_physical"``.
             config: detector settings (threshold, PCA, timeout flag, boosting).
@@ -147,13 +84,24 @@ class OnlineDetector:
         cols = spec.columns_for(mode, with_timeout_flag=cfg.with_timeout_flag)
         x = feature_matrix(df, cols)
         y = df["label"].to_numpy(np.int64)
-        passthrough = tuple(c for c in cols if c in spec.cyber_columns + spec.flag_columns)
-        pre = fit_preprocessor(x, cols, use_pca=cfg.use_pca, passthrough=passthrough, seed=seed)
+        pre = fit_detector_preprocessor(x, spec, cols, cfg, seed)
         with threadpool_limits(limits=cfg.n_threads):
             model = fit_hgb(pre.transform(x), y, cfg=cfg, seed=seed)
         trees = None if isinstance(model, float) else compile_trees(model)
-        logger.info("online detector fitted on %d rows, %d inputs", len(df), pre.n_outputs)
-        return cls(cols, pre, model, cfg.threshold, trees)
+        cause_model, cause_trees = None, None
+        if "cause" in df.columns:
+            cause_model = CauseModel.fit(
+                x, df["cause"].to_numpy(np.int64), spec=spec, columns=cols, config=cfg, seed=seed
+            )
+            if not isinstance(cause_model.model, int):
+                cause_trees = compile_trees(cause_model.model)
+        logger.info(
+            "online detector fitted on %d rows, %d inputs%s",
+            len(df),
+            pre.n_outputs,
+            ", with the cause model" if cause_model is not None else "",
+        )
+        return cls(cols, pre, model, cfg.threshold, trees, cause_model, cause_trees)
 
     def _row(self, features_row: npt.ArrayLike | Mapping[str, float]) -> npt.NDArray[np.float64]:
         if isinstance(features_row, Mapping):
@@ -183,6 +131,34 @@ class OnlineDetector:
         else:
             p = float(hgb_probability(self.model, z)[0])
         return p, p >= self.threshold
+
+    def cause_probabilities(
+        self, features_row: npt.ArrayLike | Mapping[str, float]
+    ) -> tuple[float, float, float, float]:
+        """Probabilities of none, cyber, physical, cyber-physical for one state.
+
+        Args:
+            features_row: (d,) raw features in :attr:`columns` order, or column → value.
+        """
+        if self.cause_model is None:
+            raise InputError("this detector has no cause model (fitted on a table without cause)")
+        raw = self._row(features_row)
+        cm = self.cause_model
+        if self.cause_trees is None or isinstance(cm.model, int):
+            p = cm.predict_proba(raw)[0]
+        else:
+            p = np.zeros(N_CAUSES)
+            z = cm.preprocessor.transform(raw)[0]
+            p[np.asarray(cm.model.classes_, dtype=np.int64)] = self.cause_trees.class_probabilities(
+                z
+            )
+        return (float(p[0]), float(p[1]), float(p[2]), float(p[3]))
+
+    def score_cause(
+        self, features_row: npt.ArrayLike | Mapping[str, float]
+    ) -> tuple[float, tuple[float, float, float, float]]:
+        """``(probability of abnormal, cause probabilities in CAUSES order)`` of one state."""
+        return self.score(features_row)[0], self.cause_probabilities(features_row)
 
     def score_batch(self, x: npt.ArrayLike) -> npt.NDArray[np.float64]:
         """(n,) probabilities for (n, d) raw rows (sklearn path, vectorised)."""

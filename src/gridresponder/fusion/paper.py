@@ -2,10 +2,11 @@
 
 Pipeline, run once with the physical features and once with the cyber-physical ones:
 
-1. log1p(``rtt_ms``), then standardise every column;
-2. PCA keeping 95 % of the variance, at most 50 components, over the physical columns (the
-   RTT is standardised and appended unrotated, as in the detectors: otherwise the 95 % rule
-   drops its ~1 % share of the variance and both feature sets give the same map);
+1. log1p(``rtt_ms``, and non-negative ``cy_*`` columns), then standardise every column;
+2. PCA keeping 95 % of the variance, at most 50 components, over |V|, angle and |I| (every
+   other column, the RTT among them, is standardised and appended unrotated, as in the
+   detectors: otherwise the 95 % rule drops its ~1 % share of the variance and both
+   feature sets give the same map);
 3. t-SNE to 2-D with openTSNE (``perplexity`` 30, PCA initialisation, seeded), so that new
    states can be placed on the fitted map (:meth:`PaperMap.transform`);
 4. cluster the 2-D map, k-means with k = 2 (or sklearn's HDBSCAN as an option);
@@ -261,7 +262,8 @@ def run_paper_mode(
     Args:
         df: a validated feature table.
         spec: its feature spec.
-        mode: ``"physical"`` or ``"cyber_physical"`` (the paper's 86 or 87 features).
+        mode: ``"physical"`` or ``"cyber_physical"`` (the paper's 86 or 87 features on a v1
+            RTS-24 table; every physical / every feature column on a v2 table).
         seed: seeds PCA, t-SNE and k-means; the same seed gives the same result.
         config: paper-mode settings.
     """
@@ -269,8 +271,9 @@ def run_paper_mode(
     columns = spec.columns_for(mode)
     labels = df["label"].to_numpy(np.int64)
     x = feature_matrix(df, columns)
-    cyber = tuple(c for c in columns if c in spec.cyber_columns)
-    paper_map, emb, perplexity = embed(x, columns, seed=seed, config=cfg, passthrough=cyber)
+    paper_map, emb, perplexity = embed(
+        x, columns, seed=seed, config=cfg, passthrough=spec.passthrough(columns)
+    )
     clusters = cluster_map(emb, seed=seed, config=cfg)
     _, predicted = majority_mapping(clusters, labels)
     scores = precision_recall_f1(labels, predicted)

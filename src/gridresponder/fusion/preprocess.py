@@ -1,5 +1,9 @@
 """Shared preprocessing: log1p of the RTT, standardisation, PCA keeping 95 % of the variance.
 
+``rtt_ms`` is always log1p-ed; a v2 ``cy_*`` column (counts, rates, milliseconds) is too when
+it is non-negative on every training row, so a burst of packets or alerts does not dominate
+a standardised distance (t-SNE) by its raw size.
+
 The fitted transform is stored as plain arrays, so applying it to one row (the online path)
 is two small numpy affine maps and no sklearn call.
 """
@@ -16,7 +20,7 @@ from sklearn.decomposition import PCA
 from sklearn.preprocessing import StandardScaler
 
 from gridresponder.errors import InputError
-from gridresponder.fusion.features import RTT_COLUMN
+from gridresponder.fusion.features import CYBER_PREFIX, RTT_COLUMN
 
 logger = logging.getLogger(__name__)
 
@@ -29,7 +33,8 @@ class Preprocessor:
 
     Attributes:
         columns: the input feature columns, in order (d of them).
-        log_mask: (d,) True where the column is log1p-transformed first (``rtt_ms``).
+        log_mask: (d,) True where the column is log1p-transformed first (``rtt_ms``, and
+            the ``cy_*`` columns that were non-negative in training).
         mean: (d,) scaler means (after log1p).
         scale: (d,) scaler standard deviations (1.0 for constant columns).
         pca_mean: (d,) PCA centre in scaled space.
@@ -96,7 +101,7 @@ def fit_preprocessor(
 
     Args:
         x: (n, d) raw features in ``columns`` order.
-        columns: names of the d columns (``rtt_ms`` gets log1p first).
+        columns: names of the d columns (``rtt_ms`` and non-negative ``cy_*`` get log1p).
         variance: keep the fewest components whose cumulative explained variance reaches it.
         max_components: cap on the number of components.
         use_pca: False keeps the standardised features (no PCA).
@@ -113,7 +118,14 @@ def fit_preprocessor(
     if not 0.0 < variance <= 1.0 or max_components < 1:
         msg = f"need 0 < variance <= 1 and max_components >= 1, got {variance}, {max_components}"
         raise InputError(msg)
-    log_mask = np.array([c in LOG_SCALED_COLUMNS for c in cols], dtype=bool)
+    non_negative = np.all(arr >= 0.0, axis=0)
+    log_mask = np.array(
+        [
+            c in LOG_SCALED_COLUMNS or (c.startswith(CYBER_PREFIX) and bool(non_negative[j]))
+            for j, c in enumerate(cols)
+        ],
+        dtype=bool,
+    )
     if log_mask.any():
         arr[:, log_mask] = np.log1p(np.maximum(arr[:, log_mask], 0.0))
     scaler = StandardScaler().fit(arr)

@@ -11,8 +11,24 @@
      "detectors_by_use_case": {"UC1": {"hgb": {"physical": {...}, ...}, ...}, ...},
      "meta": {"n_rows", "n_groups", "n_unstable", "seed", "paper_transductive", ...}}
 
+and, on a v2 table (with ``cause``), also::
+
+     "cause": {"physical": {"none": {"precision", "recall", "f1"}, "cyber": {...},
+                            "physical": {...}, "cyber_physical": {...}, "macro_f1"},
+               "cyber_physical": {...}},
+     "detection": {"false_alarms_per_day", "delay_hours_median", "delay_hours_max",
+                   "events", "missed", "false_alarms", "event_free_days",
+                   "precision", "recall", "f1"},
+     "detection_physical": {...},
+     "importance": {"top": [{"feature", "mean", "std"}, ...], "cyber_total",
+                    "physical_total", ...}
+
 The ``paper`` scores are transductive (in-sample, see :mod:`gridresponder.fusion.paper`);
-the ``detectors`` scores are out-of-fold over scenario-day groups.
+everything else is out-of-fold over scenario-day groups. ``detection`` is the ``hgb``
+detector's out-of-fold flags on the cyber-physical features, ``detection_physical`` on the
+physical ones (:mod:`gridresponder.fusion.detection` defines false alarms and delays);
+``importance`` is the fused four-way cause model's permutation importance on held-out folds
+(:mod:`gridresponder.fusion.importance`).
 """
 
 from __future__ import annotations
@@ -23,16 +39,22 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 import pandas as pd
 
 from gridresponder.errors import InputError
+from gridresponder.fusion.cause import CauseScores, cause_cv
+from gridresponder.fusion.detection import DetectionScores, detection_scores
 from gridresponder.fusion.detectors import (
     DETECTORS,
     DetectorConfig,
     DetectorScores,
+    detector_oof,
     evaluate_detector,
+    scores_of,
 )
-from gridresponder.fusion.features import MODES, validate_table
+from gridresponder.fusion.features import CAUSES, MODES, validate_table
+from gridresponder.fusion.importance import ImportanceResult, permutation_importances
 from gridresponder.fusion.paper import PaperConfig, PaperResult, run_paper_mode
 
 logger = logging.getLogger(__name__)
@@ -51,8 +73,13 @@ class FusionReport:
             use case's rows (grouped CV within them); empty without use cases.
         n_rows: rows analysed.
         n_groups: scenario-day groups.
-        n_unstable: rows labelled unstable.
+        n_unstable: rows labelled unstable (abnormal).
         seed: the seed everything was derived from.
+        cause: v2 only: mode → out-of-fold four-way cause scores.
+        detection: v2 only: the hgb detector's event-level scores, cyber-physical features.
+        detection_physical: v2 only: the same with the physical features.
+        importance: v2 only: permutation importance of the fused cause model.
+        causes: v2 only: (n_rows,) the table's cause column (for the cause figure).
     """
 
     paper: Mapping[str, PaperResult]
@@ -65,9 +92,30 @@ class FusionReport:
     n_groups: int = 0
     n_unstable: int = 0
     seed: int = 0
+    cause: Mapping[str, CauseScores] = field(default_factory=dict)
+    detection: DetectionScores | None = None
+    detection_physical: DetectionScores | None = None
+    importance: ImportanceResult | None = None
+    causes: npt.NDArray[np.int64] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready dict (see the module docstring for its shape)."""
+        out = self._base_dict()
+        if self.cause:
+            out["cause"] = {m: c.to_dict() for m, c in self.cause.items()}
+        if self.detection is not None:
+            out["detection"] = self.detection.to_dict()
+        if self.detection_physical is not None:
+            out["detection_physical"] = self.detection_physical.to_dict()
+        if self.importance is not None:
+            out["importance"] = self.importance.to_dict()
+        if self.causes is not None:
+            counts = np.bincount(self.causes, minlength=len(CAUSES))
+            out["meta"]["cause_counts"] = {n: int(k) for n, k in zip(CAUSES, counts, strict=True)}
+        out["meta"]["schema"] = "v2" if self.causes is not None else "v1"
+        return out
+
+    def _base_dict(self) -> dict[str, Any]:
         return {
             "paper": {m: r.to_dict() for m, r in self.paper.items()},
             "detectors": {
@@ -116,8 +164,10 @@ def analyze(
     use_cases: Mapping[str, Sequence[str]] | None = None,
     run_paper: bool = True,
     run_detectors: bool = True,
+    run_cause: bool = True,
+    importance_repeats: int = 3,
 ) -> FusionReport:
-    """Run paper mode and the engine-mode detectors, physical vs cyber-physical.
+    """Run paper mode, the detectors and (v2) the cause analysis, physical vs cyber-physical.
 
     Args:
         df: a feature table (validated here; :class:`InputError` if malformed).
@@ -130,13 +180,21 @@ def analyze(
             the detectors when ``run_detectors``); None = no per-use-case runs (see
             :func:`default_use_cases`).
         run_paper: run paper mode on the whole table.
-        run_detectors: run the grouped-CV detectors.
+        run_detectors: run the grouped-CV detectors (and, v2, the ``detection`` blocks).
+        run_cause: on a v2 table, the grouped-CV four-way cause classifier per feature set.
+        importance_repeats: shuffles per column and fold of the fused cause model's
+            permutation importance (v2 with ``run_cause``); 0 skips it.
     """
     spec = validate_table(df)
+    v2 = "cause" in df.columns
+    if importance_repeats < 0:
+        raise InputError(f"importance_repeats must be >= 0, got {importance_repeats}")
     paper: dict[str, PaperResult] = {}
     detectors: dict[str, dict[str, DetectorScores]] = {}
     by_uc: dict[str, dict[str, PaperResult]] = {}
     det_uc: dict[str, dict[str, dict[str, DetectorScores]]] = {}
+    detection: dict[str, DetectionScores] = {}
+    labels = df["label"].to_numpy(np.int64)
     for mode in MODES:
         if run_paper:
             paper[mode] = run_paper_mode(
@@ -144,8 +202,26 @@ def analyze(
             )
         if run_detectors:
             for det in DETECTORS:
-                detectors.setdefault(det, {})[mode] = evaluate_detector(
+                oof = detector_oof(
                     df, spec, det, mode, seed=_sub_seed(seed, 1), config=detector_config
+                )
+                detectors.setdefault(det, {})[mode] = scores_of(labels, oof)
+                if det == "hgb" and v2:
+                    detection[mode] = detection_scores(df, oof.flagged)
+    cause: dict[str, CauseScores] = {}
+    importance = None
+    if v2 and run_cause:
+        for mode in MODES:
+            cv = cause_cv(df, spec, mode, seed=_sub_seed(seed, 4), config=detector_config)
+            cause[mode] = cv.scores
+            if mode == "cyber_physical" and importance_repeats > 0:
+                importance = permutation_importances(
+                    df,
+                    spec,
+                    cv,
+                    seed=_sub_seed(seed, 5),
+                    n_repeats=importance_repeats,
+                    n_threads=(detector_config or DetectorConfig()).n_threads,
                 )
     for u_idx, (uc, scen) in enumerate((use_cases or {}).items()):
         rows = df[df["scenario"].isin(list(scen))].reset_index(drop=True)
@@ -182,4 +258,9 @@ def analyze(
         n_groups=int(df["group"].nunique()),
         n_unstable=int(df["label"].sum()),
         seed=seed,
+        cause=cause,
+        detection=detection.get("cyber_physical"),
+        detection_physical=detection.get("physical"),
+        importance=importance,
+        causes=df["cause"].to_numpy(np.int64) if v2 else None,
     )
