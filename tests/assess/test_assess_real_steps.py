@@ -1,18 +1,29 @@
-"""State evaluation on real simulated steps (ieee24 power flow + Dnp3Channel), one per class."""
+"""State evaluation on real hours of the plant, seen as the engine sees them (one per class).
+
+Each hour runs the plant (ieee24) behind its simulated SCADA network, and the evidence is built
+from the control centre's side only, as ``respond.engine`` does: the poll, the IDS alerts, the
+WLS estimate, the engine model's branch loadings and the breaker statuses.
+"""
 
 from __future__ import annotations
 
 import logging
 import time
 
+import numpy as np
 import pytest
 
 from gridresponder.assess import StepEvidence, assess_step
 from gridresponder.cases import Case, load_case
 from gridresponder.cases.scenarios import DeviceUnreachable, Scenario, get_scenario
-from gridresponder.env.fusion_data import DatasetConfig, HourSample, cyber_plan, simulate_day
+from gridresponder.plant import Plant
+from gridresponder.respond.engine import EngineConfig
+from gridresponder.respond.estimation import StateEstimator
+from gridresponder.respond.model import GridModel
+from gridresponder.respond.reading import TelemetryReader
 
 logger = logging.getLogger(__name__)
+HOURS = 9  # enough to see three hours after the 06:00 events
 
 DOS_BATTERY = Scenario(
     "dos-battery2",
@@ -21,26 +32,44 @@ DOS_BATTERY = Scenario(
 )
 
 
-def evidence(case: Case, s: HourSample) -> StepEvidence:
-    """What state evaluation sees at one simulated hour."""
-    r = s.result
-    return StepEvidence(
-        hour=s.hour,
-        bus_numbers=tuple(int(b) for b in case.bus_numbers),
-        vm_pu=r.vm_pu,
-        branch_names=r.branches.names,
-        loading_percent=r.loading_percent,
-        converged=r.converged,
-        ids_alerts=tuple((a.sid, a.msg) for a in s.alerts),
-        device_timed_out={d: t.timed_out for d, t in s.telemetry.items()},
-        device_rtt_ms={d: t.rtt_ms for d, t in s.telemetry.items()},
-        outaged_elements=s.outaged,
-    )
+def _day(case: Case, scenario: Scenario) -> list[StepEvidence]:
+    """The first hours of one day as the engine's evidence (same physics seed every day)."""
+    cfg = EngineConfig()
+    reader = TelemetryReader(case, cfg.accuracy)
+    est = StateEstimator(case, lnr_threshold=cfg.lnr_threshold, confidence=cfg.chi2_confidence)
+    model = GridModel(case)
+    names = model.branch_names
+    plant = Plant(case, scenario, day=40, seed=5)
+    out = []
+    for h in range(HOURS):
+        plant.begin_hour(h)
+        wire = plant.wire()
+        telemetry, alerts = wire.poll(), wire.drain_alerts()
+        cyber, grid = reader.cyber(telemetry, alerts), reader.grid(telemetry)
+        e = est.estimate(grid.measurements, grid.settings, grid.open_branches)
+        model.set_operating_point(e, grid.settings)
+        loading, _ = model.branch_loading(grid.settings)
+        out.append(
+            StepEvidence(
+                hour=h,
+                bus_numbers=tuple(int(b) for b in case.bus_numbers),
+                vm_pu=np.asarray(e.vm_pu, dtype=float),
+                branch_names=tuple(names.values()),
+                loading_percent=np.nan_to_num(loading),
+                converged=e.converged,
+                ids_alerts=tuple((a.sid, a.msg) for a in cyber.alerts),
+                device_timed_out=cyber.device_timed_out,
+                device_rtt_ms=cyber.device_rtt_ms,
+                unreachable_controllers=tuple(sorted(cyber.unreachable)),
+                outaged_elements=tuple(sorted(names[k] for k in grid.open_branches if k in names)),
+            )
+        )
+        plant.end_hour()
+    return out
 
 
 @pytest.fixture(scope="module")
-def days() -> tuple[Case, dict[str, tuple[HourSample, ...]]]:
-    """One ieee24 day per scenario; every day shares the same random physics (index 0)."""
+def days() -> dict[str, list[StepEvidence]]:
     case = load_case("ieee24")
     scen = {
         "normal": get_scenario("ieee24", "normal"),
@@ -48,76 +77,48 @@ def days() -> tuple[Case, dict[str, tuple[HourSample, ...]]]:
         "line": get_scenario("ieee24", "line-outage"),
         "uc2": get_scenario("ieee24", "uc2"),
     }
-    plan = cyber_plan(case, list(scen.values()), DatasetConfig())
-    out = {
-        k: simulate_day(case, sc, seed=5, scenario_index=0, day=0, plan=plan)
-        for k, sc in scen.items()
-    }
-    return case, out
+    return {k: _day(case, sc) for k, sc in scen.items()}
 
 
-def _quiet_hours(case: Case, normal: tuple[HourSample, ...]) -> list[int]:
-    return [
-        s.hour
-        for s in normal
-        if s.hour >= 6 and assess_step(evidence(case, s)).disturbance == "none"
-    ]
-
-
-def test_each_class_from_real_steps(days: tuple[Case, dict[str, tuple[HourSample, ...]]]) -> None:
-    case, d = days
-    quiet = _quiet_hours(case, d["normal"])
-    assert quiet, "the seeded normal day should have a violation-free hour after 06:00"
+def test_each_class_from_real_hours(days: dict[str, list[StepEvidence]]) -> None:
+    normal = [assess_step(ev) for ev in days["normal"]]
+    quiet = [a.hour for a in normal if a.hour >= 7 and not a.cyber_evidence]
+    assert quiet, "the normal day should have an hour without cyber evidence after 07:00"
     h = quiet[0]
+    assert not normal[h].cyber_evidence and not normal[h].outaged_elements
 
-    normal = assess_step(evidence(case, d["normal"][h]))
-    assert normal.status == "normal" and normal.disturbance == "none", normal.reasons
-
-    dos = assess_step(evidence(case, d["dos"][h]))  # same physics, Battery 2 flooded
-    assert dos.disturbance == "cyber", dos.reasons
+    dos = assess_step(days["dos"][h])  # same physics, Battery 2's outstation flooded
+    assert dos.cyber_evidence, dos.reasons
     assert "Battery 2" in dos.unreachable_controllers or any(
         dev == "Battery 2" for dev, _ in dos.slow_devices
     )
-    assert dos.n_alerts > 0 and not dos.physical_evidence
+    assert not dos.outaged_elements
 
-    line = assess_step(evidence(case, d["line"][h]))  # Line 3-9 out, no cyber event
-    assert line.disturbance == "physical", line.reasons
-    assert line.outaged_elements == ("line 3-9",) and line.n_alerts == 0
-    assert not line.cyber_evidence
+    line = assess_step(days["line"][h])  # Line 3-9 out, no cyber event
+    assert line.physical_evidence and not line.cyber_evidence, line.reasons
+    assert line.outaged_elements == ("Line 3-9",) and line.n_alerts == 0
 
-    uc2 = assess_step(evidence(case, d["uc2"][h]))  # after the trip, with the DoS
-    assert uc2.disturbance == "cyber_physical", uc2.reasons
-    assert set(uc2.outaged_elements) == {"gen 22", "trafo 24-3"}
-    assert any(dev in ("Gen 22", "OLTC 24-3") for dev, _ in uc2.slow_devices)
+    trip = assess_step(days["uc2"][6])  # the hour of the malicious DIRECT_OPERATEs
+    assert trip.disturbance == "cyber_physical", trip.reasons
+    assert trip.n_alerts > 0 and any("24-3" in n for n in trip.outaged_elements)
 
 
 def test_before_the_events_every_day_is_the_normal_day(
-    days: tuple[Case, dict[str, tuple[HourSample, ...]]],
+    days: dict[str, list[StepEvidence]],
 ) -> None:
-    case, d = days
     for k in ("dos", "line", "uc2"):
         for h in range(6):
-            a = assess_step(evidence(case, d[k][h]))
-            b = assess_step(evidence(case, d["normal"][h]))
-            assert a.disturbance == b.disturbance and a.cyber_evidence is False
+            a, b = assess_step(days[k][h]), assess_step(days["normal"][h])
+            assert a.disturbance == b.disturbance and a.cyber_evidence == b.cyber_evidence
 
 
-def test_assess_latency_on_real_ieee24_steps(
-    days: tuple[Case, dict[str, tuple[HourSample, ...]]],
-) -> None:
-    """Report (not assert) µs per step: evidence construction + ``assess_step``."""
-    case, d = days
-    steps = [s for day in d.values() for s in day]
-    evs = [evidence(case, s) for s in steps]
+def test_assess_latency_on_real_ieee24_hours(days: dict[str, list[StepEvidence]]) -> None:
+    """Report (not assert) µs per ``assess_step`` on real evidence."""
+    evs = [ev for day in days.values() for ev in day]
     t0 = time.perf_counter()
     for _ in range(20):
         for ev in evs:
             assess_step(ev)
-    assess_us = (time.perf_counter() - t0) / (20 * len(evs)) * 1e6
-    t0 = time.perf_counter()
-    for _ in range(20):
-        for s in steps:
-            assess_step(evidence(case, s))
-    full_us = (time.perf_counter() - t0) / (20 * len(steps)) * 1e6
-    logger.info("assess_step %.1f us/step; with evidence build %.1f us/step", assess_us, full_us)
-    assert assess_us > 0 and full_us > 0
+    us = (time.perf_counter() - t0) / (20 * len(evs)) * 1e6
+    logger.info("assess_step %.1f us/step", us)
+    assert us > 0

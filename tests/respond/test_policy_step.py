@@ -50,7 +50,7 @@ def hour0(tmp_path: Path):
         engine.step_hour(h)
         plant.end_hour()
     doc = store.journal_get(engine.run_id, 7, "telemetry")
-    telemetry, alerts = telemetry_of(doc)
+    telemetry, alerts, _ = telemetry_of(doc)
     grid = engine.reader.grid(telemetry)
     cyber = engine.reader.cyber(telemetry, alerts)
     est = engine.estimator.estimate(grid.measurements, grid.settings, grid.open_branches)

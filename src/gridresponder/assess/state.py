@@ -16,6 +16,9 @@ Rules (thresholds in :class:`AssessConfig`):
 * **Abnormal** iff there is any evidence *or* the detector probability is at or above
   ``detector_threshold``. A detector-only alarm is abnormal with class ``"none"`` (the rules
   cannot say which domain) and a reason says so.
+* **Cause** — with a detector, its four-way cause of the hour (``cause``): unlike the rules'
+  class it is learned from fused evidence (:mod:`gridresponder.datasets`), so benign
+  look-alikes and event-free heavy-load violations are cause ``"none"``.
 * **Consequences** — the violated buses (1-based number, vm_pu), the overloaded branches
   (name, loading %), the unreachable controllers, the slow devices, and
   ``controllability_lost = rank_after < rank_before`` when both RID ranks are given (False
@@ -38,11 +41,13 @@ import numpy.typing as npt
 
 from gridresponder.band import VM_TOL_PU, VoltageBand
 from gridresponder.errors import InputError
+from gridresponder.fusion.features import CAUSES
 
 logger = logging.getLogger(__name__)
 
 DisturbanceClass = Literal["none", "cyber", "physical", "cyber_physical"]
-DISTURBANCE_CLASSES: tuple[str, ...] = ("none", "cyber", "physical", "cyber_physical")
+#: The classes of a disturbance: the fusion datasets' four causes, in their order.
+DISTURBANCE_CLASSES: tuple[str, ...] = CAUSES
 
 
 @dataclass(frozen=True, slots=True)
@@ -99,7 +104,9 @@ class StepEvidence:
         device_rtt_ms: device → RTT of its last transaction, ms.
         unreachable_controllers: controllers known to be uncontrollable this step.
         outaged_elements: elements out of service (topology change), e.g. ``"trafo 3-24"``.
-        detector_probability: the online detector's probability of unstable, if run.
+        detector_probability: the online detector's probability that the hour is abnormal, if
+            run.
+        detector_cause: the online detector's four-way cause (``DISTURBANCE_CLASSES``), if run.
         rank_before: RID controllability rank with every controller, if known.
         rank_after: RID rank without the unreachable controllers, if known.
     """
@@ -116,6 +123,7 @@ class StepEvidence:
     unreachable_controllers: tuple[str, ...] = ()
     outaged_elements: tuple[str, ...] = ()
     detector_probability: float | None = None
+    detector_cause: str | None = None
     rank_before: int | None = None
     rank_after: int | None = None
 
@@ -151,6 +159,11 @@ class StateAssessment:
         alerts: alert counts per ``sid``, most frequent first.
         n_alerts: total IDS alerts.
         detector_probability: the detector's probability (None if not run).
+        cause: the detector's four-way cause of the hour (None if not run): ``"none"``,
+            ``"cyber"``, ``"physical"`` or ``"cyber_physical"``. Unlike ``disturbance`` (which
+            rules fired) it tells an attack from a benign look-alike (congestion, a restart)
+            and a heavy-load violation (cause none) from a contingency, as far as the fused
+            evidence allows.
         reasons: one human-readable line per fired rule.
     """
 
@@ -172,6 +185,7 @@ class StateAssessment:
     n_alerts: int
     detector_probability: float | None
     reasons: tuple[str, ...]
+    cause: str | None = None
 
     @property
     def is_abnormal(self) -> bool:
@@ -200,6 +214,7 @@ class StateAssessment:
             "alerts": [{"sid": a.sid, "msg": a.msg, "count": a.count} for a in self.alerts],
             "n_alerts": self.n_alerts,
             "detector_probability": self.detector_probability,
+            "cause": self.cause,
             "reasons": list(self.reasons),
         }
 
@@ -218,6 +233,9 @@ def _check(ev: StepEvidence) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.fl
     p = ev.detector_probability
     if p is not None and not (math.isfinite(p) and 0.0 <= p <= 1.0):
         msg = f"detector probability must be in [0, 1], got {p}"
+        raise InputError(msg)
+    if ev.detector_cause is not None and ev.detector_cause not in DISTURBANCE_CLASSES:
+        msg = f"detector cause {ev.detector_cause!r} is not one of {DISTURBANCE_CLASSES}"
         raise InputError(msg)
     if (ev.rank_before is None) != (ev.rank_after is None):
         raise InputError("give both RID ranks (rank_before, rank_after) or neither")
@@ -312,7 +330,9 @@ def assess_step(evidence: StepEvidence, config: AssessConfig | None = None) -> S
         disturbance = "none"
     if detector_alarm:
         line = f"detector probability {p:.3f} >= {cfg.detector_threshold:g}"
-        if disturbance == "none":
+        if ev.detector_cause is not None:
+            line += f", cause {ev.detector_cause}"
+        elif disturbance == "none":
             line += " with no rule evidence: disturbance type undetermined"
         reasons.append(line)
     abnormal = cyber or physical or detector_alarm
@@ -335,6 +355,7 @@ def assess_step(evidence: StepEvidence, config: AssessConfig | None = None) -> S
         n_alerts=n_alerts,
         detector_probability=None if p is None else float(p),
         reasons=tuple(reasons),
+        cause=ev.detector_cause,
     )
 
 

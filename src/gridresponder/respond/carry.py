@@ -2,7 +2,9 @@
 
 Two records per hour (:meth:`~gridresponder.respond.store.EventStore.journal_put`):
 
-* ``telemetry``: the hour's poll and IDS alerts as they arrived (:func:`telemetry_json`). A
+* ``telemetry``: the hour's poll, IDS alerts and the cyber part of its evidence row (the
+  master's transactions and the network tap, :mod:`gridresponder.respond.evidence`) as they
+  arrived (:func:`telemetry_json`). A
   resumed hour works from these, never from a second poll, so it recomputes the same
   estimate, alerts and plan, and its idempotent writes find them already stored.
 * ``carry``: what the engine carries to the next hour (:class:`EngineCarry`): the hour's
@@ -21,6 +23,7 @@ from typing import Any
 
 from gridresponder.cyber.channel import Telemetry
 from gridresponder.cyber.ids import Alert
+from gridresponder.errors import InputError
 from gridresponder.respond.alerts import RulesMemory
 from gridresponder.respond.payloads import finite
 from gridresponder.respond.rid_advice import RidAdvice, SituationKey
@@ -84,9 +87,12 @@ def unnum(x: float | str | None) -> float:
     return math.nan if x is None else float(x)
 
 
-def telemetry_json(telemetry: Mapping[str, Telemetry], alerts: list[Alert]) -> dict[str, Any]:
-    """The hour's poll and IDS alerts as a JSON object."""
+def telemetry_json(
+    telemetry: Mapping[str, Telemetry], alerts: list[Alert], cyber: list[float]
+) -> dict[str, Any]:
+    """The hour's poll, IDS alerts and the cyber part of its evidence row as a JSON object."""
     return {
+        "cyber": [num(v) for v in cyber],
         "telemetry": {
             name: {
                 "values": {k: num(float(v)) for k, v in t.values.items()},
@@ -100,8 +106,18 @@ def telemetry_json(telemetry: Mapping[str, Telemetry], alerts: list[Alert]) -> d
     }
 
 
-def telemetry_of(doc: Mapping[str, Any]) -> tuple[dict[str, Telemetry], list[Alert]]:
-    """The poll and alerts :func:`telemetry_json` wrote."""
+def telemetry_of(
+    doc: Mapping[str, Any],
+) -> tuple[dict[str, Telemetry], list[Alert], list[float]]:
+    """The poll, alerts and cyber evidence :func:`telemetry_json` wrote.
+
+    Raises:
+        InputError: a journal entry without the cyber evidence (written by an older version:
+            that run cannot be resumed by this one).
+    """
+    if "cyber" not in doc:
+        msg = "journaled poll has no cyber evidence: resume it with the version that wrote it"
+        raise InputError(msg)
     tel = {
         name: Telemetry(
             name,
@@ -112,7 +128,7 @@ def telemetry_of(doc: Mapping[str, Any]) -> tuple[dict[str, Telemetry], list[Ale
         )
         for name, t in doc["telemetry"].items()
     }
-    return tel, [Alert(**a) for a in doc["alerts"]]
+    return tel, [Alert(**a) for a in doc["alerts"]], [unnum(v) for v in doc["cyber"]]
 
 
 def _advice_json(key: SituationKey, advice: RidAdvice) -> dict[str, Any]:

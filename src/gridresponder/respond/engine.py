@@ -10,8 +10,11 @@ grid. Each hour (:meth:`ResponseEngine.step_hour`):
 2. **State estimation** (:mod:`gridresponder.respond.estimation`, pandapower WLS) on the
    telemetry, with bad-data detection (chi-squared, largest normalized residual; a flagged
    measurement is an alert and is excluded) and the topology from breaker statuses.
-3. **Data fusion**: the fused row (estimated state + RTT) scored by the detector, if one was
-   handed in (it is trained outside the engine, on training days).
+3. **Data fusion**: the hour's evidence row (:mod:`gridresponder.respond.evidence`: the
+   estimate, breaker statuses and residuals; poll RTTs, timeouts, retries and IIN bits; IDS
+   alerts per rule; the network tap's frames per function code and source) scored by the
+   detector, if one was handed in (trained outside the engine, on training days): the
+   probability that the hour is abnormal and its four-way cause.
 4. **State evaluation** (:func:`gridresponder.assess.assess_step`) on the estimate and the
    master's cyber view: the devices it could not reach are *inferred* from its own timeouts.
 5. **Alerts and RID**: the hour's alerts (:mod:`gridresponder.respond.alerts`); if abnormal,
@@ -84,10 +87,12 @@ from gridresponder.respond.events import (
     RunIdentity,
     StoreError,
 )
+from gridresponder.respond.evidence import DetectorVerdict, EvidenceBuilder, hour_records
 from gridresponder.respond.model import GridModel, Prediction
 from gridresponder.respond.payloads import (
     AlertPayload,
     DevicePayload,
+    BranchPayload,
     MeasurementsPayload,
     OutstationPayload,
     assessment_payload,
@@ -113,17 +118,10 @@ logger = logging.getLogger(__name__)
 
 
 class Detector(Protocol):
-    """A fitted online detector (trained outside the engine)."""
+    """A fitted online detector (trained outside the engine) on the hour's evidence row."""
 
-    def probability(
-        self,
-        vm_pu: npt.NDArray[np.float64],
-        va_degree: npt.NDArray[np.float64],
-        i_ka: npt.NDArray[np.float64],
-        rtt_ms: float,
-        timed_out: bool,
-    ) -> float:
-        """Probability that the hour is abnormal, from the fused row."""
+    def verdict(self, row: npt.NDArray[np.float64]) -> DetectorVerdict:
+        """The verdict on one ``(n_features,)`` row in :class:`FeatureLayout` column order."""
         ...
 
 
@@ -218,6 +216,8 @@ class ResponseEngine:
             self.case, lnr_threshold=config.lnr_threshold, confidence=config.chi2_confidence
         )
         self.model = GridModel(self.case)
+        self.evidence = EvidenceBuilder(self.case)
+        self._cyber_parts: list[npt.NDArray[np.float64]] = []  # the day's, hour by hour
         self.planner = GreedyPlanner(self.case, self.model)
         self.decider = HourDecider(self.case, self.planner, _case_policy(config))
         self.rid = RidAdvisor(self.case)
@@ -248,6 +248,11 @@ class ResponseEngine:
                 raise StoreError(f"run {self.run_id}: its journal has no record of hour {k}")
             carry = carry_of(doc)
             self.hours.append(carry.record)
+        for h in range(len(self.hours)):
+            polled = self.store.journal_get(self.run_id, h, "telemetry")
+            if polled is None:
+                raise StoreError(f"run {self.run_id}: its journal has no poll of hour {h}")
+            self._cyber_parts.append(np.asarray(telemetry_of(polled)[2], dtype=np.float64))
         if self.hours:
             self.unreachable = carry.unreachable
             self.rules.recall(carry.rules)
@@ -268,7 +273,8 @@ class ResponseEngine:
         store, run_id, case = self.store, self.run_id, self.case
         self._hour, self._seq = h, 0
         t0 = time.perf_counter()
-        telemetry, ids_alerts = self._read(h)
+        telemetry, ids_alerts, cyber_part = self._read(h)
+        parts = [*self._cyber_parts, cyber_part]
         cyber = self.reader.cyber(telemetry, ids_alerts)
         grid = self.reader.grid(telemetry)
         est = self.estimator.estimate(grid.measurements, grid.settings, grid.open_branches)
@@ -278,13 +284,13 @@ class ResponseEngine:
         self.unreachable = cyber.unreachable
         n_alerts = self._store_alerts(alerts)
         loading, i_ka = self.model.branch_loading(grid.settings)
-        self._emit("measurements", finite(self._measurement_payload(grid, cyber, est, now)))
-        prob = None
-        if self.detector is not None and est.converged:
-            prob = self.detector.probability(
-                est.vm_pu, est.va_degree, i_ka, cyber.rtt_ms, cyber.timed_out
-            )
-        assessment = assess_step(self._evidence(h, est, grid, cyber, loading, prob))
+        payload = self._measurement_payload(grid, cyber, telemetry, est, now, loading)
+        self._emit("measurements", finite(payload))
+        verdict = None
+        if self.detector is not None:
+            row = self.evidence.row(estimate=est, i_ka=i_ka, grid=grid, cyber=parts)
+            verdict = self.detector.verdict(row)
+        assessment = assess_step(self._evidence(h, est, grid, cyber, loading, verdict))
         self._emit("assessment", assessment_payload(assessment))
         plan: Plan | None = None
         policy = "none"
@@ -341,16 +347,25 @@ class ResponseEngine:
         carry = EngineCarry(rec, self.unreachable, self.rules.memory(), self.rid.entries())
         store.finish_hour(run_id, h, carry_json(carry), last=h == HOURS - 1)
         self.hours.append(rec)
+        self._cyber_parts.append(cyber_part)
         return rec
 
-    def _read(self, h: int) -> tuple[dict[str, Telemetry], list[Alert]]:
-        """The hour's poll and IDS alerts: from the journal when resuming, else the wire."""
+    def _read(self, h: int) -> tuple[dict[str, Telemetry], list[Alert], npt.NDArray[np.float64]]:
+        """The hour's poll, IDS alerts and the cyber part of its evidence row.
+
+        The cyber part sums up the master's transactions of the hour and the network tap's
+        counts. All three come from the journal when resuming, else from the wire.
+        """
         doc = self.store.journal_get(self.run_id, h, "telemetry")
         if doc is not None:
-            return telemetry_of(doc)
+            telemetry, alerts, journaled = telemetry_of(doc)
+            return telemetry, alerts, np.asarray(journaled, dtype=np.float64)
         telemetry, alerts = dict(self.wire.poll()), self.wire.drain_alerts()
-        self.store.journal_put(self.run_id, h, "telemetry", telemetry_json(telemetry, alerts))
-        return telemetry, alerts
+        records = hour_records(self.wire.records, h)
+        cyber = self.evidence.cyber_part(telemetry, records, alerts, self.wire.traffic())
+        doc = telemetry_json(telemetry, alerts, [float(v) for v in cyber])
+        self.store.journal_put(self.run_id, h, "telemetry", doc)
+        return telemetry, alerts, cyber
 
     def _emit(self, kind: str, payload: Mapping[str, object]) -> None:
         """Write one of the hour's events, keyed so that a resumed hour writes it once."""
@@ -372,7 +387,7 @@ class ResponseEngine:
         grid: GridReading,
         cyber: CyberReading,
         loading: npt.NDArray[np.float64],
-        prob: float | None,
+        verdict: DetectorVerdict | None,
     ) -> StepEvidence:
         names = self.model.branch_names
         opened = tuple(sorted(names[k] for k in grid.open_branches if k in names))
@@ -388,7 +403,8 @@ class ResponseEngine:
             device_rtt_ms=cyber.device_rtt_ms,
             unreachable_controllers=tuple(sorted(cyber.unreachable)),
             outaged_elements=opened,
-            detector_probability=prob,
+            detector_probability=None if verdict is None else verdict.p_abnormal,
+            detector_cause=None if verdict is None else verdict.cause,
         )
 
     def _rid(self, grid: GridReading) -> RidAdvice:
@@ -398,7 +414,13 @@ class ResponseEngine:
         return advice
 
     def _measurement_payload(
-        self, grid: GridReading, cyber: CyberReading, est: StateEstimate, now: Prediction
+        self,
+        grid: GridReading,
+        cyber: CyberReading,
+        telemetry: Mapping[str, Telemetry],
+        est: StateEstimate,
+        now: Prediction,
+        loading: npt.NDArray[np.float64],
     ) -> MeasurementsPayload:
         c = self.case
         values = settings_of(c, grid.settings)
@@ -415,6 +437,18 @@ class ResponseEngine:
             }
             for n in c.devices.names
         }
+        for n, t in telemetry.items():  # the RTUs' bus and branch rows
+            if n not in outstations:
+                rtt = float(t.rtt_ms) if np.isfinite(t.rtt_ms) else 0.0
+                outstations[n] = {"rtt_ms": rtt, "timed_out": bool(t.timed_out),
+                                  "reachable": not t.timed_out}  # fmt: skip
+        branches: dict[str, BranchPayload] = {}
+        for k, key in enumerate(self.model.branch_names):
+            pct = float(loading[k]) if k < loading.size and np.isfinite(loading[k]) else None
+            branches[f"{key[0]}-{key[1]}"] = {
+                "in_service": key not in grid.open_branches,
+                "loading_percent": pct,
+            }
         vm = est.vm_pu
         return {
             "vm_pu": [float(v) if np.isfinite(v) else 0.0 for v in vm],
@@ -428,6 +462,7 @@ class ResponseEngine:
                 "max_normalized_residual": finite(est.max_normalized_residual),
                 "median_normalized_residual": finite(est.median_normalized_residual),
             },
+            "branches": branches,
         }
 
     def _wait_for_decision(self, plan_id: int) -> None:

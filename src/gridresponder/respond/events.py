@@ -16,7 +16,13 @@ and an ``estimator`` block with ``converged``, ``flagged`` and the normalized re
      "devices": {"battery1": {"bus": 5, "p_mw": 0.0, "q_mvar": 10.0, ...}, ...},
      "cyber": {"outstations": {"battery1": {"rtt_ms": 150.2, "timed_out": true,
                                             "reachable": false}, ...},
-               "links": [{"src": "master", "dst": "battery1", "up": false}, ...]}}
+               "links": [{"src": "master", "dst": "battery1", "up": false}, ...]},
+     "branches": {"line-4": {"in_service": true, "loading_percent": 61.2}, ...}}
+
+  ``cyber.outstations`` has every device of the SCADA spec (the RTUs' ``Bus 7`` and
+  ``Line 4-5`` rows too); ``branches`` is keyed ``line-<index>`` / ``trafo-<index>``
+  (pandapower indices; parallel lines differ) with the breaker state the telemetry reports
+  and the loading of the engine's model at the estimate (null when it diverged).
 
 ``alert`` — one alert (``payloads.AlertPayload``)::
 

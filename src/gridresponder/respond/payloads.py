@@ -29,9 +29,11 @@ def assessment_payload(a: Any) -> dict[str, Any]:
         "violated_buses": [[int(b), float(v)] for b, v in a.violated_buses],
         "overloaded_branches": [[n, float(p)] for n, p in a.overloaded_branches],
         "unreachable": list(a.unreachable_controllers),
+        "outaged_elements": list(a.outaged_elements),
         "controllability_lost": bool(a.controllability_lost),
         "reasons": list(a.reasons),
         "detector_probability": d.get("detector_probability"),
+        "cause": d.get("cause"),
     }
 
 
@@ -69,10 +71,21 @@ class OutstationPayload(TypedDict):
 
 
 class CyberPayload(TypedDict):
-    """The cyber block of a ``measurements`` event."""
+    """The cyber block of a ``measurements`` event.
+
+    ``outstations`` is keyed by every device the SCADA spec names (controllable devices and
+    the bus and branch rows of the RTUs): the poll of its outstation.
+    """
 
     outstations: dict[str, OutstationPayload]
     links: list[dict[str, Any]]
+
+
+class BranchPayload(TypedDict):
+    """One branch in a ``measurements`` event (keyed ``line-<index>`` / ``trafo-<index>``)."""
+
+    in_service: bool
+    loading_percent: float | None
 
 
 class EstimatorPayload(TypedDict):
@@ -93,3 +106,4 @@ class MeasurementsPayload(TypedDict):
     devices: dict[str, DevicePayload]
     cyber: CyberPayload
     estimator: EstimatorPayload
+    branches: dict[str, BranchPayload]

@@ -2,18 +2,16 @@
 
 The response engine (``gridresponder.respond.engine``) accepts any object with the
 :class:`~gridresponder.respond.engine.Detector` protocol; it never trains one (it would need
-the plant's truth and the scenario). :func:`fit_case_detector` trains one per *case*, not per
-scenario: a fusion dataset (``gridresponder.env.fusion_data.generate_dataset``, the DNP3 layer
-running) of ``normal`` plus every predefined scenario of the case
-(``gridresponder.cases.scenarios.scenario_names``), ``days_per_scenario`` scenario-days each,
-every one drawn from ``gridresponder.cases.calendar.TRAIN_DAYS``, so the validation and test
-days the engine is scored on are never seen. The model is
-``gridresponder.fusion.online.OnlineDetector`` (log1p RTT → scaler → PCA → gradient-boosted
-trees, no t-SNE in the online path).
-
-The RTT feature is the one the engine computes (``respond.reading``: the largest RTT over the
-controllable devices' outstations, a timed-out poll counting as the timeout), so the dataset
-monitors exactly those outstations rather than only the attacked ones.
+the plant's truth). :func:`fit_case_detector` trains one per *case*, never per scenario, on a
+fusion dataset of the plant (:func:`gridresponder.datasets.generate_dataset`: independent
+cyber, physical, cyber-physical and benign processes; the control centre's poll, estimate and
+evidence row as features) whose scenario-days are all drawn from
+``gridresponder.cases.calendar.TRAIN_DAYS``, so the validation and test days the engine is
+scored on are never seen. The model is ``gridresponder.fusion.online.OnlineDetector``
+(scaler → PCA over the physical columns → gradient-boosted trees for abnormal and for the
+four-way cause; no t-SNE in the online path). Its rows are the engine's own
+(:class:`~gridresponder.respond.evidence.EvidenceBuilder`): the dataset builds them with the
+same code from what the control centre received.
 """
 
 from __future__ import annotations
@@ -28,17 +26,13 @@ import numpy.typing as npt
 
 from gridresponder.cases import load_case
 from gridresponder.cases.calendar import TRAIN_DAYS
-from gridresponder.cases.scenarios import get_scenario, scenario_names
-from gridresponder.env.fusion_data import DatasetConfig, cyber_plan, generate_dataset
+from gridresponder.datasets import DatasetConfig, generate_dataset
 from gridresponder.errors import InputError
-from gridresponder.fusion.features import FeatureSpec, validate_table
+from gridresponder.fusion.features import CAUSES
 from gridresponder.fusion.online import OnlineDetector
-from gridresponder.fusion.table import feature_row
+from gridresponder.respond.evidence import DetectorVerdict, FeatureLayout
 
 logger = logging.getLogger(__name__)
-
-#: Hours per scenario-day in a fusion dataset.
-_HOURS = 24
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -46,117 +40,79 @@ class EngineDetector:
     """A fitted per-case detector with the engine's ``Detector`` protocol.
 
     Attributes:
-        detector: the fitted online detector.
-        spec: the feature spec (bus and branch columns of the case).
+        detector: the fitted online detector (abnormal and four-way cause).
+        layout: the engine's evidence row layout of the case.
         case_name: the case it was trained for.
-        scenarios: the scenarios of its training set (``normal`` first).
         training_days_of_year: the distinct days of the year (0..363) its rows were drawn on.
         n_rows: training rows (hours).
         fit_s: wall time of dataset generation plus fitting, seconds.
     """
 
     detector: OnlineDetector
-    spec: FeatureSpec
+    layout: FeatureLayout
     case_name: str
-    scenarios: tuple[str, ...]
     training_days_of_year: tuple[int, ...]
     n_rows: int
     fit_s: float
+    _take: npt.NDArray[np.int64]
 
-    def probability(
-        self,
-        vm_pu: npt.NDArray[np.float64],
-        va_degree: npt.NDArray[np.float64],
-        i_ka: npt.NDArray[np.float64],
-        rtt_ms: float,
-        timed_out: bool,
-    ) -> float:
-        """Probability that the hour is abnormal (unstable), from the fused row.
-
-        Args:
-            vm_pu: (n_bus,) estimated voltage magnitudes, per unit.
-            va_degree: (n_bus,) estimated voltage angles, degrees.
-            i_ka: (n_branch,) branch currents of the engine's model, kA (lines, then
-                transformers); NaN entries count as 0 kA.
-            rtt_ms: the master's largest RTT over the controllable devices, ms.
-            timed_out: a controllable device's poll timed out.
-
-        Returns:
-            The probability in [0, 1]; 1.0 for a diverged state (non-finite voltages).
+    def verdict(self, row: npt.NDArray[np.float64]) -> DetectorVerdict:
+        """The verdict on one evidence row (``FeatureLayout`` order, ``(n_columns,)``).
 
         Raises:
-            InputError: an array does not match the case's buses or branches.
+            InputError: a row of the wrong length.
         """
-        vm = np.asarray(vm_pu, dtype=np.float64)
-        va = np.asarray(va_degree, dtype=np.float64)
-        if not (np.all(np.isfinite(vm)) and np.all(np.isfinite(va))):
-            return 1.0
-        row = feature_row(
-            self.spec,
-            vm_pu=vm,
-            va_degree=va,
-            i_ka=np.nan_to_num(np.asarray(i_ka, dtype=np.float64)),
-            rtt_ms=float(rtt_ms),
-            rtt_timed_out=bool(timed_out),
-            columns=self.detector.columns,
-        )
-        p, _ = self.detector.score(row)
-        return float(p)
+        x = np.asarray(row, dtype=np.float64).reshape(-1)
+        if x.size != len(self.layout.columns):
+            msg = f"evidence row needs {len(self.layout.columns)} values, got {x.size}"
+            raise InputError(msg)
+        p, causes = self.detector.score_cause(x[self._take])
+        return DetectorVerdict(float(p), CAUSES[int(np.argmax(causes))], tuple(causes))
 
 
 @functools.lru_cache(maxsize=8)
 def fit_case_detector(
-    case_name: str, *, seed: int = 0, days_per_scenario: int = 6
+    case_name: str, *, seed: int = 0, days: int = 60, workers: int = 2
 ) -> EngineDetector:
     """Train the engine's detector for a case on training days only (cached per arguments).
 
     Args:
         case_name: a case name (``load_case``).
         seed: the one seed of the dataset and of the fit.
-        days_per_scenario: scenario-days per scenario (24 rows each).
+        days: scenario-days of the training dataset (24 rows each; about 3 s each, most of
+            it the state estimator).
+        workers: processes generating the dataset (the detector is the same for any).
 
     Returns:
         The fitted detector.
 
     Raises:
-        InputError: an unknown case, or ``days_per_scenario < 1``.
+        InputError: an unknown case, or ``days < 1``.
     """
-    if isinstance(days_per_scenario, bool) or days_per_scenario < 1:
-        msg = f"days_per_scenario must be >= 1, got {days_per_scenario!r}"
-        raise InputError(msg)
+    if isinstance(days, bool) or days < 1:
+        raise InputError(f"days must be >= 1, got {days!r}")
     t0 = time.perf_counter()
     case = load_case(case_name)
-    names = scenario_names(case_name)
-    scenarios = [get_scenario(case_name, n) for n in names]
-    devices = case.devices.names
-    plan = cyber_plan(case, scenarios, DatasetConfig())
-    monitored = tuple(sorted({plan.outstation_of(d) for d in devices}))
-    config = DatasetConfig(days=TRAIN_DAYS, monitored=monitored)
-    df = generate_dataset(
-        case, scenarios, days_per_scenario * _HOURS * len(scenarios), seed=seed, config=config
-    )
-    spec = validate_table(df)
+    cfg = DatasetConfig(days=TRAIN_DAYS)
+    df = generate_dataset(case, days, seed=seed, config=cfg, workers=workers)
     detector = OnlineDetector.fit(df, seed=seed)
+    layout = FeatureLayout.of(case)
+    index = {c: k for k, c in enumerate(layout.columns)}
+    missing = [c for c in detector.columns if c not in index]
+    if missing:  # the dataset's columns are the layout's: this is a programming error
+        raise InputError(f"detector column {missing[0]!r} is not in the evidence layout")
+    take = np.array([index[c] for c in detector.columns], dtype=np.int64)
     fit_s = time.perf_counter() - t0
-    days = tuple(sorted({int(d) for d in df["day_of_year"]}))
+    doy = tuple(sorted({int(d) for d in df["day_of_year"]}))
     logger.info(
-        "%s detector: fitted in %.1f s on %d rows (%d unstable) of %s, %d training days",
+        "%s detector: fitted in %.1f s on %d rows (%d abnormal), %d training days",
         case_name,
         fit_s,
         len(df),
         int(df["label"].sum()),
-        ", ".join(names),
-        len(days),
+        len(doy),
     )
-    return EngineDetector(
-        detector=detector,
-        spec=spec,
-        case_name=case_name,
-        scenarios=tuple(names),
-        training_days_of_year=days,
-        n_rows=len(df),
-        fit_s=fit_s,
-    )
+    return EngineDetector(detector, layout, case_name, doy, len(df), fit_s, take)
 
 
 __all__ = ["EngineDetector", "fit_case_detector"]

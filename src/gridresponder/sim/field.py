@@ -3,8 +3,8 @@
 In the field, devices keep their state when the control centre's process dies. Our plant
 lives in the same process as the engine, so :class:`FieldJournal` keeps, next to the event
 store, every operation the plant went through (the hours begun and ended, and every poll,
-send and IDS drain that reached it, each written *before* it is carried out). A run resumed
-after a crash rebuilds the plant and replays the journal (:func:`replay`): the plant is
+send, IDS drain and tap drain that reached it, each written *before* it is carried out). A
+run resumed after a crash rebuilds the plant and replays the journal (:func:`replay`): the plant is
 deterministic for a given sequence of operations, so it is exactly where the crash left it,
 including the commands whose outcome the control centre never recorded. The engine is then
 handed the same master wire, journaled again (:class:`JournaledWire`).
@@ -24,6 +24,8 @@ from typing import IO, Any, Protocol
 
 from gridresponder.cyber.channel import CommandOutcome, Telemetry
 from gridresponder.cyber.ids import Alert
+from gridresponder.cyber.master import TransactionRecord
+from gridresponder.cyber.traffic import TrafficSummary
 from gridresponder.errors import InputError
 from gridresponder.respond.reading import MasterWire
 
@@ -129,6 +131,16 @@ class JournaledWire:
         self._journal.record({"op": "drain"})
         return list(self._wire.drain_alerts())
 
+    def traffic(self) -> TrafficSummary:
+        """Journal, then drain the network tap's counts."""
+        self._journal.record({"op": "traffic"})
+        return self._wire.traffic()
+
+    @property
+    def records(self) -> list[TransactionRecord]:
+        """The master's transaction log (a read: nothing to journal)."""
+        return list(self._wire.records)
+
 
 class JournaledHours:
     """Begins and ends the plant's hours, journaling each first."""
@@ -167,6 +179,8 @@ def replay(ops: Iterable[Mapping[str, Any]], driver: HourDriver, wire: MasterWir
             wire.send({str(k): float(v) for k, v in op["commands"].items()})
         elif kind == "drain":
             wire.drain_alerts()
+        elif kind == "traffic":
+            wire.traffic()
         else:
             raise InputError(f"field journal: unknown operation {kind!r}")
         n += 1
