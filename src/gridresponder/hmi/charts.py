@@ -104,7 +104,7 @@ def heatmap_svg(view: GridView) -> Markup:
 
 
 def _colorbar(x: float, y: float, h: float, lo: float, hi: float) -> list[str]:
-    stops = "".join(f'<stop offset="{1 - t:g}" stop-color="{c}"/>' for t, c in _VM_SCALE)
+    stops = "".join(f'<stop offset="{1 - t:g}" stop-color="{c}"/>' for t, c in reversed(_VM_SCALE))
     out = [
         f'<defs><linearGradient id="vm-scale" x1="0" y1="0" x2="0" y2="1">{stops}'
         "</linearGradient></defs>",

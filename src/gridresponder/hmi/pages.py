@@ -21,6 +21,7 @@ NAV = (
     ("/assessment", "Assessment"),
     ("/rid", "RID"),
     ("/recommendations", "Recommendations"),
+    ("/timeline", "Timeline"),
 )
 
 

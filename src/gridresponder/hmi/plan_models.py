@@ -57,7 +57,9 @@ class RecommendationOut(BaseModel):
     description: str
     effect: EffectOut = Field(description="the predicted effect of this command alone")
     rid_role: str
+    rid_words: str = Field(default="", description="the RID role in words")
     sensitivity: float
+    fixes: str = Field(default="", description="what this command alone does, in words")
     status: str = Field(
         description="pending, approved, rejected, dropped, superseded, applied, failed or held"
     )

@@ -44,7 +44,8 @@ def run_out(run: RunInfo | None) -> RunOut | None:
     )  # fmt: skip
 
 
-def _num(x: Any) -> float | None:
+def num(x: Any) -> float | None:
+    """``x`` as a finite float, or None (a missing or malformed payload value)."""
     return float(x) if isinstance(x, int | float) and math.isfinite(float(x)) else None
 
 
@@ -63,9 +64,10 @@ def vm_state(vm: float | None, s: HmiSettings) -> VmState:
     return "high" if vm > band.hi_pu else "ok"
 
 
-def _vm(payload: dict[str, Any]) -> tuple[list[int], list[float | None]]:
+def vm_of(payload: dict[str, Any]) -> tuple[list[int], list[float | None]]:
+    """(bus numbers, voltages in pu or None) of a ``measurements`` payload."""
     raw = payload.get("vm_pu")
-    vm = [_num(v) for v in raw] if isinstance(raw, list) else []
+    vm = [num(v) for v in raw] if isinstance(raw, list) else []
     buses = payload.get("bus_numbers")
     if not (isinstance(buses, list) and len(buses) == len(vm)):
         buses = list(range(1, len(vm) + 1))
@@ -79,6 +81,11 @@ def _by_hour(events: list[Event]) -> dict[int, Event]:
     return dict(sorted(out.items()))
 
 
+def measurements_of_hour(store: EventStore, run_id: int) -> dict[int, Event]:
+    """Hour → the run's latest ``measurements`` event of that hour, hours ascending."""
+    return _by_hour(store.events(run_id, "measurements"))
+
+
 def status_view(store: EventStore, run: RunInfo | None, s: HmiSettings) -> StatusOut:
     """The banner: latest hour, voltage extremes, violations, assessment, pending count."""
     out = StatusOut(run=run_out(run), last_event_id=store.last_event_id())
@@ -86,11 +93,11 @@ def status_view(store: EventStore, run: RunInfo | None, s: HmiSettings) -> Statu
         return out
     meas = store.latest(run.id, "measurements")
     if meas is not None:
-        vm = [v for v in _vm(meas.payload)[1] if v is not None]
+        vm = [v for v in vm_of(meas.payload)[1] if v is not None]
         out.hour = meas.hour
         out.vm_min, out.vm_max = (min(vm), max(vm)) if vm else (None, None)
         out.n_violations = sum(vm_state(v, s) != "ok" for v in vm)
-        out.losses_mw = _num(meas.payload.get("losses_mw"))
+        out.losses_mw = num(meas.payload.get("losses_mw"))
     assess = store.latest(run.id, "assessment")
     if assess is not None:
         out.normal = bool(assess.payload.get("normal", True))
@@ -109,11 +116,11 @@ def grid_view(store: EventStore, run: RunInfo | None, s: HmiSettings) -> GridVie
     if not hours:
         return view
     last = list(hours.values())[-1]
-    buses, vm_last = _vm(last.payload)
+    buses, vm_last = vm_of(last.payload)
     index = {b: i for i, b in enumerate(buses)}
     matrix: list[list[float | None]] = [[None] * len(hours) for _ in buses]
     for j, ev in enumerate(hours.values()):
-        for b, v in zip(*_vm(ev.payload), strict=True):
+        for b, v in zip(*vm_of(ev.payload), strict=True):
             if b in index:
                 matrix[index[b]][j] = v
     devices = last.payload.get("devices")
@@ -121,7 +128,7 @@ def grid_view(store: EventStore, run: RunInfo | None, s: HmiSettings) -> GridVie
     view.latest = [
         BusRow(bus=b, vm_pu=v, state=vm_state(v, s)) for b, v in zip(buses, vm_last, strict=True)
     ]
-    view.losses_mw = _num(last.payload.get("losses_mw"))
+    view.losses_mw = num(last.payload.get("losses_mw"))
     if isinstance(devices, dict):
         view.devices = {str(k): v for k, v in devices.items() if isinstance(v, dict)}
     return view
@@ -145,7 +152,7 @@ def cyber_view(store: EventStore, run: RunInfo | None, s: HmiSettings) -> CyberV
     stations = cyber.get("outstations")
     for name, st in (stations if isinstance(stations, dict) else {}).items():
         st = st if isinstance(st, dict) else {}
-        rtt, timed_out = _num(st.get("rtt_ms")), bool(st.get("timed_out", False))
+        rtt, timed_out = num(st.get("rtt_ms")), bool(st.get("timed_out", False))
         reachable = bool(st.get("reachable", not timed_out))
         slow = rtt is not None and rtt >= s.rtt_slow_ms
         state: Literal["ok", "slow", "down"] = (
@@ -164,7 +171,7 @@ def cyber_view(store: EventStore, run: RunInfo | None, s: HmiSettings) -> CyberV
         for ev in hours.values():
             st = _cyber(ev.payload).get("outstations", {})
             one = st.get(name) if isinstance(st, dict) else None
-            series.append(_num(one.get("rtt_ms")) if isinstance(one, dict) else None)
+            series.append(num(one.get("rtt_ms")) if isinstance(one, dict) else None)
         view.rtt_history[name] = series
     return view
 

@@ -15,6 +15,7 @@ from gridresponder.hmi.routes import (
     overview,
     plans,
     rid,
+    timeline,
 )
 
 ROUTERS: tuple[APIRouter, ...] = (
@@ -26,6 +27,7 @@ ROUTERS: tuple[APIRouter, ...] = (
     assessment.router,
     rid.router,
     plans.router,
+    timeline.router,
     events.router,
     docs.router,
 )

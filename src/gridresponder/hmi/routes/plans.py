@@ -39,6 +39,7 @@ from gridresponder.hmi.deps import (
     PageCsrfForm,
     PageUser,
     RunQuery,
+    SettingsDep,
     StoreDep,
     resolve_run,
 )
@@ -54,11 +55,13 @@ from gridresponder.hmi.plan_models import (
 )
 from gridresponder.hmi.plan_views import (
     conflict_detail,
+    history_groups,
     one_plan,
     plans_view,
     recommendation_out,
     recommendations_view,
 )
+from gridresponder.hmi.views import band_of
 from gridresponder.respond.events import DecisionConflictError, Plan
 from gridresponder.respond.store import EventStore
 
@@ -77,15 +80,17 @@ def _decide(
 
 
 @router.get("/api/plans", response_model=PlansView)
-def api_plans(store: StoreDep, _: ApiUser, run: RunQuery = None) -> PlansView:
+def api_plans(
+    store: StoreDep, settings: SettingsDep, _: ApiUser, run: RunQuery = None
+) -> PlansView:
     """The run's plans: the current (pending) one first, then the others newest first."""
-    return plans_view(store, resolve_run(store, run))
+    return plans_view(store, resolve_run(store, run), band_of(settings))
 
 
 @router.get("/api/plans/{plan_id}", response_model=PlanOut)
-def api_plan(store: StoreDep, _: ApiUser, plan_id: int) -> PlanOut:
+def api_plan(store: StoreDep, settings: SettingsDep, _: ApiUser, plan_id: int) -> PlanOut:
     """One plan with its commands."""
-    return one_plan(store, plan_id)
+    return one_plan(store, plan_id, band_of(settings))
 
 
 @router.post("/api/plans/{plan_id}/decision", response_model=PlanOut)
@@ -142,11 +147,16 @@ def api_decide_gone(
 
 @router.get("/recommendations", response_class=HTMLResponse)
 def recommendations_page(
-    request: Request, store: StoreDep, session: PageUser, run: RunQuery = None
+    request: Request,
+    store: StoreDep,
+    settings: SettingsDep,
+    session: PageUser,
+    run: RunQuery = None,
 ) -> HTMLResponse:
     """The plans page: the current plan and its decision form, then the history."""
     info = resolve_run(store, run)
-    ctx = {"view": plans_view(store, info), "max_reason": MAX_REASON}
+    view = plans_view(store, info, band_of(settings))
+    ctx = {"view": view, "groups": history_groups(view), "max_reason": MAX_REASON}
     return render_page(request, "recommendations.html", session, info, ctx)
 
 

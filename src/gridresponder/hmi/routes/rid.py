@@ -1,4 +1,4 @@
-"""RID tables: device roles and control-support groups."""
+"""RID: device roles, control-support groups and the report's details, as tables."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ from fastapi.responses import HTMLResponse
 from gridresponder.hmi.deps import ApiUser, PageUser, RunQuery, StoreDep, resolve_run
 from gridresponder.hmi.models import RidView
 from gridresponder.hmi.pages import render_page
+from gridresponder.hmi.rid_views import rid_matrix_svg, rid_tables
 from gridresponder.hmi.views import rid_view
 
 router = APIRouter(tags=["rid"])
@@ -25,4 +26,7 @@ def rid_page(
 ) -> HTMLResponse:
     """The RID page."""
     info = resolve_run(store, run)
-    return render_page(request, "rid.html", session, info, {"view": rid_view(store, info)})
+    ev = None if info is None else store.latest(info.id, "rid")
+    tables = rid_tables(ev.payload if ev is not None else {})
+    ctx = {"view": rid_view(store, info), "t": tables, "matrix": rid_matrix_svg(tables)}
+    return render_page(request, "rid.html", session, info, ctx)
