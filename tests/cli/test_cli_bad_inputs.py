@@ -202,6 +202,7 @@ KIND_OF: dict[str, str] = {
     "--env-steps": "count",
     "--rows": "rows",
     "--limit": "count",
+    "--importance-repeats": "nonneg_int",
     # floats
     "--load-scale": "positive",
     "--decision-timeout": "seconds",
@@ -338,6 +339,7 @@ VALUE_KINDS: dict[str, st.SearchStrategy[str]] = {
     "port": _ints(_below(1), _above(65535)),
     "dnp3_address": _ints(_below(0), _above(65519)),
     "count": _ints(_below(1)),
+    "nonneg_int": _ints(_below(0)),
     "rows": _ints(_below(50)),
     "feedback_hours": _ints(_below(0), _above(12)),
     "order": _ints(st.integers().filter(lambda n: n not in (1, 2))),

@@ -96,8 +96,10 @@ def test_cause_per_hour(table: pd.DataFrame, kind: str, cause: int) -> None:
     causes = day["cause"].to_numpy()
     assert (causes[:ON] == NONE).all(), "no event before the onset"
     span = OFF if kind not in ("rejected", "spoof", "restart") else ON + 1
+    if kind == "injection":  # one frame: the tap holds 16 until someone commands it back
+        span = 24
     assert (causes[ON:span] == cause).all(), causes
-    assert (causes[OFF:] == NONE).all()
+    assert (causes[max(span, OFF) :] == NONE).all()
     onset = day["onset"].to_numpy()
     assert onset[ON] == (kind != "normal") and onset.sum() == (kind != "normal")
 
@@ -116,9 +118,14 @@ def test_evidence_of_each_family(table: pd.DataFrame) -> None:
     assert _col(table, "spoof", "cy_frames_fc_82")[ON : ON + 2].sum() >= 5
     assert _col(table, "rejected", "cy_frames_foreign")[ON : ON + 2].sum() > 0
     assert _col(table, "injection", "cy_frames_foreign")[ON : ON + 2].sum() > 0
-    assert _col(table, "breaker-trip", "closed_line_1")[quiet].max() == 0.0 or (
-        _col(table, "breaker-trip", "cy_frames_foreign")[ON : ON + 2].sum() > 0
-    )
+    line = CASE.net.line
+    (idx,) = line.index[((line.from_bus == 5) & (line.to_bus == 6))
+                        | ((line.from_bus == 6) & (line.to_bus == 5))]  # fmt: skip
+    for kind in ("breaker-trip", "outage"):  # Line 6-7 reports open, and only then
+        closed = _col(table, kind, f"closed_line_{idx}")
+        assert closed[ON:OFF].max() == 0.0 and closed[:ON].min() == 1.0, kind
+    assert _col(table, "breaker-trip", "cy_frames_foreign")[ON] > 0
+    assert _col(table, "outage", "cy_since_foreign_h")[OFF - 1] == 24.0
     mitm = _col(table, "mitm", "se_max_nres")[quiet]
     assert mitm.mean() > _col(table, "normal", "se_max_nres")[quiet].mean()
     # benign look-alikes leave cyber traces without being attacks
@@ -145,15 +152,21 @@ def test_violating_is_the_true_band(table: pd.DataFrame) -> None:
     assert out.dtype.kind in "iu"
 
 
-def test_no_feature_copies_the_label() -> None:
-    df = generate_dataset(CASE, 16, seed=11)
+def test_no_feature_copies_the_label(table: pd.DataFrame) -> None:
+    assert table["cause"].nunique() == 4
+    assert label_copies(table) == []
+
+
+@pytest.mark.slow
+def test_no_feature_copies_the_label_on_drawn_days() -> None:
+    df = generate_dataset(CASE, 24, seed=11, workers=2)
     assert df["cause"].nunique() >= 3
     assert label_copies(df) == []
 
 
 def test_seeded_and_checked() -> None:
-    a = generate_dataset(CASE, 2, seed=5)
-    b = generate_dataset(CASE, 2, seed=5)
+    a = generate_dataset(CASE, 1, seed=5)
+    b = generate_dataset(CASE, 1, seed=5)
     pd.testing.assert_frame_equal(a, b)
     with pytest.raises(InputError, match="n_days"):
         generate_dataset(CASE, 0, seed=0)

@@ -47,6 +47,14 @@ def _day(tmp: Path, case: str, scenario: str, **kw: Any) -> Path:
     return db
 
 
+def _monitored(case: str) -> set[str]:
+    """Branch ids whose breaker an RTU reports (the others are drawn unknown)."""
+    from gridresponder.cases.scada import ScadaSpec
+
+    rows = ScadaSpec.of(load_case(case)).of_kind("branch")
+    return {f"{e}-{i}" for e, i in (r.element for r in rows)}
+
+
 def _branch_id(case: str, kind: str, a: int, b: int) -> str:
     """The pandapower index of the branch between case buses ``a`` and ``b``."""
     net = load_case(case).net
@@ -90,7 +98,11 @@ def test_the_diagram_after_an_outage(
                 zip(ids, marks.evaluate_all("els => els.map(e => e.dataset.state)"), strict=True)
             )
             assert states[tripped] == state
-            assert {s for i, s in states.items() if i != tripped} == {"in-service"}
+            monitored = _monitored(case)  # branches an RTU reports the breaker of
+            assert {s for i, s in states.items() if i != tripped and i in monitored} == {
+                "in-service"
+            }
+            assert {s for i, s in states.items() if i not in monitored} <= {"unknown"}
             if state == "open":  # colour and text: the word is drawn on it
                 expect(fig.locator(f'[data-branch="{tripped}"] text.state-word')).to_have_text(
                     "open"
@@ -105,8 +117,8 @@ def test_an_unreachable_outstation(tmp_path: Path, browser: Any) -> None:
         page.goto(f"{base}/cyber?hour=3")
         bat = page.locator('[data-outstation="C/Battery 1"]')
         expect(bat).to_have_attribute("data-state", "reachable")
-        page.goto(f"{base}/cyber?hour=6")  # the DoS begins: no answer, no IDS alert yet
-        expect(bat).to_have_attribute("data-state", "timed-out")
+        page.goto(f"{base}/cyber?hour=6")  # the DoS begins: no answer, and its SYN flood
+        expect(bat).to_have_attribute("data-poll-state", "timed-out")  # alerts on the tap
         expect(bat).to_contain_text("timed out")
         page.goto(f"{base}/cyber?hour=8")  # the IDS has seen the flood: pinned on it
         expect(bat).to_have_attribute("data-state", "attacked")

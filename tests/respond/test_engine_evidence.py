@@ -68,7 +68,9 @@ def test_row_record_and_resume(store: EventStore) -> None:
     assert set(branches) == {f"line-{i}" for i in CASE.net.line.index} | {
         f"trafo-{i}" for i in CASE.net.trafo.index
     }
-    assert all(b["in_service"] for b in branches.values())
+    monitored = {f"{e}-{i}" for e, i in (r.element for r in scada.of_kind("branch"))}
+    assert all(b["in_service"] is True for k, b in branches.items() if k in monitored)
+    assert all(b["in_service"] is None for k, b in branches.items() if k not in monitored)
     # a new engine on the same run picks up where the journal ends, with the same memory
     det2 = RecordingDetector()
     again = ResponseEngine(cfg, store, plant.wire(), detector=det2, run_id=engine.run_id)

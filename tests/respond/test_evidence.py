@@ -75,7 +75,7 @@ def test_layout_columns_unique_and_ordered() -> None:
     nb, nbr = len(CASE.bus_numbers), len(CASE.net.line) + len(CASE.net.trafo)
     assert lay.columns[0] == f"vm_pu_{CASE.bus_numbers[0]}"
     assert lay.columns[2 * nb + nbr] == f"closed_line_{CASE.net.line.index[0]}"
-    assert lay.columns[-1] == "cy_since_timeout_h" and "rtt_timed_out" in lay.columns
+    assert lay.columns[-1] == "cy_uncommanded" and "rtt_timed_out" in lay.columns
     assert {f"cy_ids_{r.gid}_{r.sid}" for r in RULES} <= set(lay.columns)
 
 
@@ -88,7 +88,7 @@ def test_physical_part_from_estimate_and_breakers() -> None:
     cyber = [np.zeros(len(b.cyber_columns))]
     lines = [int(i) for i in CASE.net.line.index]
     opened = frozenset({("line", lines[2])})
-    row = b.row(estimate=_estimate(), i_ka=i_ka, grid=_grid(opened), cyber=cyber)
+    row = b.row(estimate=_estimate(), i_ka=i_ka, grid=_grid(opened), cyber=cyber, commanded={})
     col = dict(zip(lay.columns, row, strict=True))
     assert col[f"vm_pu_{lay.buses[-1]}"] == pytest.approx(1.04)
     assert col[f"va_degree_{lay.buses[0]}"] == pytest.approx(-5.0)
@@ -97,7 +97,7 @@ def test_physical_part_from_estimate_and_breakers() -> None:
     assert col[f"closed_line_{lines[2]}"] == 0.0 and col[f"closed_line_{lines[0]}"] == 1.0
     assert col["se_converged"] == 1.0 and col["se_chi2_ratio"] == pytest.approx(0.5)
     assert col["se_max_nres"] == pytest.approx(2.5) and col["se_flagged"] == 1.0
-    diverged = b.row(estimate=_estimate(False), i_ka=i_ka, grid=_grid(), cyber=cyber)
+    diverged = b.row(estimate=_estimate(False), i_ka=i_ka, grid=_grid(), cyber=cyber, commanded={})
     d = dict(zip(lay.columns, diverged, strict=True))
     assert d["se_converged"] == 0.0 and d[f"vm_pu_{lay.buses[0]}"] == 0.0
     assert np.all(np.isfinite(diverged))
@@ -165,10 +165,12 @@ def test_hour_records_window() -> None:
 def test_row_checks_lengths() -> None:
     b = EvidenceBuilder(CASE)
     with pytest.raises(InputError, match="wrong length"):
-        b.row(estimate=_estimate(), i_ka=np.zeros(2), grid=_grid(), cyber=[np.zeros(3)])
+        b.row(
+            estimate=_estimate(), i_ka=np.zeros(2), grid=_grid(), cyber=[np.zeros(3)], commanded={}
+        )
     assert not math.isnan(b.row(
         estimate=_estimate(), i_ka=np.zeros(len(b.layout.branches)), grid=_grid(),
-        cyber=[np.zeros(len(b.cyber_columns))],
+        cyber=[np.zeros(len(b.cyber_columns))], commanded={},
     ).sum())  # fmt: skip
 
 
@@ -183,13 +185,13 @@ def test_memory_of_the_day() -> None:
     alert[cols.index("cy_ids_any")] = 1
     parts = [quiet, foreign, quiet, alert, quiet, quiet]
     row = b.row(estimate=_estimate(), i_ka=np.zeros(len(b.layout.branches)), grid=_grid(),
-                cyber=parts)  # fmt: skip
+                cyber=parts, commanded={})  # fmt: skip
     col = dict(zip(b.layout.columns, row, strict=True))
     assert col["cy_since_foreign_h"] == 4.0  # hour 1 seen from hour 5
     assert col["cy_since_alert_h"] == 2.0
     assert col["cy_since_p1_h"] == 24.0 and col["cy_since_timeout_h"] == 24.0
     now = b.row(estimate=_estimate(), i_ka=np.zeros(len(b.layout.branches)), grid=_grid(),
-                cyber=[*parts, foreign])  # fmt: skip
+                cyber=[*parts, foreign], commanded={})  # fmt: skip
     assert dict(zip(b.layout.columns, now, strict=True))["cy_since_foreign_h"] == 0.0
 
 
@@ -201,9 +203,31 @@ def test_injection_shares() -> None:
     p[0], p[4], p[6] = 150.0, -90.0, -60.0
     est = StateEstimate(**{**{f: getattr(est, f) for f in est.__slots__}, "bus_p_mw": p})
     row = b.row(estimate=est, i_ka=np.zeros(len(b.layout.branches)), grid=_grid(),
-                cyber=[np.zeros(len(b.cyber_columns))])  # fmt: skip
+                cyber=[np.zeros(len(b.cyber_columns))], commanded={})  # fmt: skip
     col = dict(zip(b.layout.columns, row, strict=True))
     bus = b.layout.buses
     assert col[f"se_p_share_{bus[0]}"] == pytest.approx(1.0)
     assert col[f"se_p_share_{bus[4]}"] == pytest.approx(-0.6)
     assert col[f"se_p_share_{bus[6]}"] == pytest.approx(-0.4)
+
+
+def test_uncommanded_settings() -> None:
+    """A device that reports other than its last delivered command is counted."""
+    b = EvidenceBuilder(CASE)
+    caps, taps = [x.name for x in CASE.capacitors], [x.name for x in CASE.oltcs]
+    bat = CASE.batteries[0]
+    settings = DeviceSettings((True, False), (2, 0, 0), (0.0,), (0.0,))
+    commanded = {caps[0]: 1.0, caps[1]: 1.0, taps[0]: 5.0, taps[2]: 9.0, bat.name: 3.0}
+
+    def count(soc: float) -> float:
+        grid = GridReading((), settings, (soc,), frozenset(), frozenset({taps[2]}))
+        row = b.row(estimate=_estimate(), i_ka=np.zeros(len(b.layout.branches)), grid=grid,
+                    cyber=[np.zeros(len(b.cyber_columns))], commanded=commanded)  # fmt: skip
+        return dict(zip(b.layout.columns, row, strict=True))["cy_uncommanded"]
+
+    # caps[1] (off, commanded on), taps[0] (2, commanded 5) and the battery (0 MW, commanded
+    # 3 MW of discharge it can deliver at half charge); taps[2] is stale, taps[1] was never
+    # commanded
+    assert count(0.5) == 3
+    # an empty battery's controller delivers 0 MW of the 3 MW: that is no injection
+    assert count(bat.soc_min) == 2

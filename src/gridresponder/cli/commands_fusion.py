@@ -179,16 +179,14 @@ def dataset_cmd(
         str,
         typer.Option(
             "--split",
-            help="Days of the year to draw from: train+validation (default; the test days are "
-            "the engine's), train, validation or test.",
+            help="Days to draw from: train+validation, train, validation or test.",
         ),
     ] = "train+validation",
     scenarios: Annotated[
         str | None,
         typer.Option(
             "--scenarios",
-            help="Run these scenarios (names or .toml files, comma-separated) instead of "
-            "drawing: each one --days times.",
+            help="Scenario names or .toml files (comma-separated), each run --days times.",
         ),
     ] = None,
     seed: Annotated[int, typer.Option("--seed", help="Seed of every random choice.")] = 0,

@@ -13,7 +13,8 @@ cyber          ``p_cyber``  ``dos`` (``DeviceUnreachable``), ``port-scan`` (``Po
                             of ±0.01–0.08 p.u. on a measured bus: the estimator may catch it)
 physical       ``p_physical`` ``outage`` (``Outage`` of an element of the case's outage pool),
                             ``load-loss`` (``LoadLoss`` of 20–80 % at a load bus)
-cyber-physical ``p_cp``     ``breaker-trip`` (``BreakerTrip`` of a pool line or transformer),
+cyber-physical ``p_cp``     ``breaker-trip`` (``BreakerTrip`` of a pool element whose DIRECT_OPERATE
+                            has an outstation to go to: a breaker row or a device nearby),
                             ``injection`` (``SetpointInjection`` of a harmful in-range value)
 benign         ``p_benign`` ``congestion``, ``restart`` (``OutstationRestart``),
                             ``maintenance`` (``MaintenanceTraffic``), ``dropout``
@@ -53,6 +54,7 @@ from gridresponder.cases.scenarios import (
 )
 from gridresponder.env.families import outage_pool
 from gridresponder.errors import InputError
+from gridresponder.plant.attacker import trip_target
 
 CYBER_KINDS = ("dos", "port-scan", "rejected-injection", "spoof", "mitm")
 PHYSICAL_KINDS = ("outage", "load-loss")
@@ -120,7 +122,11 @@ class ScenarioDrawer:
             measured_buses=tuple(sorted({r.bus for r in scada.of_kind("bus")})),
             load_buses=tuple(loads),
             outages=tuple((p.element, p.buses) for p in pool),
-            trips=tuple((p.element, p.buses) for p in pool if p.element != "gen"),
+            trips=tuple(
+                (p.element, p.buses)
+                for p in pool
+                if trip_target(BreakerTrip(p.element, p.buses), case, scada) is not None
+            ),
         )
         if not self._t.devices or not self._t.outages:
             raise InputError(f"case {case.name}: a dataset needs devices and an outage pool")
@@ -170,8 +176,9 @@ class ScenarioDrawer:
     def _rejected(self, rng: np.random.Generator, start: int) -> Event:
         t = self._t
         refusable = t.taps + t.batteries
-        if not refusable:  # capacitors accept any status: nothing to refuse
-            return PortScan(start_hour=start, end_hour=start + 1)
+        if not refusable:  # capacitors accept any status: nothing to refuse; a DoS instead
+            return DeviceUnreachable(device=self._pick(rng, t.devices), start_hour=start,
+                                     end_hour=start + 1)  # fmt: skip
         dev = self._pick(rng, refusable)
         if dev in t.taps:
             o = next(x for x in self.case.oltcs if x.name == dev)

@@ -8,18 +8,21 @@ bad-data removal, :class:`~gridresponder.respond.estimation.StateEstimator`) and
 hour's row with :class:`~gridresponder.respond.evidence.EvidenceBuilder`: the same code, hence
 the same row, as the engine's online detector sees.
 
-An *operator* (no response engine) moves the devices through the master like a control room
-would: at 00:00 every device to a setting drawn for the day (taps ``U{±tap_range}``, each
-capacitor on w.p. ``cap_on_probability``, batteries ``U[±battery_p_fraction·p_max]``), and
-in every later hour, w.p. ``p_operator_command``, one random device to a new setting. So
-DIRECT_OPERATE frames from the master are routine and say nothing about the label.
+An *operator* (no response engine) moves the devices through the master like a control
+room would, after the hour's poll as the engine does: at 00:00 every device to a setting
+drawn for the day (taps ``U{±tap_range}``, each capacitor on w.p. ``cap_on_probability``,
+batteries ``U[±battery_p_fraction·p_max]``), and in every later hour, w.p.
+``p_operator_command``, one random device to a new setting. So DIRECT_OPERATE frames from
+the master are routine and say nothing about the label.
 
 Labels, from the plant's truth (:class:`~gridresponder.plant.HourTruth`) and the rule in
 :func:`gridresponder.fusion.features.cause_labels`:
 
-* ``cause``: the natures of the events active in the hour (``Event.nature``; a
-  ``SetpointInjection`` the device refused, per the plant's command log, counts as cyber, not
-  cyber-physical; benign events count as none);
+* ``cause``: the natures of the events active in the hour (``Event.nature``; benign events
+  count as none). A ``SetpointInjection`` is one frame, so its activity comes from the plant's
+  log instead of its hours: cyber in its hour when the device refused it or already held the
+  value, else cyber-physical from then on while the device holds the injected setting (until
+  the operator's own command to it is applied);
 * ``label``: abnormal, ``cause != none``;
 * ``violating``: the true voltages leave the band (:class:`~gridresponder.band.VoltageBand`) or
   the power flow diverged;
@@ -32,7 +35,8 @@ Rows of one scenario-day share ``group = "<family>/d<index>"``.
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable, Sequence
+import math
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from multiprocessing import get_context
@@ -52,9 +56,9 @@ from gridresponder.plant import Plant
 from gridresponder.plant.records import HourTruth, PlantLog
 from gridresponder.respond.engine import EngineConfig
 from gridresponder.respond.estimation import StateEstimator
-from gridresponder.respond.evidence import EvidenceBuilder, hour_records
+from gridresponder.respond.evidence import EvidenceBuilder, expected_settings, hour_records
 from gridresponder.respond.model import GridModel
-from gridresponder.respond.reading import TelemetryReader
+from gridresponder.respond.reading import GridReading, TelemetryReader
 
 logger = logging.getLogger(__name__)
 
@@ -107,14 +111,24 @@ class _ControlCentre:
         self.evidence = EvidenceBuilder(case)
 
     def hour_row(
-        self, plant: Plant, hour: int, parts: list[npt.NDArray[np.float64]]
+        self,
+        plant: Plant,
+        hour: int,
+        parts: list[npt.NDArray[np.float64]],
+        readings: list[GridReading],
+        delivered: Sequence[Mapping[str, float]],
     ) -> npt.NDArray[np.float64]:
-        """The hour's evidence row; appends the hour's cyber part to ``parts`` (the day's)."""
+        """The hour's evidence row, as the engine builds it.
+
+        Appends the hour's cyber part to ``parts`` and its grid reading to ``readings`` (the
+        day's); ``delivered`` holds, per earlier hour, the commands delivered after its poll.
+        """
         wire = plant.wire()
         telemetry = wire.poll()
         alerts = wire.drain_alerts()
         traffic = wire.traffic()
         grid = self.reader.grid(telemetry)
+        readings.append(grid)
         est = self.estimator.estimate(grid.measurements, grid.settings, grid.open_branches)
         i_ka = np.full(len(self.evidence.layout.branches), np.nan)
         if est.converged:
@@ -123,7 +137,10 @@ class _ControlCentre:
         parts.append(
             self.evidence.cyber_part(telemetry, hour_records(wire.records, hour), alerts, traffic)
         )
-        return self.evidence.row(estimate=est, i_ka=i_ka, grid=grid, cyber=parts)
+        commanded = expected_settings(self.case, readings, delivered)
+        return self.evidence.row(
+            estimate=est, i_ka=i_ka, grid=grid, cyber=parts, commanded=commanded
+        )
 
 
 class _Operator:
@@ -157,17 +174,41 @@ class _Operator:
 def _natures(scenario: Scenario, log: PlantLog, truth: HourTruth) -> tuple[bool, bool, bool]:
     """(cyber, physical, cyber_physical) events active in the hour (see the module docstring)."""
     cyber = physical = cp = False
-    for k in truth.active_events:
-        e = scenario.events[k]
-        nature = e.nature
-        if isinstance(e, SetpointInjection) and not any(
-            c.source == "attacker" and c.device == e.device and c.applied for c in log.commands
-        ):
-            nature = "cyber"
+    for k, e in enumerate(scenario.events):
+        if isinstance(e, SetpointInjection):
+            nature = _injection_nature(e, log, truth.hour)
+        elif k in truth.active_events:
+            nature = e.nature
+        else:
+            continue
         cyber |= nature == "cyber"
         physical |= nature == "physical"
         cp |= nature == "cyber_physical"
     return cyber, physical, cp
+
+
+def _injection_nature(e: SetpointInjection, log: PlantLog, hour: int) -> str:
+    """An injection's nature in ``hour``, from the plant's log (its frame goes out once).
+
+    ``"none"`` before its frame; ``"cyber"`` in the frame's hour when the device refused it or
+    already held the value (no physical effect); from the frame's hour on, while the device
+    holds the injected setting, ``"cyber_physical"``; ``"none"`` again from the poll after
+    the control centre's own command to that device was applied (the event's ``end_hour``
+    does not undo a setting the plant holds).
+    """
+    sent = [c for c in log.commands if c.source == "attacker" and c.device == e.device]
+    if not sent or hour < sent[0].hour:
+        return "none"
+    first = sent[0]
+    before = log.hours[first.hour - 1].settings[e.device] if first.hour >= 1 else math.nan
+    if not first.applied or abs(before - first.value) < 1e-6:
+        return "cyber" if hour == first.hour else "none"
+    undone = any(
+        c.source == "master" and c.device == e.device and c.applied and c.t_s > first.t_s
+        and c.hour < hour
+        for c in log.commands
+    )  # fmt: skip
+    return "none" if undone else "cyber_physical"
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -195,12 +236,14 @@ def simulate_day(
     feats, natures, violating, onset, conv = [], [], [], [], []
     starts = {e.start_hour for e in scenario.events}
     parts: list[npt.NDArray[np.float64]] = []
+    readings: list[GridReading] = []
+    delivered: list[dict[str, float]] = []
     for h in range(HOURS):
         plant.begin_hour(h)
-        cmds = operator.commands(h)
-        if cmds:
-            plant.wire().send(cmds)
-        row = centre.hour_row(plant, h, parts)
+        row = centre.hour_row(plant, h, parts, readings, delivered)
+        cmds = operator.commands(h)  # after the poll, as the engine's commands
+        outcomes = plant.wire().send(cmds) if cmds else {}
+        delivered.append({d: float(v) for d, v in cmds.items() if outcomes[d].delivered})
         truth = plant.end_hour()
         feats.append(row)
         natures.append(_natures(scenario, plant.log, truth))

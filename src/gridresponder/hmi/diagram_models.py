@@ -37,7 +37,9 @@ class BranchMark(BaseModel):
     n_parallel: int
     state: BranchState
     overloaded: bool = Field(description="above 100 % of its rating in the hour's assessment")
-    loading_percent: float | None = Field(description="loading, % (the engine model's at the estimate)")
+    loading_percent: float | None = Field(
+        description="loading, % (the engine model's at the estimate)"
+    )
 
 
 class DeviceMark(BaseModel):

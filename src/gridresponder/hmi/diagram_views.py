@@ -153,7 +153,8 @@ def diagram_view(
         for b in layout.branches:
             row = measured.get(b.id)
             if isinstance(row, dict):
-                states[b.id] = "in-service" if row.get("in_service", True) else "open"
+                known = row.get("in_service")
+                states[b.id] = "unknown" if known is None else "in-service" if known else "open"
                 pct = num(row.get("loading_percent"))
                 if pct is not None:
                     loading[b.id] = pct
@@ -169,9 +170,7 @@ def diagram_view(
             state=states[b.id],
             overloaded=(loading.get(b.id, over.get(b.name, 0.0)) > 100.0)
             and states[b.id] != "open",
-            loading_percent=loading.get(b.id, over.get(b.name))
-            if states[b.id] != "open"
-            else None,
+            loading_percent=loading.get(b.id, over.get(b.name)) if states[b.id] != "open" else None,
         )
         for b in layout.branches
     ]

@@ -83,7 +83,7 @@ class Plant:
             raise InputError(f"day {day} outside 0–{N_DAYS - 1}")
         self.case, self.scenario, self.day = case, scenario, int(day)
         self.scada = ScadaSpec.of(case)
-        self.log = PlantLog()
+        self.log = PlantLog(natures=tuple(e.nature for e in scenario.events))
         resolved = resolve(scenario, case)
         profile = day_profile(
             case.spec.profile, day, len(case.net.load), np.random.default_rng(seed)

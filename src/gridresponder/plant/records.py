@@ -137,11 +137,14 @@ class PlantLog:
         hours: one :class:`HourTruth` per finished hour, in order.
         commands: every command frame, in send order.
         onsets: every event's onset, in the order they started.
+        natures: each scenario event's nature (``cyber``, ``physical``, ``cyber_physical``,
+            ``benign``), in the scenario's event order.
     """
 
     hours: list[HourTruth] = field(default_factory=list)
     commands: list[CommandRecord] = field(default_factory=list)
     onsets: list[EventOnset] = field(default_factory=list)
+    natures: tuple[str, ...] = ()
 
     def unreached(self, source: CommandSource = "master") -> tuple[CommandRecord, ...]:
         """Commands from ``source`` whose frames never reached their outstation."""

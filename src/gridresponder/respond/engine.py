@@ -87,12 +87,17 @@ from gridresponder.respond.events import (
     RunIdentity,
     StoreError,
 )
-from gridresponder.respond.evidence import DetectorVerdict, EvidenceBuilder, hour_records
+from gridresponder.respond.evidence import (
+    DetectorVerdict,
+    EvidenceBuilder,
+    expected_settings,
+    hour_records,
+)
 from gridresponder.respond.model import GridModel, Prediction
 from gridresponder.respond.payloads import (
     AlertPayload,
-    DevicePayload,
     BranchPayload,
+    DevicePayload,
     MeasurementsPayload,
     OutstationPayload,
     assessment_payload,
@@ -218,6 +223,7 @@ class ResponseEngine:
         self.model = GridModel(self.case)
         self.evidence = EvidenceBuilder(self.case)
         self._cyber_parts: list[npt.NDArray[np.float64]] = []  # the day's, hour by hour
+        self._readings: list[GridReading] = []  # the day's grid readings, hour by hour
         self.planner = GreedyPlanner(self.case, self.model)
         self.decider = HourDecider(self.case, self.planner, _case_policy(config))
         self.rid = RidAdvisor(self.case)
@@ -252,7 +258,9 @@ class ResponseEngine:
             polled = self.store.journal_get(self.run_id, h, "telemetry")
             if polled is None:
                 raise StoreError(f"run {self.run_id}: its journal has no poll of hour {h}")
-            self._cyber_parts.append(np.asarray(telemetry_of(polled)[2], dtype=np.float64))
+            tel, _, part = telemetry_of(polled)
+            self._cyber_parts.append(np.asarray(part, dtype=np.float64))
+            self._readings.append(self.reader.grid(tel))
         if self.hours:
             self.unreachable = carry.unreachable
             self.rules.recall(carry.rules)
@@ -288,7 +296,14 @@ class ResponseEngine:
         self._emit("measurements", finite(payload))
         verdict = None
         if self.detector is not None:
-            row = self.evidence.row(estimate=est, i_ka=i_ka, grid=grid, cyber=parts)
+            sent_before: list[dict[str, float]] = [{} for _ in range(h)]
+            for cmd in store.commands(run_id=run_id):
+                if cmd.delivered and cmd.hour < h:
+                    sent_before[cmd.hour][cmd.device] = cmd.value
+            commanded = expected_settings(case, [*self._readings, grid], sent_before)
+            row = self.evidence.row(
+                estimate=est, i_ka=i_ka, grid=grid, cyber=parts, commanded=commanded
+            )
             verdict = self.detector.verdict(row)
         assessment = assess_step(self._evidence(h, est, grid, cyber, loading, verdict))
         self._emit("assessment", assessment_payload(assessment))
@@ -348,6 +363,7 @@ class ResponseEngine:
         store.finish_hour(run_id, h, carry_json(carry), last=h == HOURS - 1)
         self.hours.append(rec)
         self._cyber_parts.append(cyber_part)
+        self._readings.append(grid)
         return rec
 
     def _read(self, h: int) -> tuple[dict[str, Telemetry], list[Alert], npt.NDArray[np.float64]]:
@@ -443,15 +459,16 @@ class ResponseEngine:
                 outstations[n] = {"rtt_ms": rtt, "timed_out": bool(t.timed_out),
                                   "reachable": not t.timed_out}  # fmt: skip
         branches: dict[str, BranchPayload] = {}
+        monitored = {r.element for r in self.reader.scada.of_kind("branch")}
         for k, key in enumerate(self.model.branch_names):
             pct = float(loading[k]) if k < loading.size and np.isfinite(loading[k]) else None
             branches[f"{key[0]}-{key[1]}"] = {
-                "in_service": key not in grid.open_branches,
+                "in_service": (key not in grid.open_branches) if key in monitored else None,
                 "loading_percent": pct,
             }
         vm = est.vm_pu
         return {
-            "vm_pu": [float(v) if np.isfinite(v) else 0.0 for v in vm],
+            "vm_pu": [float(v) if np.isfinite(v) else None for v in vm],
             "bus_numbers": [int(b) for b in c.bus_numbers],
             "losses_mw": float(now.losses_mw) if now.converged else 0.0,
             "devices": devices,

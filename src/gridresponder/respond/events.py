@@ -22,7 +22,8 @@ and an ``estimator`` block with ``converged``, ``flagged`` and the normalized re
   ``cyber.outstations`` has every device of the SCADA spec (the RTUs' ``Bus 7`` and
   ``Line 4-5`` rows too); ``branches`` is keyed ``line-<index>`` / ``trafo-<index>``
   (pandapower indices; parallel lines differ) with the breaker state the telemetry reports
-  and the loading of the engine's model at the estimate (null when it diverged).
+  (null where no RTU reports that breaker) and the loading of the engine's model at the
+  estimate (null when it diverged); ``vm_pu`` is null at a bus the estimate could not solve.
 
 ``alert`` — one alert (``payloads.AlertPayload``)::
 

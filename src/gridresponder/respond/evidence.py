@@ -43,6 +43,11 @@ columns                      from
                              hour, 24 when not yet today: the memory that ties an open
                              breaker to the injection that opened it hours ago
 ``rtt_timed_out``            any outstation's poll timed out (a flag, not a feature)
+``cy_uncommanded``           devices whose fresh reported setting is not the last one the
+                             control centre commanded and saw delivered (an injection that
+                             took, a local operator); a battery counts when its power is
+                             neither that command nor what its controller makes of it at the
+                             reported state of charge; never-commanded devices do not count
 ===========================  =========================================================
 
 Rows are ``(n_features,)`` float64 in :attr:`FeatureLayout.columns` order. The memory columns
@@ -60,6 +65,7 @@ import numpy as np
 import numpy.typing as npt
 
 from gridresponder.cases import Case
+from gridresponder.cases.battery import BatteryLimits, project_power_mw
 from gridresponder.cases.scada import ScadaSpec
 from gridresponder.cyber.alerts import RULES
 from gridresponder.cyber.channel import Telemetry
@@ -74,7 +80,7 @@ from gridresponder.cyber.traffic import TrafficSummary
 from gridresponder.errors import InputError
 from gridresponder.fusion.features import CAUSES
 from gridresponder.respond.estimation import StateEstimate
-from gridresponder.respond.reading import GridReading
+from gridresponder.respond.reading import GridReading, settings_of
 
 #: DNP3 application function codes counted one by one on the tap (READ, WRITE, SELECT,
 #: OPERATE, DIRECT_OPERATE, COLD/WARM_RESTART, DISABLE_UNSOLICITED, RESPONSE, UNSOLICITED).
@@ -91,6 +97,8 @@ MEMORY_SIGNALS: tuple[tuple[str, str, float], ...] = (
 )
 #: The memory columns' value when the signal has not occurred yet today, hours.
 MEMORY_NEVER_H = 24.0
+#: A battery's reported power within this of a command holds it, MW (telemetry rounding).
+BATTERY_READBACK_TOL_MW = 0.01
 #: IIN1.7 DEVICE_RESTART.
 IIN1_RESTART = 0x80
 #: IIN1.6 DEVICE_TROUBLE.
@@ -176,6 +184,7 @@ class FeatureLayout:
         cols += ["cy_frames_fc_other", "cy_frames_foreign", "cy_packets", "cy_octets"]
         cols += ["rtt_timed_out"]
         cols += [f"cy_since_{name}_h" for name, _, _ in MEMORY_SIGNALS]
+        cols += ["cy_uncommanded"]
         return cls(buses, branches, tuple(cols))
 
 
@@ -202,6 +211,8 @@ class EvidenceBuilder:
         self._signals = tuple(
             (self._index[col] - self._cyber_start, thr) for _, col, thr in MEMORY_SIGNALS
         )
+        self._switched = tuple(x.name for x in case.capacitors) + tuple(x.name for x in case.oltcs)
+        self._batteries = tuple((b.name, BatteryLimits.of(b)) for b in case.batteries)
         first = {r.outstation: r.device for r in reversed(ScadaSpec.of(case).rows)}
         self._station_device = tuple(first[o] for o in sorted(first))  # one device each
 
@@ -240,6 +251,7 @@ class EvidenceBuilder:
         i_ka: npt.NDArray[np.float64],
         grid: GridReading,
         cyber: Sequence[npt.NDArray[np.float64]],
+        commanded: Mapping[str, float],
     ) -> npt.NDArray[np.float64]:
         """The ``(n_features,)`` row of one hour.
 
@@ -249,6 +261,8 @@ class EvidenceBuilder:
                 (NaN: 0).
             grid: the hour's grid reading (its open breakers).
             cyber: the day's :meth:`cyber_part` of every hour so far, this hour's last.
+            commanded: device → the setting the control centre expects it to report
+                (:func:`expected_settings`).
 
         Raises:
             InputError: no cyber part, or ``cyber`` or ``i_ka`` of the wrong length.
@@ -294,7 +308,23 @@ class EvidenceBuilder:
                     since = float(min(age, MEMORY_NEVER_H))
                     break
             x[self._memory_start + k] = since
+        x[ix["cy_uncommanded"]] = self._uncommanded(grid, commanded)
         return x
+
+    def _uncommanded(self, grid: GridReading, commanded: Mapping[str, float]) -> int:
+        st = grid.settings
+        reported = dict(zip(self._switched, (*st.cap_on, *st.tap_pos), strict=True))
+        n = sum(
+            1
+            for d, v in reported.items()
+            if d in commanded and d not in grid.stale and abs(float(v) - commanded[d]) > 1e-6
+        )
+        for (name, lim), p_mw, soc in zip(self._batteries, st.battery_p_mw, grid.soc, strict=True):
+            if name not in commanded or name in grid.stale:
+                continue
+            want = (commanded[name], project_power_mw(lim, soc, commanded[name]))
+            n += all(abs(p_mw - w) > BATTERY_READBACK_TOL_MW for w in want)
+        return n
 
     def _cyber(
         self,
@@ -338,6 +368,30 @@ class EvidenceBuilder:
         x[ix["cy_octets"]] = traffic.octets
 
 
+def expected_settings(
+    case: Case, readings: Sequence[GridReading], delivered: Sequence[Mapping[str, float]]
+) -> dict[str, float]:
+    """Device → the setting the control centre expects it to report now (``cy_uncommanded``).
+
+    A device's first fresh reading of the day seeds it; every command the control centre
+    saw delivered replaces it. Engine and datasets both derive it from their records, so a
+    resumed engine gets it back exactly.
+
+    Args:
+        case: the case.
+        readings: the day's grid readings, hour 0 to now (now last).
+        delivered: per hour before now, device → value delivered after that hour's poll.
+    """
+    out: dict[str, float] = {}
+    for k, g in enumerate(readings):
+        for d, v in settings_of(case, g.settings).items():
+            if d not in out and d not in g.stale:
+                out[d] = float(v)
+        if k < len(delivered) and k < len(readings) - 1:
+            out.update({d: float(v) for d, v in delivered[k].items()})
+    return out
+
+
 def hour_records(records: Sequence[TransactionRecord], hour: int) -> tuple[TransactionRecord, ...]:
     """The transactions that started in ``hour`` (``3600·hour <= start_s < 3600·(hour + 1)``)."""
     lo, hi = 3600.0 * hour, 3600.0 * (hour + 1)
@@ -353,6 +407,7 @@ __all__ = [
     "FeatureLayout",
     "branch_labels",
     "bus_labels",
+    "expected_settings",
     "hour_records",
     "known_addresses",
 ]

@@ -82,9 +82,12 @@ class CyberPayload(TypedDict):
 
 
 class BranchPayload(TypedDict):
-    """One branch in a ``measurements`` event (keyed ``line-<index>`` / ``trafo-<index>``)."""
+    """One branch in a ``measurements`` event (keyed ``line-<index>`` / ``trafo-<index>``).
 
-    in_service: bool
+    ``in_service`` is what its breaker status reports (None: no RTU reports its breaker).
+    """
+
+    in_service: bool | None
     loading_percent: float | None
 
 
@@ -100,7 +103,7 @@ class EstimatorPayload(TypedDict):
 class MeasurementsPayload(TypedDict):
     """A ``measurements`` event: the estimated state, reported settings, the cyber view."""
 
-    vm_pu: list[float]
+    vm_pu: list[float | None]
     bus_numbers: list[int]
     losses_mw: float
     devices: dict[str, DevicePayload]

@@ -170,6 +170,12 @@ def case_rid_report(r: CaseRidResult) -> dict[str, Any]:
         "groups": [list(g) for g in r.groups],
         "fully_controllable": r.fully_controllable,
         "states": list(r.states),
+        "sensitivity": {
+            "states": list(r.psi.state_names),
+            "channels": list(r.psi.controller_names),
+            "devices": [r.psi.devices[c] for c in r.psi.controller_names],
+            "values": [[float(f"{v:.4g}") for v in row] for row in r.psi.psi],
+        },
         "rank": res.rank,
         "acting": list(r.acting),
         "action_space_reduction_percent": round(r.action_space_reduction_percent, 2),

@@ -58,6 +58,7 @@ from gridresponder.sim.report import write_report
 from gridresponder.sim.score import (
     DaySummary,
     detection_delays,
+    detector_causes,
     estimator_figures,
     false_and_band_alerts,
     loss_ratio,
@@ -351,6 +352,7 @@ def _score(
     alerts = store.events(engine.run_id, "alert")
     delays = detection_delays(case, scenario, plant.log, alerts)
     false, band = false_and_band_alerts(plant.log, alerts)
+    causes, detector_false = detector_causes(plant.log, store.events(engine.run_id, "assessment"))
     recs = store.recommendations(engine.run_id)
     mine = store.commands(run_id=engine.run_id)
     summary = DaySummary(
@@ -376,6 +378,8 @@ def _score(
         policy_used=policy_counts(engine.hours),
         estimator=estimator_figures(engine.hours),
         decision_ms_median=float(np.median([r.decision_ms for r in engine.hours])),
+        causes=causes,
+        detector_false_alarms=detector_false,
     )
     store.append_event(
         engine.run_id,

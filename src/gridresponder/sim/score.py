@@ -13,7 +13,7 @@ from __future__ import annotations
 import re
 from collections import Counter
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 import numpy.typing as npt
@@ -26,8 +26,10 @@ from gridresponder.cases.scenarios import (
     LoadLoss,
     MeasurementInjection,
     Outage,
+    PortScan,
     Scenario,
     SetpointInjection,
+    UnsolicitedSpoof,
 )
 from gridresponder.grid import PowerFlow
 from gridresponder.plant.records import PlantLog
@@ -58,6 +60,9 @@ class DaySummary:
             band, branches above 100 %), counted apart: true on a heavy day without any event.
         recommendations, held_back, rejected: the engine's recommendations.
         policy_used: policy → hours it decided.
+        causes: the engine detector's four-way cause → hours (empty without a detector).
+        detector_false_alarms: hours the detector named a cause other than none while no
+            scenario event was active (None without a detector).
         estimator: median and max normalized residual over the day, measurements flagged.
         decision_ms_median: median per-hour decision time, ms.
     """
@@ -84,6 +89,8 @@ class DaySummary:
     policy_used: dict[str, int]
     estimator: dict[str, float]
     decision_ms_median: float
+    causes: dict[str, int] = field(default_factory=dict)
+    detector_false_alarms: int | None = None
 
     def to_dict(self) -> dict[str, object]:
         """JSON-ready dict."""
@@ -93,9 +100,14 @@ class DaySummary:
 
 
 def event_names(case: Case, e: Event) -> tuple[str, ...]:
-    """The names an alert uses for what event ``e`` touches (device, branch, bus)."""
-    if isinstance(e, DeviceUnreachable | SetpointInjection):
+    """The names an alert uses for what event ``e`` touches (device, branch, bus).
+
+    A port scan touches every outstation: an IDS alert naming the scan rule names it.
+    """
+    if isinstance(e, DeviceUnreachable | SetpointInjection | UnsolicitedSpoof):
         return (e.device,)
+    if isinstance(e, PortScan):
+        return ("Portscan",)
     if isinstance(e, LoadLoss | MeasurementInjection):
         return (f"Bus {e.bus}",)
     if isinstance(e, Outage | BreakerTrip):
@@ -126,10 +138,17 @@ def is_limit_alert(payload: Mapping[str, object]) -> bool:
 def detection_delays(
     case: Case, scenario: Scenario, log: PlantLog, alerts: Sequence[StoredEvent]
 ) -> tuple[int | None, ...]:
-    """Per event (file order): hours from onset to the first alert naming it (None: never)."""
+    """Per event (file order): hours from onset to the first alert naming it (None: never).
+
+    A benign event (congestion, a restart, maintenance, a dropout) is no detection target: its
+    entry is None, and :func:`false_and_band_alerts` counts alerts during it as false.
+    """
     onset = {o.event: o.hour for o in log.onsets}
     out: list[int | None] = []
     for k, e in enumerate(scenario.events):
+        if e.nature == "benign":
+            out.append(None)
+            continue
         start = onset.get(k, e.start_hour)
         names = event_names(case, e)
         hit = next(
@@ -144,14 +163,22 @@ def detection_delays(
     return tuple(out)
 
 
+def _disturbed_hours(log: PlantLog) -> set[int]:
+    """Hours with an active event that is not benign (the plant's truth)."""
+    natures = log.natures
+    return {t.hour for t in log.hours if any(natures[k] != "benign" for k in t.active_events)}
+
+
 def false_and_band_alerts(log: PlantLog, alerts: Sequence[StoredEvent]) -> tuple[int, int]:
     """(alerts claiming a disturbance in an event-free hour, operating-limit alerts).
 
     What the engine reads at the start of hour ``h`` (IDS alerts drained since the last poll,
     the poll's timeouts) describes the traffic of the hour before, so an alert at hour ``h`` is
-    false only when no event was active in hour ``h`` nor in hour ``h - 1``.
+    false only when no event was active in hour ``h`` nor in hour ``h - 1``. Benign events
+    (congestion, restarts, maintenance, dropouts) do not count as active: an alarm during
+    them is false.
     """
-    active = {t.hour for t in log.hours if t.active_events}
+    active = _disturbed_hours(log)
     quiet = {t.hour for t in log.hours if t.hour not in active and t.hour - 1 not in active}
     false = band = 0
     for a in alerts:
@@ -188,3 +215,23 @@ def estimator_figures(hours: Sequence[HourRecord]) -> dict[str, float]:
         "flagged": float(sum(len(r.flagged) for r in hours)),
         "failed_hours": float(sum(not r.estimate_converged for r in hours)),
     }
+
+
+def detector_causes(
+    log: PlantLog, assessments: Sequence[StoredEvent]
+) -> tuple[dict[str, int], int | None]:
+    """(cause → hours, false alarms) of the engine detector's verdicts (see :class:`DaySummary`).
+
+    A false alarm is an hour whose cause is not ``none`` while no scenario event is active in
+    it (the plant's truth).
+    """
+    causes: Counter[str] = Counter()
+    active = _disturbed_hours(log)
+    false = 0
+    for ev in assessments:
+        cause = ev.payload.get("cause")
+        if cause is None:
+            continue
+        causes[str(cause)] += 1
+        false += int(cause != "none" and ev.hour not in active)
+    return dict(causes), (false if causes else None)

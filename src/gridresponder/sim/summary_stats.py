@@ -18,8 +18,8 @@ def mean_summary(days: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     """The per-day mean of every figure of ``days`` (one :class:`DaySummary` dict per day).
 
     Numbers are averaged (a ``None`` detection delay — never named — is left out of its mean
-    and counted in ``never_detected``); ``policy_used`` is summed; per-event delays are
-    averaged per event; ``days`` lists the days run.
+    and counted in ``never_detected``); ``policy_used`` and ``causes`` are summed; per-event
+    delays are averaged per event; ``days`` lists the days run.
     """
     out: dict[str, Any] = {"days": [int(d["day"]) for d in days], "n_days": len(days)}
     first = days[0]
@@ -28,7 +28,7 @@ def mean_summary(days: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
             continue
         if key in ("case", "scenario"):
             out[key] = v
-        elif key == "policy_used":
+        elif key in ("policy_used", "causes"):
             total: Counter[str] = Counter()
             for d in days:
                 total.update(d[key])
@@ -39,6 +39,8 @@ def mean_summary(days: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
             n_events = len(v)
             out[key] = [_mean([d[key][k] for d in days]) for k in range(n_events)]
             out["never_detected"] = [sum(d[key][k] is None for d in days) for k in range(n_events)]
+        elif key == "detector_false_alarms" and v is None:
+            out[key] = None
         else:
             out[key] = _mean([d[key] for d in days])
     return out

@@ -8,6 +8,7 @@ from fastapi.responses import HTMLResponse
 from gridresponder.hmi.deps import ApiUser, PageUser, RunQuery, StoreDep, resolve_run
 from gridresponder.hmi.models import RidView
 from gridresponder.hmi.pages import render_page
+from gridresponder.hmi.rid_heatmap import sensitivity_svg
 from gridresponder.hmi.rid_views import rid_matrix_svg, rid_tables
 from gridresponder.hmi.views import rid_view
 
@@ -27,6 +28,12 @@ def rid_page(
     """The RID page."""
     info = resolve_run(store, run)
     ev = None if info is None else store.latest(info.id, "rid")
-    tables = rid_tables(ev.payload if ev is not None else {})
-    ctx = {"view": rid_view(store, info), "t": tables, "matrix": rid_matrix_svg(tables)}
+    payload = ev.payload if ev is not None else {}
+    tables = rid_tables(payload)
+    ctx = {
+        "view": rid_view(store, info),
+        "t": tables,
+        "matrix": rid_matrix_svg(tables),
+        "sensitivity": sensitivity_svg(payload),
+    }
     return render_page(request, "rid.html", session, info, ctx)
