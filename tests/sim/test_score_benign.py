@@ -59,8 +59,8 @@ def test_benign_events_are_no_target_and_their_alarms_are_false() -> None:
 
 def test_detector_false_alarms_exclude_benign_hours() -> None:
     log = _log()
-    verdicts = [Event(h, 1, h, "assessment", {"cause": c}, 0.0)
-                for h, c in ((3, "cyber"), (10, "cyber"), (20, "none"), (22, "physical"))]  # fmt: skip
+    said = ((3, "cyber"), (10, "cyber"), (20, "none"), (22, "physical"))
+    verdicts = [Event(h, 1, h, "assessment", {"cause": c}, 0.0) for h, c in said]
     causes, false = detector_causes(log, verdicts)
     assert causes == {"cyber": 2, "none": 1, "physical": 1}
     assert false == 2  # hour 3 (congestion only) and hour 22 (nothing active)

@@ -126,8 +126,16 @@ def rid_tables(payload: dict[str, Any]) -> RidTables:
             seen.add(d)
             member = [k + 1 for k, g in enumerate(out.groups) if d in g]
             out.roles.append(RoleRow(device=d, role=role, words=ROLE_WORDS[role], groups=member))
-    skip = {*ROLES, "groups", "dos", "channels", "settings", "dimensions", "severity_by_hour_pu",
-            "sensitivity"}  # fmt: skip  (the heat map draws it)
+    skip = {
+        *ROLES,
+        "groups",
+        "dos",
+        "channels",
+        "settings",
+        "dimensions",
+        "severity_by_hour_pu",
+        "sensitivity",
+    }  # fmt: skip  (the heat map draws it)
     out.facts = [
         Row(label=_LABELS.get(k, k.replace("_", " ")), text=words(v))
         for k, v in payload.items()
