@@ -18,9 +18,9 @@ from html import escape
 from markupsafe import Markup
 
 from gridresponder.hmi.diagram_models import BranchMark, BusMark, DeviceMark, DiagramView
+from gridresponder.hmi.svg import svg_text as _text
 
 WIDTH = 1000.0
-_FONT = 'font-family="system-ui, sans-serif"'
 _BUS_FILL = {"low": "#c62828", "high": "#1565c0", "ok": "#2e7d32", "unknown": "#9aa3ad"}
 _BRANCH = {"in-service": "#56636f", "unknown": "#b8c0c8", "open": "#9aa3ad"}
 _OVERLOAD = "#d84315"
@@ -45,21 +45,6 @@ def _mapper(view: DiagramView) -> tuple[float, Callable[[float, float], tuple[fl
         return px, py
 
     return height, at
-
-
-def _text(
-    x: float,
-    y: float,
-    text: str,
-    size: int = 11,
-    anchor: str = "middle",
-    fill: str = "#1d232b",
-    weight: str = "normal",
-) -> str:
-    return (
-        f'<text x="{x:.1f}" y="{y:.1f}" text-anchor="{anchor}" font-size="{size}" '
-        f'font-weight="{weight}" fill="{fill}" {_FONT}>{text}</text>'
-    )
 
 
 def _branch_state_words(b: BranchMark) -> str:

@@ -17,9 +17,9 @@ from html import escape
 from markupsafe import Markup
 
 from gridresponder.hmi.diagram_models import NetLink, NetNode, NetworkView, OutstationState
+from gridresponder.hmi.svg import svg_text as _text
 
 WIDTH = 1000.0
-_FONT = 'font-family="system-ui, sans-serif"'
 STATE_COLOR: dict[str, str] = {
     "reachable": "#2e7d32",
     "slow": "#ef6c00",
@@ -35,21 +35,6 @@ STATE_WORDS: dict[str, str] = {
     "unknown": "no poll record",
 }
 _BOX_W, _BOX_H, _GAP = 132.0, 46.0, 10.0
-
-
-def _text(
-    x: float,
-    y: float,
-    text: str,
-    size: int = 11,
-    anchor: str = "middle",
-    fill: str = "#1d232b",
-    weight: str = "normal",
-) -> str:
-    return (
-        f'<text x="{x:.1f}" y="{y:.1f}" text-anchor="{anchor}" font-size="{size}" '
-        f'font-weight="{weight}" fill="{fill}" {_FONT}>{text}</text>'
-    )
 
 
 def _rtt(rtt_ms: float | None) -> str:

@@ -14,7 +14,8 @@ from typing import Any
 
 from markupsafe import Markup, escape
 
-_FONT = 'font-family="system-ui, sans-serif"'
+from gridresponder.hmi.svg import FONT as _FONT
+
 _CELL = 22.0
 _LEFT = 120.0
 _TOP = 96.0

@@ -15,6 +15,7 @@ from markupsafe import Markup
 from pydantic import BaseModel
 
 from gridresponder.hmi.plan_words import ROLE_WORDS
+from gridresponder.hmi.svg import FONT as _FONT
 
 ROLES = ("critical", "essential", "redundant", "ineffective")
 _ROLE_COLOR = {
@@ -23,7 +24,6 @@ _ROLE_COLOR = {
     "redundant": "#9aa3ad",
     "ineffective": "#d8dde3",
 }
-_FONT = 'font-family="system-ui, sans-serif"'
 _LABELS = {
     "rank": "controllability rank",
     "fully_controllable": "fully controllable",

@@ -16,12 +16,12 @@ from pydantic import BaseModel, Field
 
 from gridresponder.hmi.config import HmiSettings
 from gridresponder.hmi.models import RunOut
+from gridresponder.hmi.svg import svg_text as _text
 from gridresponder.hmi.views import measurements_of_hour, run_out, vm_of, vm_state
 from gridresponder.respond.events import RunInfo
 from gridresponder.respond.store import EventStore
 
 WIDTH = 1000.0
-_FONT = 'font-family="system-ui, sans-serif"'
 _VM_LO, _VM_HI = 0.90, 1.10
 _PLAN_COLOR = {
     "applied": "#2e7d32",
@@ -111,21 +111,6 @@ def timeline_view(store: EventStore, run: RunInfo | None, s: HmiSettings) -> Tim
         r.delivered += int(c.delivered)
     view.hours = [rows[h] for h in sorted(rows)]
     return view
-
-
-def _text(
-    x: float,
-    y: float,
-    text: str,
-    size: int = 11,
-    anchor: str = "middle",
-    fill: str = "#1d232b",
-    weight: str = "normal",
-) -> str:
-    return (
-        f'<text x="{x:.1f}" y="{y:.1f}" text-anchor="{anchor}" font-size="{size}" '
-        f'font-weight="{weight}" fill="{fill}" {_FONT}>{text}</text>'
-    )
 
 
 def timeline_svg(view: TimelineView) -> Markup:
