@@ -2,8 +2,9 @@
 
 Buses are bars coloured by voltage against the band, with the value and, outside the band,
 the word (``low`` / ``high``); branches are lines (transformers with a two-circle symbol and
-an OLTC's tap), coloured by loading (overloaded ones thick and red with their percentage),
-drawn dashed and marked ``open`` when their breaker reports open. Parallel branches bend
+an OLTC's tap), coloured by loading (from 80 % amber and thicker, overloaded ones thick and
+red with their percentage; the loading in every branch's hover text), drawn dashed and
+marked ``open`` when their breaker reports open, dotted when no RTU reports their breaker. Parallel branches bend
 apart. Devices hang under their bus: generators (``G``, the slack ``S``), capacitors (``C``,
 on/off), batteries (``B``, P and SoC). Every element carries a ``<title>`` (hover text) and
 the stable hooks ``data-bus``, ``data-branch`` + ``data-state``, ``data-device``.
@@ -24,6 +25,9 @@ WIDTH = 1000.0
 _BUS_FILL = {"low": "#c62828", "high": "#1565c0", "ok": "#2e7d32", "unknown": "#9aa3ad"}
 _BRANCH = {"in-service": "#56636f", "unknown": "#b8c0c8", "open": "#9aa3ad"}
 _OVERLOAD = "#d84315"
+_HEAVY = "#ef8f00"
+#: A branch at or above this loading (% of rating) is drawn heavy (amber, thicker).
+_HEAVY_PCT = 80.0
 _DEVICE_LETTER = {"slack": "S", "generator": "G", "capacitor": "C", "battery": "B"}
 _PARALLEL_PX = 16.0
 
@@ -48,13 +52,19 @@ def _mapper(view: DiagramView) -> tuple[float, Callable[[float, float], tuple[fl
 
 
 def _branch_state_words(b: BranchMark) -> str:
+    pct = "" if b.loading_percent is None else f", {b.loading_percent:.0f} % loaded"
     if b.state == "open":
         return "open (its breaker reports open)"
     if b.state == "unknown":
-        return "state unknown (not in the hour's record)"
+        return f"breaker state unknown (no RTU reports it){pct}"
     if b.overloaded and b.loading_percent is not None:
         return f"in service, overloaded: {b.loading_percent:.0f} %"
-    return "in service, not overloaded"
+    return f"in service{pct}"
+
+
+def _heavy(b: BranchMark) -> bool:
+    """Loaded at 80 % or more of its rating, not yet overloaded."""
+    return not b.overloaded and b.loading_percent is not None and b.loading_percent >= _HEAVY_PCT
 
 
 def _branch(b: BranchMark, p: tuple[float, float], q: tuple[float, float], tap: str) -> str:
@@ -65,15 +75,24 @@ def _branch(b: BranchMark, p: tuple[float, float], q: tuple[float, float], tap: 
     off = (b.parallel - (b.n_parallel - 1) / 2) * _PARALLEL_PX
     mx, my = (x1 + x2) / 2 + nx * off, (y1 + y2) / 2 + ny * off
     cx, cy = 2 * mx - (x1 + x2) / 2, 2 * my - (y1 + y2) / 2  # the curve passes through (mx, my)
-    color = _OVERLOAD if b.overloaded else _BRANCH[b.state]
-    width = 4.5 if b.overloaded else 2.2
+    heavy = _heavy(b) and b.state != "open"
+    color = _OVERLOAD if b.overloaded else _HEAVY if heavy else _BRANCH[b.state]
+    width = 4.5 if b.overloaded else 3.4 if heavy else 2.2
     dash = (
         ' stroke-dasharray="7 5"'
         if b.state == "open"
         else (' stroke-dasharray="2 3"' if b.state == "unknown" else "")
     )
     title = escape(f"{b.name} ({b.id}): {_branch_state_words(b)}")
-    loading = "overloaded" if b.overloaded else "normal" if b.state == "in-service" else "unknown"
+    loading = (
+        "overloaded"
+        if b.overloaded
+        else "heavy"
+        if heavy
+        else "normal"
+        if b.loading_percent is not None or b.state == "in-service"
+        else "unknown"
+    )
     out = [
         f'<g class="branch {b.state}" data-branch="{escape(b.id)}" data-state="{b.state}" '
         f'data-loading="{loading}"><title>{title}</title>',
