@@ -14,7 +14,7 @@ from gridresponder.errors import InputError
 from gridresponder.fusion.features import CAUSES
 from gridresponder.sim.detector import EngineDetector, fit_case_detector
 
-DAYS = 24  # training scenario-days of the test detector (the default is larger)
+DAYS = 40  # training scenario-days of the test detector (the default is 60)
 
 
 def _verdicts(det: EngineDetector, df: pd.DataFrame) -> tuple[np.ndarray, list[str]]:

@@ -102,7 +102,7 @@ def test_false_alerts_allow_one_hour_for_the_traffic_just_read() -> None:
     from gridresponder.respond.events import Event
     from gridresponder.sim.score import false_and_band_alerts
 
-    log = PlantLog()
+    log = PlantLog(natures=("cyber",))
     for h in range(24):
         active = (0,) if 3 <= h < 6 else ()
         log.hours.append(HourTruth(h, True, np.ones(3), 1.0, 10.0, {}, np.ones(0), active))
