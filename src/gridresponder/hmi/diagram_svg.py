@@ -5,9 +5,10 @@ the word (``low`` / ``high``); branches are lines (transformers with a two-circl
 an OLTC's tap), coloured by loading (from 80 % amber and thicker, overloaded ones thick and
 red with their percentage; the loading in every branch's hover text), drawn dashed and
 marked ``open`` when their breaker reports open, dotted when no RTU reports their breaker.
-Parallel branches bend apart. Devices hang under their bus: generators (``G``, the slack ``S``), capacitors (``C``,
-on/off), batteries (``B``, P and SoC). Every element carries a ``<title>`` (hover text) and
-the stable hooks ``data-bus``, ``data-branch`` + ``data-state``, ``data-device``.
+Parallel branches bend apart. Devices hang under their bus: generators (``G``, the slack
+``S``), capacitors (``C``, on/off), batteries (``B``, P and SoC). Every element carries a
+``<title>`` (hover text) and the stable hooks ``data-bus``, ``data-branch`` + ``data-state``,
+``data-device``.
 """
 
 from __future__ import annotations
