@@ -52,7 +52,7 @@ def test_env_steps_the_same_on_the_fast_path(scenario: str) -> None:
 def test_bench_reports_the_channels_cost_over_ideal() -> None:
     out = env_us_per_step("wscc9", n_steps=30, repeats=1)
     assert out["outstations"] == 6 and out["n_steps"] == 30
-    for key in ("codec", "fast", "noop"):
+    for key in ("codec", "fast", "noop", "plant"):
         assert out[f"{key}_added_us"] == pytest.approx(out[key] - out["ideal"])
         assert out[key] > 0
     with pytest.raises(InputError, match="n_steps"):

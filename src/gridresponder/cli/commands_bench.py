@@ -86,7 +86,8 @@ def bench_comms(
 
     ``env_us_per_step``: µs per ``VoltVarEnv.step`` (random actions, resets included) on the
     DNP3 codec path (``codec``), its fast path (``fast``), the ideal channel (``ideal``) and a
-    channel that does nothing through the env's general channel path (``noop``), per case;
+    channel that does nothing through the env's general channel path (``noop``) and the env
+    on the plant (``plant``: the plant's outstations, RTUs and power flow), per case;
     ``*_added_us`` are the differences to ``ideal``.
     """
     checks.count("--steps", steps)
@@ -107,7 +108,8 @@ def bench_comms(
     per_case = "; ".join(
         f"{case} ({e['outstations']} outstations): ideal {e['ideal']:.0f} µs, "
         f"{e['codec_added_us']:+.0f} codec, {e['fast_added_us']:+.0f} fast "
-        f"({e['noop_added_us']:+.0f} no-op channel)"
+        f"({e['noop_added_us']:+.0f} no-op channel), plant {e['plant']:.0f} µs "
+        f"({1e6 / e['plant']:.0f} steps/s)"
         for case, e in env.items()
     )
     console.print(
@@ -235,16 +237,24 @@ def bench_respond(
     ] = None,
     seed: Annotated[int, typer.Option()] = 0,
     live: Annotated[bool, typer.Option("--live", help="DNP3 over loopback TCP")] = False,
+    policy: Annotated[str, typer.Option(help="auto, pretrained or greedy")] = "auto",
+    rid: Annotated[bool, typer.Option("--rid", help="planner on RID's acting devices")] = False,
     json_out: Annotated[bool, typer.Option("--json")] = False,
 ) -> None:
-    """Response engine: per-hour decision time (data in → recommendation out), no training."""
+    """Response engine: per-hour decision time (data in → recommendation out), no training.
+
+    ``stage_ms_median``: the decision's stages (read, estimate, assess, rid, policy, check).
+    """
     if day is not None:
         checks.day("--day", day)
     checks.seed("--seed", seed)
     from gridresponder.cases.calendar import TEST_DAYS
     from gridresponder.sim.bench import bench_respond as run
 
-    res = run(case, scenario, day=TEST_DAYS[0] if day is None else day, seed=seed, live=live)
+    if policy not in ("auto", "pretrained", "greedy"):
+        raise typer.BadParameter(f"unknown policy {policy!r}", param_hint="--policy")
+    first_day = TEST_DAYS[0] if day is None else day
+    res = run(case, scenario, day=first_day, seed=seed, live=live, policy=policy, use_rid=rid)
     if json_out:
         print_json(res.to_dict())
         return
@@ -255,6 +265,8 @@ def bench_respond(
         f"({res.rid_calls} RID calls); target median < {res.target_median_ms:.0f} ms: "
         f"{'met' if res.meets_target else 'missed'}"
     )
+    stages = ", ".join(f"{k} {v:.1f}" for k, v in res.stage_ms_median.items())
+    console.print(f"stage medians (ms): {stages}; policy {res.policy_used}")
 
 
 def register(app: typer.Typer) -> None:

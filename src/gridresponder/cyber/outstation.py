@@ -71,6 +71,8 @@ class Outstation(PointDatabase):
         omap: the outstation's points and address.
         on_command: called for every operated point; returns the command status. Default:
             accept and write the value into the database (status / set-point readback).
+        before_read: called before every READ is answered (a plant that defers its solve
+            until someone looks brings the database up to date here).
         select_timeout_s: SELECT arms for this long (opendnp3 default 10 s).
         max_apdu: largest fragment accepted, octets.
     """
@@ -80,11 +82,13 @@ class Outstation(PointDatabase):
         omap: OutstationMap,
         *,
         on_command: CommandHandler | None = None,
+        before_read: Callable[[], None] | None = None,
         select_timeout_s: float = 10.0,
         max_apdu: int = 2048,
     ) -> None:
         self.address = omap.address
         self.on_command = on_command
+        self.before_read = before_read
         self.select_timeout_s = select_timeout_s
         self.max_apdu = max_apdu
         self.stats = OutstationStats()
@@ -344,6 +348,8 @@ class Outstation(PointDatabase):
         return head + objects
 
     def _read(self, seq: int, objects: tuple[ObjectBlock, ...]) -> bytes:
+        if self.before_read is not None:
+            self.before_read()
         data = b""
         iin2 = 0
         for blk in objects:

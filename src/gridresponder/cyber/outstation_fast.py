@@ -19,6 +19,7 @@ the frame to :meth:`Outstation.respond`, which records the error the codec finds
 from __future__ import annotations
 
 import struct
+from collections.abc import Callable
 from typing import Final
 
 from gridresponder.cyber.dnp3.app import FunctionCode
@@ -82,6 +83,7 @@ class FastOutstation(Outstation):
     Args:
         omap: the outstation's points and address.
         on_command: as :class:`Outstation`.
+        before_read: as :class:`Outstation`.
         memo: this outstation's memo from a previous episode (a new one when None); it must
             come from an outstation with the same map.
     """
@@ -91,9 +93,10 @@ class FastOutstation(Outstation):
         omap: OutstationMap,
         *,
         on_command: CommandHandler | None = None,
+        before_read: Callable[[], None] | None = None,
         memo: OutstationMemo | None = None,
     ) -> None:
-        super().__init__(omap, on_command=on_command)
+        super().__init__(omap, on_command=on_command, before_read=before_read)
         self.memo = memo if memo is not None else OutstationMemo()
 
     # ---- decoding a frame met for the first time ----------------------------------------------
@@ -225,6 +228,8 @@ class FastOutstation(Outstation):
                 return None
         st = self.stats
         if kind == _POLL:
+            if self.before_read is not None:
+                self.before_read()
             body = self.static_objects()
             if len(body) > MAX_PAYLOAD - 4:
                 return None  # a multi-segment response: the codec path

@@ -2,7 +2,7 @@
 
 Each case's :class:`~gridresponder.env.voltvar.VoltVarEnv` steps the same random
 ``MultiDiscrete`` actions (one seeded generator; a reset, seeded per episode, at each day's
-end) on four channels, with the comms blocks observed on all of them (the same observation):
+end) on five links, with the comms blocks observed on all of them (the same observation):
 
 * ``"ideal"``: the reference (the env's array path, no channel work);
 * ``"dnp3"``: the codec path of :class:`~gridresponder.cyber.sim_channel.Dnp3Channel`;
@@ -10,9 +10,13 @@ end) on four channels, with the comms blocks observed on all of them (the same o
 * ``"noop"``: a channel that does nothing (every command delivered, the truth read back),
   which the env serves through its general channel path: the part of the added cost that
   is the env's own (building per-device telemetry and the observation from it), which no
-  channel can remove.
+  channel can remove;
+* ``"plant"``: the env on the plant (:mod:`gridresponder.env.plant_link`): every hour's
+  commands and poll through the plant's outstations on the simulated network (codec path),
+  the bus RTUs' noisy telemetry, and the plant's own power flow and log: what training on the
+  one true system costs.
 
-The repeats run the four in turn and the fastest run of each counts (as ``timeit`` does:
+The repeats run the five in turn and the fastest run of each counts (as ``timeit`` does:
 slower runs measure other load on the machine). Figures are wall-clock µs per
 ``VoltVarEnv.step`` (resets included); ``*_added_us`` are the differences to ``"ideal"``.
 """
@@ -33,7 +37,7 @@ from gridresponder.env.voltvar import VoltVarEnv
 from gridresponder.errors import InputError
 
 #: The channels timed per case, in the order they run within a repeat.
-ENV_COMMS = ("ideal", "dnp3", "dnp3-fast", "noop")
+ENV_COMMS = ("ideal", "dnp3", "dnp3-fast", "noop", "plant")
 
 
 class NoopChannel:
@@ -104,9 +108,10 @@ def env_us_per_step(
         comms: channel names among :data:`ENV_COMMS`.
 
     Returns:
-        µs per step under ``"ideal"``, ``"codec"`` (``"dnp3"``), ``"fast"`` (``"dnp3-fast"``)
-        and ``"noop"`` (those timed); when ``"ideal"`` is timed, the others' µs per step over
-        it as ``"codec_added_us"``, ``"fast_added_us"``, ``"noop_added_us"``; and
+        µs per step under ``"ideal"``, ``"codec"`` (``"dnp3"``), ``"fast"`` (``"dnp3-fast"``),
+        ``"noop"`` and ``"plant"`` (those timed); when ``"ideal"`` is timed, the others' µs
+        per step over it as ``"codec_added_us"``, ``"fast_added_us"``, ``"noop_added_us"``,
+        ``"plant_added_us"``; and
         ``"outstations"`` (of the DNP3 channel; 0 if none is timed), ``"n_steps"``,
         ``"repeats"``.
 
@@ -130,7 +135,7 @@ def env_us_per_step(
     for _ in range(repeats):
         for c, env in envs.items():
             best[c] = min(best[c], _us_per_step(env, actions, seed))
-    key = {"ideal": "ideal", "dnp3": "codec", "dnp3-fast": "fast", "noop": "noop"}
+    key = {"ideal": "ideal", "dnp3": "codec", "dnp3-fast": "fast", "noop": "noop", "plant": "plant"}
     out: dict[str, float | int] = {key[c]: us for c, us in best.items()}
     if "ideal" in best:
         for c, us in best.items():

@@ -39,6 +39,7 @@ from gridresponder.cyber.channel import Telemetry
 from gridresponder.cyber.ids import Alert
 from gridresponder.cyber.sim_channel import Dnp3ChannelConfig
 from gridresponder.errors import InputError
+from gridresponder.grid import PowerFlow
 from gridresponder.plant import HourTruth, MeasurementNoise, Plant, SimMasterWire
 
 #: Bus voltage read when no value was ever received (or no RTU measures the bus), p.u.
@@ -109,6 +110,7 @@ class PlantLink:
         self._oltcs = tuple(x.name for x in case.oltcs)
         self._bats = tuple(x.name for x in case.batteries)
         self._soc0 = [float(b.soc_init) for b in case.batteries]
+        self._flow = PowerFlow(case)  # never solved: each episode's plant gets a copy
         self._plant: Plant | None = None
         self._wire: SimMasterWire | None = None
         self._heard: set[str] = set()
@@ -137,7 +139,13 @@ class PlantLink:
             InputError: a day outside 0–363 or a scenario that does not fit the case.
         """
         self._plant = Plant(
-            self.case, scenario, day=day, seed=seed, noise=self.noise, channel=self.channel
+            self.case,
+            scenario,
+            day=day,
+            seed=seed,
+            noise=self.noise,
+            channel=self.channel,
+            flow=self._flow.clone(),
         )
         self._wire = self._plant.wire()
         self._heard = set()

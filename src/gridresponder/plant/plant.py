@@ -5,7 +5,9 @@ taps, battery set-points and states of charge, breakers), the scenario's attacke
 outstations in front of it (:attr:`Plant.scada`'s layout). Nothing changes a device but a
 command an outstation decoded: each outstation's ``on_command`` hands the decoded value to the
 plant (a battery's own controller limits its set-point to what its state of charge allows, an
-OLTC refuses a tap out of range), the grid is re-solved and every database refreshed.
+OLTC refuses a tap out of range). The grid is re-solved and every database refreshed before
+anyone looks again (the next READ any outstation answers, or the end of the hour), so a batch
+of commands costs one power flow, not one each.
 
 Hour by hour: :meth:`Plant.begin_hour` (the hour's loads, dispatch, outages, breaker
 transitions and attacker frames; solve; refresh the outstations with noise and deadbands),
@@ -64,6 +66,9 @@ class Plant:
             reads its devices back leaves the following hours as they would have been).
         noise: measurement noise and deadbands (default :class:`MeasurementNoise`).
         channel: simulated network and master settings.
+        flow: a never-solved :class:`~gridresponder.grid.PowerFlow` of ``case`` for the plant
+            to own (a clone of a template, :meth:`PowerFlow.clone`, spares converting the case
+            once per plant); a new one when None.
 
     Raises:
         InputError: a day outside 0–363 or a scenario that does not fit the case.
@@ -78,6 +83,7 @@ class Plant:
         seed: int,
         noise: MeasurementNoise | None = None,
         channel: Dnp3ChannelConfig | None = None,
+        flow: PowerFlow | None = None,
     ) -> None:
         if not 0 <= day < N_DAYS:
             raise InputError(f"day {day} outside 0–{N_DAYS - 1}")
@@ -99,7 +105,8 @@ class Plant:
         self._net_ss = net_ss
         pmap = build_point_map(self.scada.device_rows())
         self.outstations: tuple[Outstation, ...] = tuple(
-            Outstation(om, on_command=self._handler(om.name)) for om in pmap.outstations
+            Outstation(om, on_command=self._handler(om.name), before_read=self._settle)
+            for om in pmap.outstations
         )
         self._cap = {x.name: k for k, x in enumerate(case.capacitors)}
         self._oltc = {x.name: k for k, x in enumerate(case.oltcs)}
@@ -110,7 +117,8 @@ class Plant:
         self._soc: npt.NDArray[np.float64] = np.array([b.soc_init for b in case.batteries])
         self._cmd_mw = np.zeros(len(case.batteries))
         self._opened: set[tuple[str, int]] = set()
-        self._flow = PowerFlow(case)
+        self._flow = flow if flow is not None else PowerFlow(case)
+        self._stale_solve = self._stale_report = False
         self._sp = Setpoints.neutral(case)
         self._hour = -1
         self._hour_open = False
@@ -180,6 +188,7 @@ class Plant:
         """
         if not self._hour_open:
             raise InputError("end_hour() without begin_hour()")
+        self._settle()
         self._hour_open = False
         r, sp, c = self._result, self._sp, self.case
         settings: dict[str, float] = {
@@ -199,7 +208,7 @@ class Plant:
             self._active[self._hour],
         )
         self.log.hours.append(truth)
-        self._refresh()
+        self._stale_report = True  # the SoC moved: refreshed before the next READ
         return truth
 
     @property
@@ -225,7 +234,15 @@ class Plant:
         hour = max(self._hour, 0)
         return self._scenario_out[hour] | frozenset(self._opened)
 
+    def _settle(self) -> None:
+        """Solve and refresh the databases if a command (or the hour's end) left them stale."""
+        if self._stale_solve:
+            self._solve()
+        elif self._stale_report:
+            self._refresh()
+
     def _solve(self) -> None:
+        self._stale_solve = False
         hc = self._conditions[max(self._hour, 0)]
         self._sp = hc.apply(self._sp).with_(outages=self._outages())
         self._result = self._flow.solve(self._sp)
@@ -234,6 +251,7 @@ class Plant:
         self._refresh()
 
     def _refresh(self) -> None:
+        self._stale_report = False
         open_br = frozenset(k for k in self._outages() if k[0] in ("line", "trafo"))
         self._meas.report(self._meas.truth(self._result, self._sp, self._soc, open_br))
 
@@ -246,7 +264,7 @@ class Plant:
         return on_command
 
     def _apply(self, device: str, point: str, value: float) -> CommandStatus:
-        """Apply one decoded command (see module docstring); re-solve on success."""
+        """Apply one decoded command (see module docstring); the solve waits for a READ."""
         sp = self._sp
         ok = math.isfinite(value)
         if device in self._cap and point == "status":
@@ -279,5 +297,5 @@ class Plant:
         else:
             return CommandStatus.NOT_SUPPORTED
         log.info("plant: %s.%s = %g applied", device, point, value)
-        self._solve()
+        self._stale_solve = True
         return CommandStatus.SUCCESS
