@@ -9,8 +9,10 @@ from gridresponder.grid import PowerFlow, Setpoints
 from gridresponder.grid.bench import random_setpoints
 from gridresponder.grid.reference import solve_reference
 
-# (random points, of which at least this many must converge and be compared): ≥ 200 in all
-N_PER_CASE = {"wscc9": (200, 90), "ieee24": (130, 110)}
+# (random points, of which at least this many must converge and be compared): ≥ 200 in all;
+# the generated cases have fixed transformer taps, line charging on transformers and a slack
+# angle other than 0 (case118: 30°), which the engine must all convert as pandapower does
+N_PER_CASE = {"wscc9": (200, 90), "ieee24": (130, 110), "case118": (16, 8), "illinois200": (16, 8)}
 
 
 def _random_case_points(case, n, rng):
@@ -55,7 +57,7 @@ def test_engine_matches_pandapower(name):
         np.testing.assert_allclose(a.vm_pu, b.vm_pu, atol=1e-6, rtol=0)
         np.testing.assert_allclose(a.va_degree, b.va_degree, atol=1e-4, rtol=0)
         assert abs(a.losses_mw - b.losses_mw) <= 1e-4
-        np.testing.assert_allclose(a.i_ka, b.i_ka, atol=1e-6, rtol=0)
+        np.testing.assert_allclose(a.i_ka, b.i_ka, atol=1e-6, rtol=1e-7)  # 37 kA at 13.8 kV
         np.testing.assert_allclose(a.loading_percent, b.loading_percent, atol=1e-4, rtol=0)
         np.testing.assert_allclose(a.p_from_mw, b.p_from_mw, atol=1e-4, rtol=0)
         assert a.load_mw == pytest.approx(b.load_mw)

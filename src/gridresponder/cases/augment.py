@@ -12,6 +12,12 @@ Modelling choices (written down once, here):
 * **Battery** → a pandapower ``storage`` (load convention: ``p_mw > 0`` charges). GridResponder
   speaks generator convention everywhere else (``p_mw > 0`` discharges into the grid).
 * **Removed generator** → ``in_service = False`` (the bus becomes a PQ bus).
+* **Capacitive magnetizing branch** (a transformer with ``i0_percent < 0``: MATPOWER's charging
+  of a line between voltage levels, which pandapower converts to a transformer; case118 has
+  four) → two shunts of half its charging each, one at each end (the π model), and
+  ``i0_percent = 0``. pandapower's power flow drops the sign of ``i0`` (it would model the
+  charging as inductive) while lightsim2grid keeps it: 0.014 pu apart at case118's bus 81.
+  Explicit shunts mean one grid for both. The shunts stay when the transformer is out.
 """
 
 from __future__ import annotations
@@ -237,6 +243,27 @@ def _find_trafo(net: pp.pandapowerNet, hv: int, lv: int, name: str) -> int:
     return int(rows[0])
 
 
+def _split_capacitive_magnetizing(net: pp.pandapowerNet) -> None:
+    """Replace every negative-``i0_percent`` magnetizing branch by two bus shunts (in place)."""
+    t = net.trafo
+    for i in t.index[t.i0_percent.to_numpy(dtype=float) < 0]:
+        sn = float(t.at[i, "sn_mva"]) * float(t.at[i, "parallel"])
+        p_mw = float(t.at[i, "pfe_kw"]) / 1000.0 * float(t.at[i, "parallel"])
+        q_mvar = -float(np.sqrt(max((float(t.at[i, "i0_percent"]) / 100 * sn) ** 2 - p_mw**2, 0)))
+        for side in ("hv_bus", "lv_bus"):
+            bus = int(t.at[i, side])
+            pp.create_shunt(
+                net,
+                bus,
+                q_mvar=q_mvar / 2,
+                p_mw=p_mw / 2,
+                vn_kv=float(net.bus.at[bus, "vn_kv"]),
+                name=f"charging of trafo {i}",
+            )
+        t.at[i, "i0_percent"] = 0.0
+        t.at[i, "pfe_kw"] = 0.0
+
+
 def augment(net: pp.pandapowerNet, spec: CaseSpec) -> tuple[pp.pandapowerNet, Devices]:
     """Return an augmented copy of ``net`` and the devices placed on it.
 
@@ -250,6 +277,7 @@ def augment(net: pp.pandapowerNet, spec: CaseSpec) -> tuple[pp.pandapowerNet, De
     net = copy.deepcopy(net)
     if list(net.bus.index) != list(range(len(net.bus))):
         net = pp.toolbox.create_continuous_bus_index(net, start=0)
+    _split_capacitive_magnetizing(net)
     for bus in spec.remove_gen_buses:
         b = _bus_index(net, bus, f"{spec.name}: remove_gen_buses")
         rows = net.gen.index[net.gen.bus == b]

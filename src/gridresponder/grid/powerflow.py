@@ -9,7 +9,11 @@ lightsim2grid 1.2 quirks handled here:
   the model is converted with every capacitor in service and then switched with
   ``deactivate_shunt`` / ``reactivate_shunt``;
 * it ignores a transformer's off-nominal ``vn_hv_kv / vn_lv_kv`` and the pandapower tap, so every
-  transformer ratio is computed here (pandapower's formula) and set with ``change_ratio_trafo``;
+  transformer ratio is computed here (pandapower's formula, the fixed taps of transformers
+  without an OLTC included) and set with ``change_ratio_trafo``;
+* it keeps the sign of a negative ``i0_percent`` where pandapower drops it: the case
+  augmentation turns such a magnetizing branch into explicit shunts
+  (:func:`~gridresponder.cases.augment.augment`), so both see the same grid;
 * a pandapower-created transformer needs ``tap_phase_shifter = False`` (the augmentation sets it);
 * it raises on some infeasible topologies (an islanded bus): that is a diverged solve here.
 """
@@ -73,13 +77,25 @@ def branch_info(case: Case) -> BranchInfo:
 
 
 def trafo_base_ratios(case: Case) -> npt.NDArray[np.float64]:
-    """(n_trafo,) off-nominal ratio of every transformer at tap position 0 (HV side)."""
+    """(n_trafo,) off-nominal ratio of every transformer as the case sets it (HV over LV).
+
+    pandapower's formula: the tapped side's rated voltage times ``1 + (tap_pos - tap_neutral)
+    * tap_step_percent / 100`` (no tap changer: factor 1). An OLTC's own ratio is folded into
+    its ``vn_hv_kv`` by :func:`~gridresponder.cases.augment.augment` and its position is 0, so
+    this is its ratio at position 0; a transformer without an OLTC keeps the case's fixed tap
+    (case118's 345/138 kV units sit at position -1).
+    """
     net = case.net
     t = net.trafo
     vn = net.bus.vn_kv
+    step = t.tap_step_percent.to_numpy(dtype=float)
+    moved = (t.tap_pos.to_numpy(dtype=float) - t.tap_neutral.to_numpy(dtype=float)) * step / 100
+    factor = np.where(np.isfinite(moved), 1.0 + moved, 1.0)
+    side = t.tap_side.to_numpy(dtype=object)
+    hv_kv = t.vn_hv_kv.to_numpy(dtype=float) * np.where(side == "hv", factor, 1.0)
+    lv_kv = t.vn_lv_kv.to_numpy(dtype=float) * np.where(side == "lv", factor, 1.0)
     return np.asarray(
-        (t.vn_hv_kv.to_numpy() / vn.loc[t.hv_bus].to_numpy())
-        / (t.vn_lv_kv.to_numpy() / vn.loc[t.lv_bus].to_numpy()),
+        (hv_kv / vn.loc[t.hv_bus].to_numpy()) / (lv_kv / vn.loc[t.lv_bus].to_numpy()),
         dtype=float,
     )
 
@@ -187,12 +203,23 @@ class PowerFlow:
         self._island_cache: dict[frozenset[tuple[str, int]], bool] = {}
 
     def _flat_start(self) -> npt.NDArray[np.complex128]:
+        """Flat start: 1 pu, generator set-points, and the slack at its own angle.
+
+        lightsim2grid keeps the slack's starting phasor as the reference, so its angle
+        (``ext_grid.va_degree``: 30° on case118, -29.4° on illinois200) is set here, as
+        pandapower does; with 0° every reported angle would be shifted against the
+        control centre's pandapower model.
+        """
         v = np.ones(self._gm.total_bus(), dtype=np.complex128)
         net = self.case.net
         for table in ("gen", "ext_grid"):
             t = net[table]
             on = t.in_service.to_numpy(dtype=bool)
             v[t.bus.to_numpy()[on]] = t.vm_pu.to_numpy()[on]
+        g = net.ext_grid
+        on = g.in_service.to_numpy(dtype=bool)
+        va = np.deg2rad(g.va_degree.to_numpy(dtype=float)[on])
+        v[g.bus.to_numpy()[on]] = g.vm_pu.to_numpy()[on] * np.exp(1j * va)
         return v
 
     # -- applying setpoints --------------------------------------------------------------
