@@ -125,7 +125,7 @@ def test_shipped_files_are_named_after_their_scenario_and_packaged():
     pyproject = tomllib.loads((ROOT / "pyproject.toml").read_text())
     globs = pyproject["tool"]["setuptools"]["package-data"]["gridresponder"]
     files = sorted(SHIPPED.rglob("*.toml"))
-    assert len(files) == len(library_files()) == 8
+    assert len(files) == len(library_files()) == 16  # 8 by hand, 8 generated with their case
     for f in files:
         rel = f.relative_to(ROOT / "src" / "gridresponder").as_posix()
         assert any(fnmatch.fnmatchcase(rel, g) and g.count("/") == rel.count("/") for g in globs)

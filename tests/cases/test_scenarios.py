@@ -76,7 +76,17 @@ def test_names_keep_their_order_and_cover_every_case():
     assert scenario_names("wscc9") == ("normal", "dos-battery1", "line-outage", "load-loss")
     assert scenario_names("ieee24-rid") == ("normal", "uc1", "uc2", "line-outage", "load-loss")
     assert scenario_names("case14") == ("normal",)
-    assert scenario_names() == ("normal", "dos-battery1", "uc1", "uc2", "line-outage", "load-loss")
+    assert scenario_names("case118") == (
+        "normal",
+        "dos-capacitor-1",
+        "dos-capacitor-15",
+        "n1-line-26-30",
+        "n1-transformer-30-17",
+    )  # generated with the case (gridresponder cases generate --scenarios-out)
+    shipped = ("normal", "dos-battery1", "uc1", "uc2", "line-outage", "load-loss")
+    assert [n for n in scenario_names() if n in shipped] == list(shipped)
+    for case in ("wscc9", "ieee24", "case118", "illinois200"):
+        assert set(scenario_names(case)) <= set(scenario_names())
 
 
 def test_predefined_scenarios_equal_the_published_definitions():

@@ -215,7 +215,7 @@ def test_keyboard_only_decisions_with_live_updates(tmp_path: Path, browser: Any)
     worker = threading.Thread(
         target=engine_day,
         args=(db, "wscc9", "dos-battery1"),
-        kwargs={"stop_after": 10, "decision_timeout_s": 30.0},
+        kwargs={"stop_after": 8, "decision_timeout_s": 15.0},
         daemon=True,
     )
     app = create_app(db, sse_poll_s=0.05, sse_heartbeat_s=1.0, sse_max_s=60.0)

@@ -132,18 +132,19 @@ def _assert_same_day(out: Any, db: Path, reference: tuple[Any, Path]) -> None:
     assert not journal_path(db, 1).exists()  # a finished run leaves no field journal
 
 
+@pytest.mark.parametrize("per_kind", [1, pytest.param(3, marks=pytest.mark.slow)])
 def test_sigkill_after_each_kind_of_event_in_three_hours(
-    reference: tuple[Any, Path], tmp_path: Path
+    reference: tuple[Any, Path], tmp_path: Path, per_kind: int
 ) -> None:
     _, _, events = _outbox(reference[1])
-    kills = _kill_points(events, per_kind=3)
+    kills = _kill_points(events, per_kind=per_kind)
     kinds = {k.split("@")[0] for k in kills}
     assert kinds == set(KINDS)  # the reference day writes every kind
     assert {k for k, _ in events} == {*KINDS, "recommendation"}
-    for kind in kinds:  # three hours of each (RID runs when the situation changes: fewer)
+    for kind in kinds:  # per_kind hours of each (RID runs when the situation changes: fewer)
         n_hours = len({h for k, h in events if k == kind})
         assert n_hours
-        assert sum(k.startswith(f"{kind}@") for k in kills) == min(3, n_hours)
+        assert sum(k.startswith(f"{kind}@") for k in kills) == min(per_kind, n_hours)
     assert len({h for k, h in events if k == "rid"}) >= 2
     # and right after the first delivery of the biggest plan: the frames of its other commands
     # had left (the plant applied them) but their outcomes were never recorded

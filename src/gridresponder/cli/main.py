@@ -30,6 +30,7 @@ def _register() -> None:
     from gridresponder.cli import (
         commands_agents,
         commands_bench,
+        commands_casegen,
         commands_dnp3,
         commands_env,
         commands_fusion,
@@ -43,6 +44,7 @@ def _register() -> None:
 
     commands_respond.register(app)
     commands_grid.register(app)
+    commands_casegen.register(app)
     commands_env.register(app)
     commands_agents.register(app)
     commands_sweep.register(app)

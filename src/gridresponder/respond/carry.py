@@ -31,7 +31,13 @@ from gridresponder.respond.rid_advice import RidAdvice, SituationKey
 
 @dataclass(frozen=True, slots=True)
 class HourRecord:
-    """What one hour of the engine did (the CLI's live view and the run's totals)."""
+    """What one hour of the engine did (the CLI's live view and the run's totals).
+
+    ``stage_ms``: ``(stage, ms)`` of the decision in order: ``read`` (poll to readings),
+    ``estimate`` (WLS), ``assess`` (model, alert rules, detector, state evaluation), ``rid``,
+    ``policy`` and ``check`` (the last three only when the estimate converged, and then they
+    add up to ``decision_ms``).
+    """
 
     hour: int
     status: str
@@ -47,6 +53,7 @@ class HourRecord:
     flagged: tuple[str, ...]
     max_normalized_residual: float
     median_normalized_residual: float
+    stage_ms: tuple[tuple[str, float], ...] = ()
 
     def entry(self) -> dict[str, Any]:
         """The timeline row of the report and the CLI."""
@@ -162,6 +169,7 @@ def carry_json(carry: EngineCarry) -> dict[str, Any]:
     rec = asdict(carry.record)
     for k in ("decision_ms", "max_normalized_residual", "median_normalized_residual"):
         rec[k] = num(rec[k])
+    rec["stage_ms"] = [[k, num(v)] for k, v in carry.record.stage_ms]
     mem = carry.rules
     return {
         "record": rec,
@@ -183,6 +191,7 @@ def carry_of(doc: Mapping[str, Any]) -> EngineCarry:
         r[k] = unnum(r[k])
     for k in ("commands", "delivered", "unreachable", "flagged"):
         r[k] = tuple(r[k])
+    r["stage_ms"] = tuple((str(k), float(unnum(v))) for k, v in r.get("stage_ms", ()))
     m = doc["rules"]
     rules = RulesMemory(
         tuple((str(e), int(i)) for e, i in m["open_branches"]),

@@ -122,6 +122,23 @@ AUTO_OPERATOR = "auto-apply"
 logger = logging.getLogger(__name__)
 
 
+class _Laps:
+    """Wall time of the decision's stages: each call closes the stage that ran since the last."""
+
+    def __init__(self, t0: float) -> None:
+        self._last = t0
+        self._ms: list[tuple[str, float]] = []
+
+    def __call__(self, stage: str) -> None:
+        now = time.perf_counter()
+        self._ms.append((stage, (now - self._last) * 1e3))
+        self._last = now
+
+    def stages(self) -> tuple[tuple[str, float], ...]:
+        """``(stage, ms)`` in the order they ran (``rid``, ``policy``, ``check`` may be absent)."""
+        return tuple(self._ms)
+
+
 class Detector(Protocol):
     """A fitted online detector (trained outside the engine) on the hour's evidence row."""
 
@@ -281,11 +298,14 @@ class ResponseEngine:
         store, run_id, case = self.store, self.run_id, self.case
         self._hour, self._seq = h, 0
         t0 = time.perf_counter()
+        lap = _Laps(t0)
         telemetry, ids_alerts, cyber_part = self._read(h)
         parts = [*self._cyber_parts, cyber_part]
         cyber = self.reader.cyber(telemetry, ids_alerts)
         grid = self.reader.grid(telemetry)
+        lap("read")
         est = self.estimator.estimate(grid.measurements, grid.settings, grid.open_branches)
+        lap("estimate")
         self.model.set_operating_point(est, grid.settings)
         now = self.model.predict(grid.settings)
         alerts = self.rules.hour(cyber, grid, est, now.load_mw, self.unreachable)
@@ -307,6 +327,7 @@ class ResponseEngine:
             verdict = self.detector.verdict(row)
         assessment = assess_step(self._evidence(h, est, grid, cyber, loading, verdict))
         self._emit("assessment", assessment_payload(assessment))
+        lap("assess")
         plan: Plan | None = None
         policy = "none"
         if not est.converged:
@@ -321,11 +342,13 @@ class ResponseEngine:
                 state = alert("state", msg, claims=state_alert_claims(assessment))
                 n_alerts += self._store_alerts([state])
             advice = self._rid(grid) if assessment.is_abnormal else RidAdvice(frozenset())
+            lap("rid")
             free = [n for n in case.devices.names if n not in self.unreachable]
             if self.config.use_rid and advice.acting:
                 free = [n for n in free if n in advice.acting]
             history = [r.unreachable for r in self.hours]
             decision = self.decider.decide(h, est.vm_pu, grid, cyber, free, history)
+            lap("policy")
             policy, changes = decision.policy, dict(decision.changes)
             draft = draft_plan(
                 case,
@@ -337,6 +360,7 @@ class ResponseEngine:
             )
             c = draft.check
             plan = store.add_plan(run_id, h, draft.items, c.effect, offered=c.ok, check=c.msg)
+            lap("check")
         decision_ms = (time.perf_counter() - t0) * 1e3
         if plan is not None and plan.status == "pending" and self.config.auto_apply:
             plan = store.decide_plan(plan.id, True, AUTO_OPERATOR)
@@ -354,6 +378,7 @@ class ResponseEngine:
             unreachable=tuple(sorted(self.unreachable)),
             policy=policy,
             decision_ms=decision_ms,
+            stage_ms=lap.stages(),
             estimate_converged=est.converged,
             flagged=est.flagged,
             max_normalized_residual=est.max_normalized_residual,

@@ -39,6 +39,10 @@ class RespondBench:
         rid_calls: RID cache misses over the day.
         rid_hours: hours whose decision included a RID cache miss.
         decision_ms_by_hour: every hour's decision time, ms (RID misses included).
+        stage_ms_median: per stage of the decision (``read``, ``estimate``, ``assess``, ``rid``,
+            ``policy``, ``check``), its median over the hours without a RID cache miss that
+            ran it, ms.
+        policy_used: hours decided by each policy.
         target_median_ms: the target for the median, ms.
         meets_target: median below the target.
     """
@@ -53,6 +57,8 @@ class RespondBench:
     rid_calls: int
     rid_hours: tuple[int, ...]
     decision_ms_by_hour: tuple[float, ...]
+    stage_ms_median: dict[str, float]
+    policy_used: dict[str, int]
     target_median_ms: float
     meets_target: bool
 
@@ -65,7 +71,14 @@ class RespondBench:
 
 
 def bench_respond(
-    case: str = "ieee24", scenario: str = "uc2", *, day: int = 0, seed: int = 0, live: bool = False
+    case: str = "ieee24",
+    scenario: str = "uc2",
+    *,
+    day: int = 0,
+    seed: int = 0,
+    live: bool = False,
+    policy: str = "auto",
+    use_rid: bool = False,
 ) -> RespondBench:
     """Run one day of the engine (auto-apply) and time every hour's decision.
 
@@ -75,12 +88,14 @@ def bench_respond(
         day: day of the year.
         seed: simulator seed.
         live: live mode (DNP3 over loopback TCP) instead of the simulated channel.
+        policy: the engine's policy (:class:`~gridresponder.sim.run.RunConfig`).
+        use_rid: restrict the planner to RID's acting devices.
     """
     with tempfile.TemporaryDirectory(prefix="gr-bench-") as tmp:
         store = EventStore.open(Path(tmp) / "bench.sqlite")
         try:
             cfg = RunConfig(case=case, scenario=scenario, day=day, seed=seed, live=live,
-                            auto_apply=True)  # fmt: skip
+                            auto_apply=True, policy=policy, use_rid=use_rid)  # fmt: skip
             result = run_day(cfg, store)
             rid_hours = tuple(sorted({e.hour for e in store.events(result.summary.run_id, "rid")}))
         finally:
@@ -88,6 +103,14 @@ def bench_respond(
     by_hour = tuple(float(r.decision_ms) for r in result.hours)
     rest = np.array([x for h, x in enumerate(by_hour) if h not in rid_hours] or [np.nan])
     median = float(np.median(rest))
+    stages: dict[str, list[float]] = {}
+    for h, r in enumerate(result.hours):
+        if h not in rid_hours:
+            for stage, ms in r.stage_ms:
+                stages.setdefault(stage, []).append(ms)
+    used: dict[str, int] = {}
+    for r in result.hours:
+        used[r.policy] = used.get(r.policy, 0) + 1
     first = by_hour[rid_hours[0]] if rid_hours else None
     return RespondBench(
         case=case,
@@ -100,6 +123,8 @@ def bench_respond(
         rid_calls=len(rid_hours),
         rid_hours=rid_hours,
         decision_ms_by_hour=by_hour,
+        stage_ms_median={k: float(np.median(v)) for k, v in stages.items()},
+        policy_used=used,
         target_median_ms=TARGET_MEDIAN_MS,
         meets_target=bool(median < TARGET_MEDIAN_MS),
     )

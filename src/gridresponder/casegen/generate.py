@@ -1,0 +1,298 @@
+"""``gridresponder cases generate``: a Volt-Var case from any pandapower network, with evidence.
+
+The procedure (each step in :mod:`gridresponder.casegen.placement`):
+
+0. **Commitment**: with ``retire_uncommitted``, the generators the case dispatches at 0 MW
+   (MATPOWER's uncommitted units and synchronous condensers) are taken out of service, at
+   buses where every unit is uncommitted. Without this the large cases have a generator at
+   nearly every other bus holding its voltage with unlimited reactive power (the power flow
+   does not enforce Q limits) and no device would have anything to do.
+1. Generator voltage set-points from pandapower's OPF at the lightest load.
+2. The no-control day on ``tune_days`` days spread over the **training** split.
+3. Capacitors by the dV/dQ greedy cover of the worst hour's deficits.
+4. OLTCs on the existing transformers nearest the violations; 5. batteries at the load
+   centres; 6. substations for the SCADA layout.
+7. **Feasibility**: the greedy search (:class:`~gridresponder.agents.baselines.GreedyPolicy`,
+   which sees the true state: a yardstick, not a controller) runs ``check_days`` other training
+   days with the devices placed. A round that leaves more than ``accept_violations_per_day``
+   bus-hours a day places again with 50 % more capacitors and a wider margin (at most
+   ``max_rounds`` rounds). The spec is accepted only if a round passes; either way every
+   round's figures are written into the spec's provenance, so the file carries its evidence.
+
+Nothing here reads the validation or test days: the figures reported on those are measured on
+data this procedure never saw.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from gridresponder.agents.evaluate import run_day
+from gridresponder.agents.yardsticks import make_yardstick
+from gridresponder.casegen import placement as pl
+from gridresponder.cases.augment import base_network
+from gridresponder.cases.calendar import days_of, spread_days
+from gridresponder.cases.registry import case_from_spec
+from gridresponder.cases.scenarios import get_scenario
+from gridresponder.cases.spec import CapacitorSpec, CaseSpec, ProfileSpec
+from gridresponder.env.voltvar import VoltVarEnv
+from gridresponder.errors import InputError
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True, slots=True)
+class GenerateConfig:
+    """Settings of :func:`generate_case` (defaults scale with the grid; see module docstring).
+
+    Attributes:
+        name: the case's name (default: the base network's).
+        vm_min_pu, vm_max_pu: the voltage band.
+        load_min, load_max: the RTS-79 profile's multiplier range (``[profile]``).
+        retire_uncommitted: step 0.
+        margin_pu: the OPF keeps buses this far inside the band; the deficits to cover are
+            measured to ``vm_min + margin``.
+        n_capacitors: most capacitors of the first round (default ``max(4, n_bus // 12)``).
+        n_oltcs: OLTCs (default ``max(3, n_bus // 25)``, at most one per transformer pair).
+        n_batteries: batteries (default ``max(2, n_bus // 50)``).
+        battery_share: the batteries' power together, a fraction of the peak system load.
+        q_max_mvar: the largest capacitor, MVAr.
+        probe_mvar: the finite-difference probe of dV/dQ, MVAr.
+        substation_buses: most buses per substation.
+        tune_days: training days of the no-control day and the placement.
+        check_days: other training days of the feasibility check.
+        max_rounds: placement rounds at most.
+        accept_violations_per_day: the greedy search may leave this many bus-hours a day.
+    """
+
+    name: str | None = None
+    vm_min_pu: float = 0.95
+    vm_max_pu: float = 1.05
+    load_min: float = 0.6
+    load_max: float = 1.3
+    retire_uncommitted: bool = True
+    margin_pu: float = 0.01
+    n_capacitors: int | None = None
+    n_oltcs: int | None = None
+    n_batteries: int | None = None
+    battery_share: float = 0.03
+    q_max_mvar: float = 100.0
+    probe_mvar: float = 10.0
+    substation_buses: int = 8
+    tune_days: int = 8
+    check_days: int = 3
+    max_rounds: int = 3
+    accept_violations_per_day: float = 0.5
+
+    def validate(self) -> None:
+        """Raises: InputError: a setting out of range (one line naming it)."""
+        bad = [
+            (0 < self.vm_min_pu < self.vm_max_pu, "need 0 < vm_min_pu < vm_max_pu"),
+            (0 < self.load_min <= self.load_max, "need 0 < load_min <= load_max"),
+            (0 <= self.margin_pu < 0.05, "margin_pu must be in [0, 0.05)"),
+            (0 < self.battery_share < 1, "battery_share must be in (0, 1)"),
+            (self.q_max_mvar > 0 and self.probe_mvar > 0, "q_max_mvar, probe_mvar must be > 0"),
+            (self.substation_buses >= 1, "substation_buses must be >= 1"),
+            (self.tune_days >= 1 and self.check_days >= 1, "tune_days, check_days must be >= 1"),
+            (self.max_rounds >= 1, "max_rounds must be >= 1"),
+            (self.accept_violations_per_day >= 0, "accept_violations_per_day must be >= 0"),
+        ]
+        counts = (self.n_capacitors, self.n_oltcs, self.n_batteries)
+        bad.append((all(n is None or n >= 0 for n in counts), "device counts must be >= 0"))
+        for ok, msg in bad:
+            if not ok:
+                raise InputError(msg)
+
+
+@dataclass(frozen=True, slots=True)
+class Round:
+    """One placement round and its feasibility check.
+
+    Attributes:
+        n_capacitors: capacitors placed (of the round's most).
+        margin_pu: the round's margin.
+        greedy_violations_per_day: the greedy search's bus-hours outside the band a day.
+        no_control_violations_per_day: the same check days with no control.
+        seconds: the round's wall time.
+    """
+
+    n_capacitors: int
+    margin_pu: float
+    greedy_violations_per_day: float
+    no_control_violations_per_day: float
+    seconds: float
+
+
+@dataclass(frozen=True, slots=True)
+class Generated:
+    """A generated spec and the evidence behind it.
+
+    Attributes:
+        spec: the case spec (provenance written).
+        opf: step 1's result.
+        retired_buses: step 0's buses.
+        no_control: step 2 on the tune days (the final round's set-points).
+        rounds: step 7, in order.
+        accepted: some round passed the check.
+    """
+
+    spec: CaseSpec
+    opf: pl.OpfSetpoints
+    retired_buses: tuple[int, ...]
+    no_control: pl.NoControl
+    rounds: tuple[Round, ...]
+    accepted: bool
+
+
+def uncommitted_buses(base: str) -> tuple[int, ...]:
+    """Case bus numbers (1-based) whose every generator is dispatched at 0 MW (step 0)."""
+    g = base_network(base).gen
+    g = g[g.in_service.to_numpy(dtype=bool)]
+    return tuple(
+        sorted(int(b) + 1 for b, grp in g.groupby("bus") if (grp.p_mw.abs() <= 1e-6).all())
+    )
+
+
+def _greedy_check(spec: CaseSpec, days: tuple[int, ...]) -> tuple[float, float]:
+    """Per-day violation bus-hours of the greedy search and of no control on ``days``."""
+    case = case_from_spec(spec)
+    env = VoltVarEnv(case, get_scenario(case.name, "normal"), comms="ideal")
+    greedy, noop = make_yardstick("greedy"), make_yardstick("noop")
+    g = [run_day(env, greedy, d, seed=d)["violations"] for d in days]
+    n = [run_day(env, noop, d, seed=d)["violations"] for d in days]
+    return float(np.mean(g)), float(np.mean(n))
+
+
+def generate_case(
+    base: str,
+    config: GenerateConfig | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> Generated:
+    """Run the procedure of the module docstring on the pandapower network ``base``.
+
+    Args:
+        base: a ``pandapower.networks`` function name (``case118``, ``case_illinois200``, ...).
+        config: the settings (defaults: :class:`GenerateConfig`).
+        progress: called with a line after each step (the CLI's progress).
+
+    Raises:
+        InputError: an unknown network, bad settings, or a grid whose worst hour diverges.
+    """
+    cfg = config or GenerateConfig()
+    cfg.validate()
+    say = progress or (lambda _line: None)
+    net = base_network(base)
+    n_bus = len(net.bus)
+    retired = uncommitted_buses(base) if cfg.retire_uncommitted else ()
+    spec = CaseSpec(
+        name=cfg.name or base,
+        base=base,
+        remove_gen_buses=retired,
+        vm_min_pu=cfg.vm_min_pu,
+        vm_max_pu=cfg.vm_max_pu,
+        profile=ProfileSpec(cfg.load_min, cfg.load_max, 0.05),
+    )
+    tune = spread_days("train", cfg.tune_days)
+    check = tuple(d for d in spread_days("train", cfg.tune_days + cfg.check_days) if d not in tune)
+    check = check[: cfg.check_days] or tuple(d for d in days_of("train") if d not in tune)[:1]
+    n_caps = cfg.n_capacitors if cfg.n_capacitors is not None else max(4, n_bus // 12)
+    n_oltc = cfg.n_oltcs if cfg.n_oltcs is not None else max(3, n_bus // 25)
+    n_bat = cfg.n_batteries if cfg.n_batteries is not None else max(2, n_bus // 50)
+    normal = get_scenario(spec.name, "normal")
+    margin = cfg.margin_pu
+    rounds: list[Round] = []
+    for k in range(cfg.max_rounds):
+        t0 = time.perf_counter()
+        opf = pl.opf_setpoints(spec, margin)
+        bare = replace(  # this round places every device afresh
+            spec, vm_setpoints=opf.vm_setpoints, capacitors=(), oltcs=(), batteries=()
+        )
+        case = case_from_spec(bare)
+        nc = pl.no_control(case, tune, normal, margin)
+        say(f"round {k + 1}: OPF {'converged' if opf.converged else 'did not converge'}, "
+            f"no control {nc.violations_per_day:.1f} violation bus-hours a day")  # fmt: skip
+        reg = pl.regulated_buses(case)
+        loads = {int(b) + 1 for b in case.net.load.bus}
+        cands = tuple(int(b) for b in case.bus_numbers if int(b) in loads and int(b) not in reg)
+        caps: tuple[CapacitorSpec, ...] = ()
+        if cands and nc.deficit_pu.max() > 0:
+            sp = pl.hour_setpoints(case, *nc.worst, normal)
+            sens = pl.dv_dq(bare, cands, sp, cfg.probe_mvar)
+            caps = pl.place_capacitors(
+                cands, sens, nc.deficit_pu, case.bus_numbers, n_caps, q_max_mvar=cfg.q_max_mvar
+            )
+        spec = replace(
+            bare,
+            capacitors=caps,
+            oltcs=pl.place_oltcs(case, nc, n_oltc),
+            batteries=pl.place_batteries(case, n_bat, cfg.battery_share),
+            substations=pl.substations(case, cfg.substation_buses),
+        )
+        greedy, noop = _greedy_check(spec, check)
+        rounds.append(Round(len(caps), margin, greedy, noop, time.perf_counter() - t0))
+        say(f"round {k + 1}: {len(caps)} capacitors; greedy {greedy:.2f} vs no control "
+            f"{noop:.1f} violation bus-hours a day on {len(check)} training days")  # fmt: skip
+        if greedy <= cfg.accept_violations_per_day:
+            break
+        n_caps = math.ceil(n_caps * 1.5)
+        margin = min(margin + 0.005, 0.045)
+    accepted = rounds[-1].greedy_violations_per_day <= cfg.accept_violations_per_day
+    final = replace(
+        spec,
+        description=_description(spec, n_bus),
+        provenance=_provenance(base, cfg, retired, opf, nc, tuple(rounds), check, accepted),
+    )
+    return Generated(final, opf, retired, nc, tuple(rounds), accepted)
+
+
+def _description(spec: CaseSpec, n_bus: int) -> str:
+    return (
+        f"pandapower {spec.base} ({n_bus} buses) with {len(spec.capacitors)} capacitors, "
+        f"{len(spec.oltcs)} OLTCs and {len(spec.batteries)} batteries placed by "
+        "`gridresponder cases generate` (the procedure in gridresponder.casegen)."
+    )
+
+
+def _provenance(
+    base: str,
+    cfg: GenerateConfig,
+    retired: tuple[int, ...],
+    opf: pl.OpfSetpoints,
+    nc: pl.NoControl,
+    rounds: tuple[Round, ...],
+    check: tuple[int, ...],
+    accepted: bool,
+) -> str:
+    lines = [
+        f"pandapower.networks.{base}, augmented by `gridresponder cases generate --net {base}`.",
+        f"Step 0: {len(retired)} buses whose units are dispatched at 0 MW retired"
+        if retired
+        else "Step 0: no units retired",
+        f"Step 1: OPF at load x{opf.load_scale:g}: "
+        + (f"converged, cost {opf.cost:.1f}" if opf.converged else "did not converge")
+        + f"; {len(opf.vm_setpoints)} generator set-points.",
+        f"Step 2: no control on training days {list(nc.days)}: "
+        f"{nc.violations_per_day:.2f} violation bus-hours a day, worst deficit "
+        f"{float(nc.deficit_pu.max()):.3f} pu at day {nc.worst[0]} hour {nc.worst[1]}.",
+    ]
+    for k, r in enumerate(rounds):
+        lines.append(
+            f"Round {k + 1}: {r.n_capacitors} capacitors, margin {r.margin_pu:.3f} pu; greedy "
+            f"search {r.greedy_violations_per_day:.2f} vs no control "
+            f"{r.no_control_violations_per_day:.2f} violation bus-hours a day on training "
+            f"days {list(check)}."
+        )
+    lines.append(
+        "Accepted: the greedy search leaves at most "
+        f"{cfg.accept_violations_per_day:g} bus-hours a day."
+        if accepted
+        else "NOT accepted: no round brought the greedy search within "
+        f"{cfg.accept_violations_per_day:g} bus-hours a day."
+    )
+    return " ".join(lines)

@@ -1,0 +1,361 @@
+"""Where a generated case's devices go, and what the grid does without them.
+
+Every step is a measurement on the case's own power flow (:class:`~gridresponder.grid.PowerFlow`,
+the RTS-79 profile of :mod:`gridresponder.cases.profiles`), never a guess:
+
+1. **Generator voltages** (:func:`opf_setpoints`): pandapower's AC OPF at the profile's lightest
+   load, with every bus held ``margin_pu`` inside the band. Light load is when the voltages run
+   high; fixing the generators there leaves the day's heavy hours to sag, which is the problem
+   the devices are placed for.
+2. **The no-control day** (:func:`no_control`): each sampled day's 24 hours solved with every
+   device at neutral; per bus, the bus-hours below and above the band and the worst deficit.
+3. **Capacitors** (:func:`place_capacitors`): a probe case with a capacitor of ``probe_mvar`` at
+   every load bus that no generator regulates gives, at the worst hour, one finite-difference
+   column of dV/dQ per candidate (each solved alone). Greedy cover: each round takes the candidate
+   whose capacitor removes the most remaining deficit (linear in its sensitivities), sized to its
+   own area's largest deficit (5 MVAr steps), until no deficit is left or the count is reached.
+4. **OLTCs** (:func:`place_oltcs`): on existing transformers, ranked by the no-control
+   deviation of their LV bus over the day (then by rating).
+5. **Batteries** (:func:`place_batteries`): at the largest loads (load centres), each sized to
+   ``battery_share`` of the peak system load shared among them, 4 h of energy.
+6. **Substations** (:func:`substations`): the buses a transformer joins are one site; sites
+   are gathered, in bus order, breadth-first over lines, into substations of at most
+   ``substation_buses`` buses.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+import numpy as np
+import numpy.typing as npt
+import pandapower as pp
+
+from gridresponder.cases import Case
+from gridresponder.cases.calendar import HOURS
+from gridresponder.cases.profiles import day_profile
+from gridresponder.cases.registry import case_from_spec
+from gridresponder.cases.scenarios import Scenario, resolve
+from gridresponder.cases.spec import BatterySpec, CapacitorSpec, CaseSpec, OltcSpec
+from gridresponder.errors import InputError
+from gridresponder.grid import PowerFlow, Setpoints
+from gridresponder.grid.operating import DayConditions
+
+
+@dataclass(frozen=True, slots=True)
+class OpfSetpoints:
+    """Generator voltage set-points from the light-load OPF.
+
+    Attributes:
+        vm_setpoints: ``(bus, vm_pu)`` for every in-service generator and slack bus.
+        converged: whether pandapower's OPF converged (when not, the case's own set-points
+            are kept, clipped into the shrunk band, and the evidence says so).
+        load_scale: the load multiplier the OPF ran at.
+        cost: the OPF's objective (NaN when it did not converge).
+    """
+
+    vm_setpoints: tuple[tuple[int, float], ...]
+    converged: bool
+    load_scale: float
+    cost: float
+
+
+def opf_setpoints(spec: CaseSpec, margin_pu: float) -> OpfSetpoints:
+    """Generator voltages of pandapower's AC OPF at the profile's lightest load (step 1).
+
+    The OPF runs on the spec's network (its ``remove_gen_buses`` applied, no devices). Loads
+    and dispatch are scaled by ``spec.profile.load_min``; every bus is held within
+    ``[vm_min + margin, vm_max - margin]``.
+    """
+    bare = replace(spec, vm_setpoints=(), capacitors=(), oltcs=(), batteries=())
+    net = case_from_spec(bare).copy_net()
+    scale = spec.profile.load_min
+    net.load[["p_mw", "q_mvar"]] *= scale
+    net.gen["p_mw"] *= scale
+    net.sgen["p_mw"] *= scale
+    net.bus["min_vm_pu"] = spec.vm_min_pu + margin_pu
+    net.bus["max_vm_pu"] = spec.vm_max_pu - margin_pu
+    net.gen["vm_pu"] = net.gen.vm_pu.clip(spec.vm_min_pu + margin_pu, spec.vm_max_pu - margin_pu)
+    net.ext_grid["vm_pu"] = net.ext_grid.vm_pu.clip(
+        spec.vm_min_pu + margin_pu, spec.vm_max_pu - margin_pu
+    )
+    converged, cost = True, math.nan
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            pp.runopp(net, numba=False, verbose=False)
+            cost = float(net.res_cost)
+            vm_bus = net.res_bus.vm_pu
+        except pp.optimal_powerflow.OPFNotConverged:
+            converged = False
+    setpoints: dict[int, float] = {}
+    for table in ("gen", "ext_grid"):
+        t = net[table]
+        for i in t.index[t.in_service.to_numpy(dtype=bool)]:
+            b = int(t.at[i, "bus"])
+            vm = float(vm_bus.at[b]) if converged else float(t.at[i, "vm_pu"])
+            setpoints[b + 1] = round(vm, 4)
+    return OpfSetpoints(tuple(sorted(setpoints.items())), converged, scale, cost)
+
+
+@dataclass(frozen=True, slots=True)
+class NoControl:
+    """The sampled days with every device at neutral (step 2).
+
+    Attributes:
+        days: the days solved.
+        under: (n_bus,) bus-hours below the band, summed over the days.
+        over: (n_bus,) bus-hours above the band.
+        deficit_pu: (n_bus,) worst shortfall below ``vm_min + margin`` (0 where none), p.u.
+        excess_pu: (n_bus,) worst excess above ``vm_max - margin``, p.u.
+        worst: ``(day, hour)`` with the lowest voltage.
+        diverged: hours whose power flow did not converge.
+    """
+
+    days: tuple[int, ...]
+    under: npt.NDArray[np.int64]
+    over: npt.NDArray[np.int64]
+    deficit_pu: npt.NDArray[np.float64]
+    excess_pu: npt.NDArray[np.float64]
+    worst: tuple[int, int]
+    diverged: int
+
+    @property
+    def violations_per_day(self) -> float:
+        """Bus-hours outside the band per day."""
+        return float(self.under.sum() + self.over.sum()) / len(self.days)
+
+
+def hour_setpoints(case: Case, day: int, hour: int, scenario: Scenario) -> Setpoints:
+    """The neutral set-points with ``day``'s ``hour`` applied (no per-load variation)."""
+    prof = day_profile(case.spec.profile, day, len(case.net.load), None)
+    return DayConditions(case, prof, resolve(scenario, case))[hour].apply(Setpoints.neutral(case))
+
+
+def no_control(
+    case: Case, days: tuple[int, ...], scenario: Scenario, margin_pu: float
+) -> NoControl:
+    """Solve every hour of ``days`` with the devices at neutral (step 2)."""
+    band = case.spec.band
+    flow = PowerFlow(case)
+    n = case.n_bus
+    under = np.zeros(n, dtype=np.int64)
+    over = np.zeros(n, dtype=np.int64)
+    deficit = np.zeros(n)
+    excess = np.zeros(n)
+    worst, worst_vm, diverged = (days[0], 0), math.inf, 0
+    for day in days:
+        prof = day_profile(case.spec.profile, day, len(case.net.load), None)
+        cond = DayConditions(case, prof, resolve(scenario, case))
+        for h in range(HOURS):
+            r = flow.solve(cond[h].apply(Setpoints.neutral(case)))
+            if not r.converged:
+                diverged += 1
+                continue
+            vm = r.vm_pu
+            under += band.below(vm)
+            over += band.above(vm)
+            deficit = np.maximum(deficit, band.vm_min_pu + margin_pu - vm)
+            excess = np.maximum(excess, vm - (band.vm_max_pu - margin_pu))
+            if float(vm.min()) < worst_vm:
+                worst, worst_vm = (day, h), float(vm.min())
+    return NoControl(
+        days, under, over, np.maximum(deficit, 0.0), np.maximum(excess, 0.0), worst, diverged
+    )
+
+
+def regulated_buses(case: Case) -> frozenset[int]:
+    """Case bus numbers whose voltage a generator or the slack holds."""
+    net = case.net
+    out: set[int] = set()
+    for table in ("gen", "ext_grid"):
+        t = net[table]
+        out |= {int(b) + 1 for b in t.bus[t.in_service.to_numpy(dtype=bool)]}
+    return frozenset(out)
+
+
+def dv_dq(
+    spec: CaseSpec, candidates: tuple[int, ...], setpoints: Setpoints, probe_mvar: float
+) -> npt.NDArray[np.float64]:
+    """(n_cand, n_bus) dV/dQ by finite differences, p.u. per MVAr (step 3).
+
+    One probe capacitor of ``probe_mvar`` per candidate bus, switched on alone at
+    ``setpoints``' hour (an absent column, all zeros, where that solve diverges).
+    """
+    probes = tuple(CapacitorSpec(f"probe {b}", b, probe_mvar) for b in candidates)
+    case = case_from_spec(replace(spec, capacitors=probes, oltcs=(), batteries=()))
+    flow = PowerFlow(case)
+    sp = setpoints.with_(cap_on=np.zeros(len(probes), dtype=bool))
+    base = flow.solve(sp)
+    if not base.converged:
+        msg = f"{spec.name}: the worst no-control hour diverges: no sensitivities to place by"
+        raise InputError(msg)
+    out = np.zeros((len(candidates), case.n_bus))
+    for k in range(len(candidates)):
+        on = np.zeros(len(probes), dtype=bool)
+        on[k] = True
+        r = flow.solve(sp.with_(cap_on=on))
+        if r.converged:
+            out[k] = (r.vm_pu - base.vm_pu) / probe_mvar
+    return out
+
+
+def place_capacitors(
+    candidates: tuple[int, ...],
+    sens: npt.NDArray[np.float64],
+    deficit_pu: npt.NDArray[np.float64],
+    bus_numbers: npt.NDArray[np.int64],
+    n_max: int,
+    *,
+    q_max_mvar: float,
+    step_mvar: float = 5.0,
+) -> tuple[CapacitorSpec, ...]:
+    """Greedy deficit cover (step 3): at most ``n_max`` capacitors, one per bus.
+
+    Each round sizes every remaining candidate to the largest deficit of its own area (the
+    buses it moves by at least half as much as its own bus), rounded up to ``step_mvar`` and
+    capped at ``q_max_mvar``, and takes the one that covers the most remaining deficit.
+    """
+    left = deficit_pu.astype(np.float64).copy()
+    free = list(range(len(candidates)))
+    out: list[CapacitorSpec] = []
+    pos = {int(b): k for k, b in enumerate(bus_numbers)}
+    while len(out) < n_max and left.max() > 1e-6 and free:
+        best, best_cover, best_q = -1, 0.0, 0.0
+        for k in free:
+            s = sens[k]
+            own = s[pos[candidates[k]]]
+            if own <= 0:
+                continue
+            area = s >= 0.5 * own
+            need = float(np.max(left[area] / s[area])) if area.any() else 0.0
+            if need <= 0:
+                continue
+            q = float(min(q_max_mvar, step_mvar * math.ceil(need / step_mvar)))
+            cover = float(np.minimum(left, np.maximum(s, 0.0) * q).sum())
+            if cover > best_cover:
+                best, best_cover, best_q = k, cover, q
+        if best < 0:
+            break
+        left = np.maximum(left - np.maximum(sens[best], 0.0) * best_q, 0.0)
+        free.remove(best)
+        b = candidates[best]
+        out.append(CapacitorSpec(f"Capacitor {b}", b, best_q))
+    return tuple(sorted(out, key=lambda c: c.bus))
+
+
+def place_oltcs(case: Case, nc: NoControl, n_max: int) -> tuple[OltcSpec, ...]:
+    """OLTCs on the ``n_max`` existing transformers whose LV bus deviates most (step 4).
+
+    Rank: bus-hours outside the band at the LV bus, then its worst deficit or excess, then the
+    transformer's rating; transformers with a parallel unit are left out.
+    """
+    net = case.net
+    rows: list[tuple[float, float, float, int, int]] = []
+    pairs = list(zip(net.trafo.hv_bus.astype(int), net.trafo.lv_bus.astype(int), strict=True))
+    for i, (hv, lv) in zip(net.trafo.index, pairs, strict=True):
+        if pairs.count((hv, lv)) > 1 or not bool(net.trafo.at[i, "in_service"]):
+            continue  # parallel units share one tap changer in practice: not placed here
+        hours = float(nc.under[lv] + nc.over[lv])
+        dev = float(max(nc.deficit_pu[lv], nc.excess_pu[lv]))
+        rows.append((hours, dev, float(net.trafo.at[i, "sn_mva"]), hv + 1, lv + 1))
+    rows.sort(reverse=True)
+    return tuple(OltcSpec(f"OLTC {h}-{lo}", h, lo) for *_, h, lo in rows[:n_max])
+
+
+def place_batteries(case: Case, n: int, share: float) -> tuple[BatterySpec, ...]:
+    """``n`` batteries at the buses with the largest load (step 5), 4 h of energy each.
+
+    Power: ``share`` of the peak system load (``profile.load_max`` × the case's load) over
+    ``n``, rounded down to 5 MW (at least 5 MW).
+    """
+    net = case.net
+    by_bus = net.load.groupby("bus").p_mw.sum().sort_values(ascending=False)
+    peak_mw = float(net.load.p_mw.sum()) * case.spec.profile.load_max
+    p_mw = max(5.0, 5.0 * math.floor(share * peak_mw / max(n, 1) / 5.0))
+    return tuple(
+        BatterySpec(f"Battery {int(b) + 1}", int(b) + 1, p_mw, 4.0 * p_mw)
+        for b in sorted(int(x) for x in by_bus.index[:n])
+    )
+
+
+def substations(case: Case, max_buses: int) -> tuple[tuple[str, tuple[int, ...]], ...]:
+    """Buses grouped into substations of at most ``max_buses`` (step 6), named S1, S2, ..."""
+    if max_buses < 1:
+        raise InputError(f"substation_buses must be >= 1, got {max_buses}")
+    net = case.net
+    n = case.n_bus
+    site = list(range(n))  # union-find over transformer ends
+
+    def root(b: int) -> int:
+        while site[b] != b:
+            site[b] = site[site[b]]
+            b = site[b]
+        return b
+
+    for hv, lv in zip(net.trafo.hv_bus, net.trafo.lv_bus, strict=True):
+        site[root(int(hv))] = root(int(lv))
+    members: dict[int, list[int]] = {}
+    for b in range(n):
+        members.setdefault(root(b), []).append(b)
+    adj: dict[int, set[int]] = {r: set() for r in members}
+    for f, t in zip(net.line.from_bus, net.line.to_bus, strict=True):
+        a, b = root(int(f)), root(int(t))
+        if a != b:
+            adj[a].add(b)
+            adj[b].add(a)
+    done: set[int] = set()
+    groups: list[list[int]] = []
+    for start in sorted(members, key=lambda r: min(members[r])):
+        if start in done:
+            continue
+        group: list[int] = []
+        queue = deque([start])
+        while queue:
+            r = queue.popleft()
+            if r in done:
+                continue
+            if group and len(group) + len(members[r]) > max_buses:
+                continue
+            done.add(r)
+            group += members[r]
+            queue.extend(sorted(adj[r] - done, key=lambda x: min(members[x])))
+        groups.append(sorted(group))
+    return tuple(
+        (f"S{k + 1}", tuple(b + 1 for b in g))
+        for k, g in enumerate(_merge_small(groups, adj, root, max_buses))
+    )
+
+
+def _merge_small(
+    groups: list[list[int]],
+    adj: dict[int, set[int]],
+    root: Callable[[int], int],
+    max_buses: int,
+) -> list[list[int]]:
+    """Fold every group under half of ``max_buses`` into its smallest neighbouring group.
+
+    The breadth-first pass leaves a site alone when its neighbours filled up first; an RTU for a
+    single bus beside a full one is not how substations are built. A merged group may reach
+    1.5 × ``max_buses``.
+    """
+    of = {root(b): k for k, g in enumerate(groups) for b in g}
+    alive = [list(g) for g in groups]
+    for k in sorted(range(len(alive)), key=lambda k: len(alive[k])):
+        g = alive[k]
+        if not g or len(g) * 2 >= max_buses:
+            continue
+        near = {of[n] for b in g for n in adj[root(b)]} - {k}
+        near = {j for j in near if alive[j] and len(alive[j]) + len(g) <= 1.5 * max_buses}
+        if not near:
+            continue
+        j = min(near, key=lambda j: (len(alive[j]), j))
+        alive[j] = sorted(alive[j] + g)
+        for b in g:
+            of[root(b)] = j
+        alive[k] = []
+    return [g for g in alive if g]

@@ -1,0 +1,63 @@
+"""The whole generation procedure on a small grid, and its command."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+from gridresponder.casegen.generate import GenerateConfig, generate_case
+from gridresponder.cases.registry import case_from_spec
+from gridresponder.cases.scenario_files import load_scenario_file
+from gridresponder.cases.spec import parse_spec
+
+
+def run(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "gridresponder.cli.main", *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+
+
+FAST = GenerateConfig(load_max=1.6, tune_days=2, check_days=1, max_rounds=1)
+
+
+def test_case14_is_placed_checked_and_reproducible() -> None:
+    a = generate_case("case14", FAST)
+    b = generate_case("case14", FAST)
+    assert a.spec == b.spec  # the same procedure, the same spec
+    assert a.no_control.violations_per_day > 0  # a problem to solve
+    # case14 without its synchronous condensers: the OPF fails, and the spec says so
+    assert ("did not converge" in a.spec.provenance) == (not a.opf.converged)
+    assert a.spec.capacitors and a.spec.oltcs and a.spec.batteries
+    last = a.rounds[-1]
+    assert a.accepted == (last.greedy_violations_per_day <= FAST.accept_violations_per_day)
+    assert f"Round {len(a.rounds)}:" in a.spec.provenance
+    case = case_from_spec(a.spec)  # a valid case, devices where the spec says
+    assert {c.bus for c in case.capacitors} == {c.bus for c in a.spec.capacitors}
+
+
+def test_cli_writes_spec_and_scenarios(tmp_path: Path) -> None:
+    out = tmp_path / "c14.toml"
+    res = run("cases", "generate", "--net", "case14", "--out", str(out), "--load-max", "1.6",
+              "--scenarios-out", str(tmp_path / "scen"), "--json")  # fmt: skip
+    assert res.returncode in (0, 1), res.stderr
+    summary = json.loads(res.stdout)
+    spec = parse_spec(tomllib.loads(out.read_text()), "c14")
+    assert len(spec.capacitors) == summary["capacitors"]
+    files = sorted((tmp_path / "scen").glob("*.toml"))
+    assert files and all(load_scenario_file(f).events for f in files)
+    assert (res.returncode == 0) == summary["accepted"]
+
+
+def test_cli_bad_input_is_one_line_exit_2(tmp_path: Path) -> None:
+    res = run("cases", "generate", "--net", "nosuchcase", "--out", str(tmp_path / "x.toml"))
+    assert res.returncode == 2
+    assert "nosuchcase" in res.stderr and "Traceback" not in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "x.toml").exists()
