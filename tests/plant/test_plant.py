@@ -12,10 +12,14 @@ from gridresponder.cases.scenarios import (
     Scenario,
     SetpointInjection,
     get_scenario,
+    resolve,
 )
 from gridresponder.cyber.attacks import ATTACKER_ADDRESS
 from gridresponder.cyber.points import MASTER_ADDRESS
 from gridresponder.errors import InputError
+from gridresponder.cases.profiles import day_profile
+from gridresponder.grid import PowerFlow, Setpoints
+from gridresponder.grid.operating import DayConditions
 from gridresponder.plant import MeasurementNoise, Plant
 
 OFF = MeasurementNoise.off()
@@ -189,3 +193,40 @@ def test_hours_in_order_and_errors(wscc9) -> None:  # type: ignore[no-untyped-de
         Plant(wscc9, get_scenario("wscc9", "normal"), day=400, seed=0)
     with pytest.raises(InputError):
         Plant(wscc9, Scenario("x", "", (DeviceUnreachable("Battery 9"),)), day=9, seed=0)
+
+
+class _CountingFlow(PowerFlow):
+    """A PowerFlow that counts its solves (the plant owns it through ``flow=``)."""
+
+    solves = 0
+
+    def solve(self, sp):  # type: ignore[no-untyped-def]
+        _CountingFlow.solves += 1
+        return super().solve(sp)
+
+
+def test_a_batch_of_commands_costs_one_solve_and_reads_see_it(wscc9) -> None:  # type: ignore[no-untyped-def]
+    p = Plant(wscc9, get_scenario("wscc9", "normal"), day=9, seed=0, noise=OFF,
+              flow=_CountingFlow(wscc9))  # fmt: skip
+    wire = p.wire()
+    p.begin_hour(12)
+    _CountingFlow.solves = 0
+    batch = {"Capacitor 1": 1.0, "Capacitor 2": 1.0, "OLTC 1-4": -3.0, "OLTC 2-8": 2.0}
+    assert all(o.delivered for o in wire.send(batch).values())
+    assert _CountingFlow.solves == 0  # nobody has looked yet
+    tel = wire.poll()
+    assert _CountingFlow.solves == 1  # the first READ brought every database up to date
+    wire.poll()
+    assert _CountingFlow.solves == 1
+    # what the RTUs report is the grid with all four commands applied, solved independently
+    truth = p.end_hour()
+    ref = PowerFlow(wscc9)
+    sp = Setpoints.neutral(wscc9)
+    cond = DayConditions(wscc9, day_profile(wscc9.spec.profile, 9, len(wscc9.net.load),
+                         np.random.default_rng(0)), resolve(get_scenario("wscc9", "normal"), wscc9))  # fmt: skip
+    sp = cond[12].apply(sp).with_(cap_on=np.array([True, True]), tap_pos=np.array([-3, 2, 0]))
+    vm = ref.solve(sp).vm_pu
+    np.testing.assert_allclose(truth.vm_pu, vm, atol=1e-9)
+    for k, bus in enumerate(wscc9.bus_numbers):
+        if f"Bus {bus}" in tel:
+            assert vm_reported(tel, int(bus)) == pytest.approx(vm[k], abs=1e-6)  # float32

@@ -216,7 +216,8 @@ def generate_case(
         case = case_from_spec(bare)
         nc = pl.no_control(case, tune, normal, margin)
         say(f"round {k + 1}: OPF {'converged' if opf.converged else 'did not converge'}, "
-            f"no control {nc.violations_per_day:.1f} violation bus-hours a day")  # fmt: skip
+            f"no control {nc.violations_per_day:.1f} violation bus-hours a day, "
+            f"{nc.diverged} hours diverged")  # fmt: skip
         reg = pl.regulated_buses(case)
         loads = {int(b) + 1 for b in case.net.load.bus}
         cands = tuple(int(b) for b in case.bus_numbers if int(b) in loads and int(b) not in reg)
@@ -279,7 +280,8 @@ def _provenance(
         + f"; {len(opf.vm_setpoints)} generator set-points.",
         f"Step 2: no control on training days {list(nc.days)}: "
         f"{nc.violations_per_day:.2f} violation bus-hours a day, worst deficit "
-        f"{float(nc.deficit_pu.max()):.3f} pu at day {nc.worst[0]} hour {nc.worst[1]}.",
+        f"{float(nc.deficit_pu.max()):.3f} pu at day {nc.worst[0]} hour {nc.worst[1]}"
+        + (f"; {nc.diverged} hours did not converge." if nc.diverged else "."),
     ]
     for k, r in enumerate(rounds):
         lines.append(

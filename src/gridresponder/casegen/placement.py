@@ -126,7 +126,7 @@ class NoControl:
 
     @property
     def violations_per_day(self) -> float:
-        """Bus-hours outside the band per day."""
+        """Bus-hours outside the band per day, over the hours that converged."""
         return float(self.under.sum() + self.over.sum()) / len(self.days)
 
 

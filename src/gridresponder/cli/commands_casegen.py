@@ -17,6 +17,7 @@ def cases_generate(
     net: Annotated[str, typer.Option("--net", help="pandapower.networks function, e.g. case118")],
     out: Annotated[Path, typer.Option("--out", help="case spec .toml to write")],
     name: Annotated[str | None, typer.Option(help="case name (default: --net)")] = None,
+    load_min: Annotated[float, typer.Option(help="profile trough multiplier")] = 0.6,
     load_max: Annotated[float, typer.Option(help="profile peak multiplier")] = 1.3,
     n_capacitors: Annotated[int | None, typer.Option(help="capacitors, first round")] = None,
     n_oltcs: Annotated[int | None, typer.Option(help="OLTCs")] = None,
@@ -40,6 +41,7 @@ def cases_generate(
     checks.output_file("--out", out)
     if out.suffix != ".toml":
         raise typer.BadParameter("--out must end in .toml", param_hint="--out")
+    checks.number("--load-min", load_min, positive=True)
     checks.number("--load-max", load_max, positive=True)
     for option, n in (("--n-capacitors", n_capacitors), ("--n-oltcs", n_oltcs),
                       ("--n-batteries", n_batteries)):  # fmt: skip
@@ -58,6 +60,7 @@ def cases_generate(
         name=name,
         vm_min_pu=vm_min_pu,
         vm_max_pu=vm_max_pu,
+        load_min=load_min,
         load_max=load_max,
         n_capacitors=n_capacitors,
         n_oltcs=n_oltcs,
@@ -86,6 +89,7 @@ def cases_generate(
         "retired_buses": list(g.retired_buses),
         "opf_converged": g.opf.converged,
         "no_control_violations_per_day": g.no_control.violations_per_day,
+        "no_control_diverged_hours": g.no_control.diverged,
         "rounds": [dataclasses.asdict(r) for r in g.rounds],
         "written": written,
     }
