@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from gridresponder.cases import load_case
+from gridresponder.cases.profiles import day_profile
 from gridresponder.cases.scenarios import (
     DeviceUnreachable,
     MeasurementInjection,
@@ -17,7 +18,6 @@ from gridresponder.cases.scenarios import (
 from gridresponder.cyber.attacks import ATTACKER_ADDRESS
 from gridresponder.cyber.points import MASTER_ADDRESS
 from gridresponder.errors import InputError
-from gridresponder.cases.profiles import day_profile
 from gridresponder.grid import PowerFlow, Setpoints
 from gridresponder.grid.operating import DayConditions
 from gridresponder.plant import MeasurementNoise, Plant
