@@ -222,8 +222,8 @@ def test_a_batch_of_commands_costs_one_solve_and_reads_see_it(wscc9) -> None:  #
     truth = p.end_hour()
     ref = PowerFlow(wscc9)
     sp = Setpoints.neutral(wscc9)
-    cond = DayConditions(wscc9, day_profile(wscc9.spec.profile, 9, len(wscc9.net.load),
-                         np.random.default_rng(0)), resolve(get_scenario("wscc9", "normal"), wscc9))  # fmt: skip
+    profile = day_profile(wscc9.spec.profile, 9, len(wscc9.net.load), np.random.default_rng(0))
+    cond = DayConditions(wscc9, profile, resolve(get_scenario("wscc9", "normal"), wscc9))
     sp = cond[12].apply(sp).with_(cap_on=np.array([True, True]), tap_pos=np.array([-3, 2, 0]))
     vm = ref.solve(sp).vm_pu
     np.testing.assert_allclose(truth.vm_pu, vm, atol=1e-9)
