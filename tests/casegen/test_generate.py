@@ -3,25 +3,16 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 import tomllib
 from pathlib import Path
 
+from conftest import run_cli
 from gridresponder.casegen.generate import GenerateConfig, generate_case
 from gridresponder.cases.registry import case_from_spec
 from gridresponder.cases.scenario_files import load_scenario_file
 from gridresponder.cases.spec import parse_spec
 
-
-def run(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "gridresponder.cli.main", *args],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        check=False,
-    )
+run = run_cli
 
 
 FAST = GenerateConfig(load_max=1.6, tune_days=2, check_days=1, max_rounds=1)

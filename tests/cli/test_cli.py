@@ -6,15 +6,9 @@ import sys
 
 import pytest
 
+from conftest import run_cli
 
-def run(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "gridresponder.cli.main", *args],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        check=False,
-    )
+run = run_cli
 
 
 def test_powerflow_json_contract():
