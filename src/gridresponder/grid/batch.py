@@ -47,11 +47,13 @@ class BatchPowerFlow:
     Args:
         case: the augmented case.
         n: number of grids (rows).
-        tol_pu: Newton-Raphson mismatch tolerance, p.u. (as :class:`PowerFlow`).
+        tol_pu: Newton-Raphson mismatch tolerance, p.u. (default as :class:`PowerFlow`).
         max_iter: iteration cap.
     """
 
-    def __init__(self, case: Case, n: int, *, tol_pu: float = 1e-10, max_iter: int = 30) -> None:
+    def __init__(
+        self, case: Case, n: int, *, tol_pu: float | None = None, max_iter: int = 30
+    ) -> None:
         if n < 1:
             raise ValueError(f"a batch needs n >= 1 grids, got {n}")
         base = PowerFlow(case, tol_pu=tol_pu, max_iter=max_iter, validate=False)

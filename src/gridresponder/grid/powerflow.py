@@ -127,24 +127,37 @@ class ModelLayout:
         return np.asarray(self.oltc_ratio0) * (1.0 + tap_pos * np.asarray(self.oltc_step))
 
 
+#: Above this many buses the default Newton tolerance is 1e-8 pu instead of 1e-10.
+LARGE_CASE_BUSES = 500
+
+
 class PowerFlow:
     """Warm-started AC power flow of one case.
 
     Args:
         case: the augmented case; its network is converted once.
-        tol_pu: Newton-Raphson mismatch tolerance, p.u.
+        tol_pu: Newton-Raphson mismatch tolerance, p.u. (default 1e-10, or 1e-8 above
+            :data:`LARGE_CASE_BUSES` buses: double precision leaves case1354pegase's
+            mismatch near 1e-9 pu, so a tighter tolerance never converges)
         max_iter: iteration cap; not converging within it is a diverged solve.
         validate: check every setpoint against the case (shapes, tap ranges); switch off only
             in a hot loop whose inputs are already validated.
     """
 
     def __init__(
-        self, case: Case, *, tol_pu: float = 1e-10, max_iter: int = 30, validate: bool = True
+        self,
+        case: Case,
+        *,
+        tol_pu: float | None = None,
+        max_iter: int = 30,
+        validate: bool = True,
     ) -> None:
         from lightsim2grid.gridmodel import init_from_pandapower
 
         self.case = case
-        self.tol_pu = tol_pu
+        self.tol_pu = (
+            tol_pu if tol_pu is not None else (1e-10 if case.n_bus <= LARGE_CASE_BUSES else 1e-8)
+        )
         self.max_iter = max_iter
         self.validate = validate
         net = case.copy_net()
