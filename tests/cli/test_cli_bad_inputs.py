@@ -203,6 +203,9 @@ KIND_OF: dict[str, str] = {
     "--rows": "rows",
     "--limit": "count",
     "--importance-repeats": "nonneg_int",
+    "--n-capacitors": "nonneg_int",
+    "--n-oltcs": "nonneg_int",
+    "--n-batteries": "nonneg_int",
     # floats
     "--load-scale": "positive",
     "--decision-timeout": "seconds",
@@ -213,11 +216,17 @@ KIND_OF: dict[str, str] = {
     "--perplexity": "positive",
     "--feedback-penalty": "nonneg",
     "--feedback-radius-pu": "nonneg",
+    "--load-min": "positive",
+    "--load-max": "positive",
+    "--vm-min-pu": "positive",
+    "--vm-max-pu": "positive",
     # paths
     "--db": "store",
     "--report": "dir_out",
     "--out": "dir_out",
     "cases export --out": "file_out",
+    "cases generate --out": "toml_out",
+    "--scenarios-out": "dir_out",
     "fusion dataset --out": "parquet_out",
     "--plot": "dir_out",
     "--config": "file_in",
@@ -231,11 +240,11 @@ KIND_OF: dict[str, str] = {
 }
 
 #: Kinds that need a path in the example's own folder.
-PATH_KINDS = {"file_out", "parquet_out", "dir_out", "store", "file_in", "matrix"}
+PATH_KINDS = {"file_out", "parquet_out", "toml_out", "dir_out", "store", "file_in", "matrix"}
 
 #: Valid values for what a command requires (so the bad value is the only fault): by
 #: ``"COMMAND PARAMETER"``, then ``"PARAMETER"`` (an option or an argument's name).
-GOOD_STR = {"--case": "wscc9", "--model": "pretrained", "name": "wscc9"}
+GOOD_STR = {"--case": "wscc9", "--model": "pretrained", "name": "wscc9", "--net": "case9"}
 GOOD_INT = {"dnp3_address": "1"}
 #: A command with ``--password-stdin`` gets it, and this on stdin (else it would prompt).
 PASSWORD = "Correct-Horse-Battery-Staple-42\n"
@@ -402,13 +411,14 @@ class BadPath:
 PATH_SHAPES: dict[str, list[str]] = {
     "file_out": ["dir", "under-file", "under-file-deep"],
     "parquet_out": ["dir", "under-file", "under-file-deep", "wrong-suffix"],
+    "toml_out": ["dir", "under-file", "under-file-deep", "wrong-suffix"],
     "store": ["dir", "under-file", "under-file-deep", "garbage"],
     "dir_out": ["file", "under-file", "under-file-deep"],
     "file_in": ["missing", "dir", "under-file"],
     "matrix": ["missing", "dir", "under-file", "garbage", "npy-0x0", "npy-0x3", "npy-3x0"]
     + ["npy-1d", "npy-3d", "npy-nan", "npy-inf", "npy-text", "npy-complex"],
 }
-SUFFIX = {"parquet_out": ".parquet", "store": ".sqlite", "matrix": ".npy"}
+SUFFIX = {"parquet_out": ".parquet", "toml_out": ".toml", "store": ".sqlite", "matrix": ".npy"}
 _names = st.text(string.ascii_letters + string.digits + "-_ .é", min_size=1, max_size=8).filter(
     lambda s: s.strip(".") != "" and s == s.strip()
 )
@@ -426,7 +436,7 @@ def _good(command: str, param: Any, root: Path) -> str:
     kind = _kind(command, option) if param.param_type_name == "option" else None
     if kind in GOOD_INT:
         return GOOD_INT[kind]
-    if kind in ("file_out", "parquet_out", "store"):
+    if kind in ("file_out", "parquet_out", "toml_out", "store"):
         return str(root / f"good{SUFFIX.get(kind, '.out')}")
     if kind == "dir_out":
         return str(root / "good-folder")

@@ -11,6 +11,7 @@ import typer
 from gridresponder.cli import checks
 from gridresponder.cli._common import console, print_json
 from gridresponder.cli.commands_grid import cases_app
+from gridresponder.errors import InputError
 
 
 def cases_generate(
@@ -38,11 +39,17 @@ def cases_generate(
     clean. The evidence goes into the spec's provenance. Exit 1 when no round is accepted
     (the spec is written all the same, marked NOT accepted).
     """
+    if out.suffix.lower() != ".toml":
+        raise InputError(f"--out {out}: a case spec file ends in .toml")
     checks.output_file("--out", out)
-    if out.suffix != ".toml":
-        raise typer.BadParameter("--out must end in .toml", param_hint="--out")
     checks.number("--load-min", load_min, positive=True)
     checks.number("--load-max", load_max, positive=True)
+    checks.number("--vm-min-pu", vm_min_pu, positive=True)
+    checks.number("--vm-max-pu", vm_max_pu, positive=True)
+    if not vm_min_pu < vm_max_pu:
+        raise InputError(f"--vm-min-pu {vm_min_pu} must be below --vm-max-pu {vm_max_pu}")
+    if not load_min <= load_max:
+        raise InputError(f"--load-min {load_min} must not exceed --load-max {load_max}")
     for option, n in (("--n-capacitors", n_capacitors), ("--n-oltcs", n_oltcs),
                       ("--n-batteries", n_batteries)):  # fmt: skip
         if n is not None:
