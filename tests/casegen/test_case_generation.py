@@ -6,8 +6,11 @@ import json
 import tomllib
 from pathlib import Path
 
+import pytest
+
 from conftest import run_cli
 from gridresponder.casegen.generate import GenerateConfig, generate_case
+from gridresponder.cases import load_case
 from gridresponder.cases.registry import case_from_spec
 from gridresponder.cases.scenario_files import load_scenario_file
 from gridresponder.cases.spec import parse_spec
@@ -52,3 +55,14 @@ def test_cli_bad_input_is_one_line_exit_2(tmp_path: Path) -> None:
     assert "nosuchcase" in res.stderr and "Traceback" not in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "x.toml").exists()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("name", "net", "load_max"),
+    [("case118", "case118", 1.3), ("illinois200", "case_illinois200", 1.5)],
+)
+def test_shipped_spec_is_the_procedure_s_output(name: str, net: str, load_max: float) -> None:
+    g = generate_case(net, GenerateConfig(name=name, load_max=load_max))
+    assert g.accepted
+    assert g.spec == load_case(name).spec  # the shipped file is what the procedure writes

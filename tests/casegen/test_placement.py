@@ -47,13 +47,13 @@ def test_substations_partition_the_buses(name: str) -> None:
 def test_uncommitted_units_are_the_zero_dispatch_buses() -> None:
     g = pn.case118().gen
     expect = {int(b) + 1 for b, grp in g.groupby("bus") if (grp.p_mw == 0).all()}
-    assert set(uncommitted_buses("case118")) == expect and len(expect) == 35
-    assert uncommitted_buses("case_illinois200") == ()
+    assert set(uncommitted_buses(pn.case118())) == expect and len(expect) == 35
+    assert uncommitted_buses(pn.case_illinois200()) == ()
 
 
 def test_shipped_case118_carries_its_evidence() -> None:
     spec = load_case("case118").spec
-    assert set(spec.remove_gen_buses) == set(uncommitted_buses("case118"))
+    assert set(spec.remove_gen_buses) == set(uncommitted_buses(pn.case118()))
     assert "Accepted" in spec.provenance and "OPF" in spec.provenance
     assert spec.capacitors and spec.oltcs and spec.batteries and spec.substations
 

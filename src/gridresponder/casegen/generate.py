@@ -32,6 +32,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
+import pandapower as pp
 
 from gridresponder.agents.evaluate import run_day
 from gridresponder.agents.yardsticks import make_yardstick
@@ -150,10 +151,9 @@ class Generated:
     accepted: bool
 
 
-def uncommitted_buses(base: str) -> tuple[int, ...]:
+def uncommitted_buses(net: pp.pandapowerNet) -> tuple[int, ...]:
     """Case bus numbers (1-based) whose every generator is dispatched at 0 MW (step 0)."""
-    g = base_network(base).gen
-    g = g[g.in_service.to_numpy(dtype=bool)]
+    g = net.gen[net.gen.in_service.to_numpy(dtype=bool)]
     return tuple(
         sorted(int(b) + 1 for b, grp in g.groupby("bus") if (grp.p_mw.abs() <= 1e-6).all())
     )
@@ -189,7 +189,7 @@ def generate_case(
     say = progress or (lambda _line: None)
     net = base_network(base)
     n_bus = len(net.bus)
-    retired = uncommitted_buses(base) if cfg.retire_uncommitted else ()
+    retired = uncommitted_buses(net) if cfg.retire_uncommitted else ()
     spec = CaseSpec(
         name=cfg.name or base,
         base=base,

@@ -228,11 +228,8 @@ class PowerFlow:
         for table in ("gen", "ext_grid"):
             t = net[table]
             on = t.in_service.to_numpy(dtype=bool)
-            v[t.bus.to_numpy()[on]] = t.vm_pu.to_numpy()[on]
-        g = net.ext_grid
-        on = g.in_service.to_numpy(dtype=bool)
-        va = np.deg2rad(g.va_degree.to_numpy(dtype=float)[on])
-        v[g.bus.to_numpy()[on]] = g.vm_pu.to_numpy()[on] * np.exp(1j * va)
+            va = t.va_degree.to_numpy(dtype=float)[on] if table == "ext_grid" else 0.0
+            v[t.bus.to_numpy()[on]] = t.vm_pu.to_numpy()[on] * np.exp(1j * np.deg2rad(va))
         return v
 
     # -- applying setpoints --------------------------------------------------------------

@@ -19,6 +19,7 @@ import numpy as np
 
 from gridresponder.respond.store import EventStore
 from gridresponder.sim.run import RunConfig, run_day
+from gridresponder.sim.score import policy_counts
 
 #: The latency target of the engine's median decision time, ms.
 TARGET_MEDIAN_MS = 50.0
@@ -42,7 +43,7 @@ class RespondBench:
         stage_ms_median: per stage of the decision (``read``, ``estimate``, ``assess``, ``rid``,
             ``policy``, ``check``), its median over the hours without a RID cache miss that
             ran it, ms.
-        policy_used: hours decided by each policy.
+        policy_used: hours decided by each policy (as ``run``'s summary counts them).
         target_median_ms: the target for the median, ms.
         meets_target: median below the target.
     """
@@ -108,9 +109,6 @@ def bench_respond(
         if h not in rid_hours:
             for stage, ms in r.stage_ms:
                 stages.setdefault(stage, []).append(ms)
-    used: dict[str, int] = {}
-    for r in result.hours:
-        used[r.policy] = used.get(r.policy, 0) + 1
     first = by_hour[rid_hours[0]] if rid_hours else None
     return RespondBench(
         case=case,
@@ -124,7 +122,7 @@ def bench_respond(
         rid_hours=rid_hours,
         decision_ms_by_hour=by_hour,
         stage_ms_median={k: float(np.median(v)) for k, v in stages.items()},
-        policy_used=used,
+        policy_used=policy_counts(result.hours),
         target_median_ms=TARGET_MEDIAN_MS,
         meets_target=bool(median < TARGET_MEDIAN_MS),
     )
