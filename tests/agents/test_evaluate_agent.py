@@ -159,3 +159,30 @@ def test_cli_train_and_bad_input(tmp_path):
         _app(), ["evaluate", "--model", str(tmp_path / "none.zip"), "--case", "wscc9"]
     )
     assert isinstance(res.exception, InputError)
+
+
+def test_evaluate_in_the_plant_mode_runs_every_policy_on_the_plant():
+    from gridresponder.agents.baselines import NoOpPolicy
+
+    days = list(TEST_DAYS[:2])
+    r = evaluate_agent(None, "wscc9", scenario="dos-battery1", days=days, yardsticks=("noop",),
+                       comms="plant")  # fmt: skip
+    assert r["comms"] == "plant"
+    env = VoltVarEnv("wscc9", "dos-battery1", comms="plant")
+    noop, total = NoOpPolicy(), 0
+    for i, day in enumerate(days):  # day i reset with seed + i (seed 0), as evaluate does
+        obs, _ = env.reset(seed=i, options={"day": day})
+        done = False
+        while not done:
+            obs, _, term, trunc, info = env.step(noop.act(obs, env))
+            total += info["violations"]
+            done = term or trunc
+    assert r["policies"]["noop"]["violations"] == pytest.approx(total / len(days))
+    with pytest.raises(InputError, match="comms must be one of dos, plant"):
+        evaluate_agent(None, "wscc9", scenario="normal", days=1, yardsticks=("noop",),
+                       comms="ideal")  # fmt: skip
+    res = CliRunner().invoke(_app(), ["evaluate", "--case", "wscc9", "--model", "none",
+                                      "--comms", "ideal", "--days", "1"])  # fmt: skip
+    assert isinstance(res.exception, InputError) and "--comms must be dos or plant" in str(
+        res.exception
+    )

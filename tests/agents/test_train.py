@@ -143,3 +143,39 @@ def test_resume_errors(tmp_path):
     train(tiny(total_steps=64), tmp_path / "run")
     with pytest.raises(InputError, match="config differs"):
         train(tiny(total_steps=128, seed=9), tmp_path / "run", resume=True)
+
+
+def test_init_from_starts_from_the_given_models_weights(tmp_path):
+    from gridresponder.agents.envs import make_vec_env
+    from gridresponder.agents.train import init_weights_path, make_model, warm_start
+
+    a = train(tiny(total_steps=128, seed=7), tmp_path / "a")
+    cfg = tiny(total_steps=64, seed=8, init_from=str(tmp_path / "a"))
+    assert init_weights_path(cfg) == a.model_path
+    fresh = make_model(cfg, make_vec_env(cfg, None))
+    before = {k: v.detach().numpy().copy() for k, v in fresh.policy.state_dict().items()}
+    warm_start(fresh, init_weights_path(cfg))
+    got = {k: v.detach().numpy() for k, v in fresh.policy.state_dict().items()}
+    want = params(a.model_path)
+    assert all(np.array_equal(got[k], want[k]) for k in want)
+    assert not all(np.array_equal(before[k], want[k]) for k in want)
+    b = train(cfg, tmp_path / "b")  # and a run from it trains on
+    assert json.loads((b.out_dir / "model.json").read_text())["config"]["init_from"] == str(
+        tmp_path / "a"
+    )
+
+
+def test_init_from_errors(tmp_path):
+    from gridresponder.agents.envs import make_vec_env
+    from gridresponder.agents.train import init_weights_path, make_model, warm_start
+
+    with pytest.raises(InputError, match="model file not found"):
+        train(tiny(init_from=str(tmp_path / "nope")), tmp_path / "x")
+    assert not (tmp_path / "x").exists()  # checked before the run folder is made
+    with pytest.raises(InputError, match="choose one"):
+        tiny(init_from="pretrained", bc_teacher="greedy")
+    a = train(tiny(total_steps=64), tmp_path / "a")
+    other = tiny(net_arch=(8, 8), init_from=str(a.model_path))
+    model = make_model(other, make_vec_env(other, None))
+    with pytest.raises(InputError, match="does not fit"):
+        warm_start(model, init_weights_path(other))

@@ -179,3 +179,35 @@ def test_plant_is_no_channel_name():
         make_channel("plant", env.case)
     with pytest.raises(InputError, match="call reset"):
         env.step(HOLD_18)
+
+
+def test_observed_topology_is_the_breaker_status_the_branch_rtus_report():
+    # wscc9 line-outage: Line 6-7 trips at 06:00; its RTU reports the breaker open from then on.
+    from gridresponder.cases.observation import branch_keys
+
+    env = VoltVarEnv("wscc9", "line-outage", comms="plant", observe_topology=True)
+    bare = VoltVarEnv("wscc9", "line-outage", comms="plant")
+    keys = branch_keys(env.case)
+    net = env.case.net
+    numbers = list(env.case.bus_numbers)
+    b6, b7 = (int(net.bus.index[numbers.index(n)]) for n in (6, 7))
+    line = next(
+        k
+        for k in keys
+        if k[0] == "line" and {int(net.line.from_bus[k[1]]), int(net.line.to_bus[k[1]])} == {b6, b7}
+    )
+    col = env.obs_layout.slices()["closed"].start + keys.index(line)
+    obs, _ = env.reset(seed=3, options={"day": 49})
+    ref, _ = bare.reset(seed=3, options={"day": 49})
+    rows = [(obs, ref)]
+    for _ in range(12):
+        obs = env.step(HOLD_18)[0]
+        ref = bare.step(HOLD_18)[0]
+        rows.append((obs, ref))
+    n = bare.observation_space.shape[0]
+    closed = env.obs_layout.slices()["closed"]
+    for h, (o, r) in enumerate(rows):  # row h: polled once hour h began (the trip's frames)
+        np.testing.assert_array_equal(o[:n], r)  # the rest is the plain observation
+        others = np.delete(o[closed], keys.index(line))
+        assert np.all(others == 1.0)
+        assert o[col] == (0.0 if h >= 6 else 1.0), h

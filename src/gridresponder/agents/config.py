@@ -47,6 +47,11 @@ class TrainConfig:
     bc_teacher: str = ""
     """warm start: clone this yardstick (``greedy`` or ``rule``) on ``bc_days`` training days
     before PPO/A2C (:mod:`gridresponder.agents.imitation`); empty = from scratch"""
+    init_from: str = ""
+    """warm start from a trained model's weights instead: a model ``.zip``, a run folder, or
+    ``pretrained`` (the case's shipped policy); its network must fit this config's
+    observation and action spaces (e.g. the shipped policy fine-tuned on ``comms = "plant"``);
+    empty = no warm start"""
     bc_days: int = 100
     """training days (episodes) the teacher demonstrates"""
     bc_epochs: int = 20
@@ -140,6 +145,7 @@ class TrainConfig:
             (self.bc_teacher in ("", "greedy", "rule"), "bc_teacher: '', 'greedy' or 'rule'"),
             (not (self.rid and self.observe_topology), "rid drops the topology block: choose one"),
             (not (self.rid and self.bc_teacher), "bc_teacher does not support rid yet"),
+            (not (self.init_from and self.bc_teacher), "init_from and bc_teacher: choose one"),
             (self.bc_days >= 1 and self.bc_epochs >= 1, "bc_days and bc_epochs must be >= 1"),
             (self.n_steps >= 2 and self.a2c_n_steps >= 1, "n_steps >= 2 and a2c_n_steps >= 1"),
             (self.batch_size >= 2, "batch_size must be >= 2"),

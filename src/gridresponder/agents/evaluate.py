@@ -47,8 +47,17 @@ from gridresponder.errors import InputError
 METRICS = ("mean_reward", "violations", "violation_hours", "max_dev_pu", "loss_ratio", "switches")
 #: The load family (no events, perturbed loads) beside the scenario families.
 PERTURBED_LOAD = "perturbed-load"
-#: The channel every family evaluation uses (it carries DoS and no-DoS days alike).
+#: The channel every family evaluation uses by default (it carries DoS and no-DoS days alike).
 FAMILY_COMMS = "dos"
+#: The env modes an evaluation may run in: the DoS channel, or the plant behind its SCADA
+#: network (:mod:`gridresponder.env.plant_link`: noisy RTU telemetry, DoS as a flood).
+EVAL_COMMS = (FAMILY_COMMS, "plant")
+
+
+def check_eval_comms(comms: str) -> None:
+    """Raise InputError unless ``comms`` is one of :data:`EVAL_COMMS`."""
+    if comms not in EVAL_COMMS:
+        raise InputError(f"comms must be one of {', '.join(EVAL_COMMS)}, got {comms!r}")
 
 
 def eval_families(case: str) -> tuple[str, ...]:
@@ -218,14 +227,18 @@ def evaluate_family(
     *,
     policy_env_kwargs: Mapping[str, Mapping[str, Any]] | None = None,
     progress: Callable[[int], None] | None = None,
+    comms: str = FAMILY_COMMS,
 ) -> dict[str, Any]:
     """Every policy on one family (module docstring): :func:`evaluate_policies`' result.
 
+    ``comms``: one of :data:`EVAL_COMMS`, the env mode every policy runs in.
+
     Raises:
-        InputError: an unknown family or policy, bad days.
+        InputError: an unknown family, policy or comms, bad days.
     """
+    check_eval_comms(comms)
     scen = family_scenarios(case, family, len(days), seed)
-    env_kwargs: dict[str, Any] = {"comms": FAMILY_COMMS}
+    env_kwargs: dict[str, Any] = {"comms": comms}
     if family == PERTURBED_LOAD:
         env_kwargs["load_perturbation"] = LoadPerturbation()
     return evaluate_policies(case, scen, policies, list(days), seed, env_kwargs=env_kwargs,

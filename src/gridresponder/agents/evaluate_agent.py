@@ -21,7 +21,12 @@ from pathlib import Path
 from typing import Any
 
 from gridresponder.agents.config import make_config
-from gridresponder.agents.evaluate import FAMILY_COMMS, evaluate_family, evaluate_policies
+from gridresponder.agents.evaluate import (
+    FAMILY_COMMS,
+    check_eval_comms,
+    evaluate_family,
+    evaluate_policies,
+)
 from gridresponder.agents.policy import AgentPolicy, load_agent, load_pretrained
 from gridresponder.agents.yardsticks import YARDSTICK_NAMES, make_yardstick
 from gridresponder.cases.calendar import days_of, spread_days
@@ -93,6 +98,7 @@ def evaluate_agent(
     seed: int = 0,
     yardsticks: Sequence[str] = YARDSTICK_NAMES,
     progress: Callable[[int], None] | None = None,
+    comms: str = FAMILY_COMMS,
 ) -> dict[str, Any]:
     """The agent (if any) and the yardsticks on the same days (module docstring).
 
@@ -107,6 +113,8 @@ def evaluate_agent(
         seed: day ``i`` is reset with ``seed + i`` (and draws family scenario ``i``).
         yardsticks: yardstick names to run beside the agent.
         progress: called with 1 after every policy-day.
+        comms: the env mode every policy runs in (:data:`~gridresponder.agents.evaluate.EVAL_COMMS`:
+            ``dos``, or ``plant``, where the agent observes the RTUs' noisy telemetry).
 
     Raises:
         InputError: a bad model, case, scenario, family, split, day count or yardstick;
@@ -114,6 +122,7 @@ def evaluate_agent(
     """
     if (scenario is None) == (not families):
         raise InputError("give a scenario or families (not both)")
+    check_eval_comms(comms)
     unknown = [y for y in yardsticks if y not in YARDSTICK_NAMES]
     if unknown:
         msg = f"unknown yardstick {unknown[0]!r} (known: {', '.join(YARDSTICK_NAMES)})"
@@ -125,17 +134,18 @@ def evaluate_agent(
     agent_kwargs = {} if agent is None else {"agent": agent.observation_kwargs()}
     result: dict[str, Any]
     if scenario is not None:
-        kw = {"comms": FAMILY_COMMS}
+        kw = {"comms": comms}
         result = evaluate_policies(case, scenario, pols, day_list, seed, env_kwargs=kw,
                                    policy_env_kwargs=agent_kwargs, progress=progress)  # fmt: skip
     else:
         fams = {}
         for fam in families:
-            r = evaluate_family(case, fam, pols, day_list, seed,
-                                policy_env_kwargs=agent_kwargs, progress=progress)  # fmt: skip
+            r = evaluate_family(case, fam, pols, day_list, seed, policy_env_kwargs=agent_kwargs,
+                                progress=progress, comms=comms)  # fmt: skip
             fams[fam] = {"policies": r["policies"]}
         result = {"case": case, "days": day_list, "seed": seed, "families": fams}
     result["split"] = split
+    result["comms"] = comms
     if agent is not None:
         result["model"] = {
             k: agent.meta.get(k) for k in ("algo", "case", "scenario", "comms", "num_timesteps")

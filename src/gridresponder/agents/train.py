@@ -53,7 +53,7 @@ from gridresponder.agents.envs import (
 )
 from gridresponder.cases import load_case
 from gridresponder.errors import InputError
-from gridresponder.policy.loaded import algo_class
+from gridresponder.policy.loaded import algo_class, case_policy_path
 
 logger = logging.getLogger(__name__)
 
@@ -94,6 +94,35 @@ class LinearSchedule:
     def __call__(self, progress_remaining: float) -> float:
         """The value at ``progress_remaining`` (1 at the start, 0 at the end)."""
         return self.initial * progress_remaining if self.anneal else self.initial
+
+
+def init_weights_path(cfg: TrainConfig) -> Path:
+    """The model file ``cfg.init_from`` names (``pretrained``: the case's shipped policy).
+
+    Raises:
+        InputError: no such model file (or no shipped policy for the case).
+    """
+    if cfg.init_from == "pretrained":
+        shipped = case_policy_path(cfg.case)
+        if shipped is None:
+            raise InputError(f"init_from: no pretrained policy for case {cfg.case}")
+        return shipped
+    p = Path(cfg.init_from)
+    if p.is_dir():
+        p = p / "model.zip"
+    if not p.is_file():
+        raise InputError(f"init_from: model file not found: {p}")
+    return p
+
+
+def warm_start(model: BaseAlgorithm, path: Path) -> None:
+    """Load ``path``'s network weights into ``model`` (same spaces, same architecture)."""
+    try:
+        model.set_parameters(str(path), exact_match=True, device="cpu")
+    except (RuntimeError, ValueError, KeyError) as e:
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise InputError(f"init_from {path}: its network does not fit this config ({first})") from e
+    logger.info("warm start from %s", path)
 
 
 def make_model(cfg: TrainConfig, env: VecEnv) -> BaseAlgorithm:
@@ -188,6 +217,7 @@ def train(
     set_random_seed(cfg.seed)
 
     # -- run folder: fresh or resumed -----------------------------------------------------
+    init_weights = init_weights_path(cfg) if cfg.init_from and not resume else None
     out = Path(out_dir)
     ckpt_dir = out / "checkpoints"
     start_steps, prior_wall_s = 0, 0.0
@@ -223,7 +253,9 @@ def train(
         model.set_env(recorder)
     else:
         model = make_model(cfg, recorder)
-        if cfg.bc_teacher:
+        if init_weights is not None:
+            warm_start(model, init_weights)
+        elif cfg.bc_teacher:
             from gridresponder.agents.imitation import clone, demonstrate
 
             t_bc = time.perf_counter()

@@ -155,6 +155,14 @@ def evaluate(
         ),
     ] = "all",
     seed: Annotated[int, typer.Option("--seed", help="day i is reset with seed + i")] = 0,
+    comms: Annotated[
+        str,
+        typer.Option(
+            "--comms",
+            help="dos (the DoS channel) or plant (the plant behind its "
+            "SCADA network: the agent sees noisy RTU telemetry)",
+        ),
+    ] = "dos",
     json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
     feedback: Annotated[
         Path | None, typer.Option("--feedback", help="event store DB: rejected-action check")
@@ -172,6 +180,8 @@ def evaluate(
     """
     checks.count("--days", days)
     checks.seed("--seed", seed)
+    if comms not in ("dos", "plant"):
+        raise InputError(f"--comms must be dos or plant, got {comms!r}")
     if feedback is not None:
         checks.input_file("--feedback", feedback)
     checks.number("--feedback-radius-pu", radius_pu, minimum=0.0)
@@ -214,7 +224,7 @@ def evaluate(
         result = evaluate_agent(
             None if model == "none" else model, case, scenario=scen, families=fams,
             days=days, split=days_split, seed=seed, yardsticks=names,
-            progress=lambda n: progress.advance(task, n),
+            progress=lambda n: progress.advance(task, n), comms=comms,
         )  # fmt: skip
     if rejections is not None and scen is not None:
         result["feedback"] = _feedback_check(model, case, scen, rejections, result["days"],

@@ -14,7 +14,9 @@ env's device order:
 * device states as reported (capacitor ``status``, OLTC ``tap_pos``, battery ``soc`` and
   ``p_mw``; a value never received reads the device's nominal state: off, tap 0, initial SoC);
 * the comms blocks from the poll: reachable (the device's last READ got an answer), RTT and
-  telemetry age.
+  telemetry age;
+* the branches whose breakers the RTUs report open (``closed`` < 0.5 in the last value
+  received, as the engine's reading takes them; a branch never heard from reads closed).
 
 The link also tells the env what changed the devices (:meth:`PlantLink.applied`: the commands,
 the master's or the attacker's, that the plant's log records as applied) so the env can mirror
@@ -62,6 +64,8 @@ class PlantView:
         age_s: (n_dev,) age of the device's values, s (0 when this READ refreshed them).
         timed_out: devices whose last READ timed out (what the control centre finds unreachable).
         alerts: IDS alerts raised on the network since the previous poll.
+        open_branches: ``(element, pandapower index)`` of the branches whose breakers the RTUs
+            report open.
     """
 
     vm_pu: npt.NDArray[np.float64] | None
@@ -74,6 +78,7 @@ class PlantView:
     age_s: list[float]
     timed_out: frozenset[str]
     alerts: tuple[Alert, ...]
+    open_branches: frozenset[tuple[str, int]]
 
 
 def _value(t: Telemetry | None, point: str, nominal: float) -> float:
@@ -106,6 +111,8 @@ class PlantLink:
         pos = {int(b): k for k, b in enumerate(case.bus_numbers)}
         spec = ScadaSpec.of(case)
         self._bus_rows = tuple((r.device, pos[int(r.element[1])]) for r in spec.of_kind("bus"))
+        self._branch_rows = tuple((r.device, (str(r.element[0]), int(r.element[1])))
+                                  for r in spec.of_kind("branch"))  # fmt: skip
         self._caps = tuple(x.name for x in case.capacitors)
         self._oltcs = tuple(x.name for x in case.oltcs)
         self._bats = tuple(x.name for x in case.batteries)
@@ -222,4 +229,5 @@ class PlantLink:
             age,
             frozenset(down),
             alerts,
+            frozenset(b for d, b in self._branch_rows if _value(tel.get(d), "closed", 1.0) < 0.5),
         )

@@ -12,7 +12,7 @@ import numpy.typing as npt
 from gridresponder.band import VoltageBand
 from gridresponder.cases import Case, load_case
 from gridresponder.cases.calendar import HOURS
-from gridresponder.cases.observation import observation_batch
+from gridresponder.cases.observation import closed_vector, observation_batch
 from gridresponder.cases.profiles import LoadPerturbation, day_profile
 from gridresponder.cases.scenarios import (
     DeviceUnreachable,
@@ -119,7 +119,8 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
       timed-out READ; a bus no RTU measures or one never heard from reads 1.0 p.u.; an RTU
       reporting no valid voltage, a collapsed grid, reads 0.8 everywhere); device states as
       reported (never heard: nominal); the comms blocks from the poll's timeouts, RTTs and
-      ages. Observed comms by default.
+      ages; with ``observe_topology`` the ``closed`` block from the branch RTUs' reported
+      breaker statuses (:attr:`PlantView.open_branches`). Observed comms by default.
     * ``info``: the same keys; ``delivered`` / ``failed`` from the commands' outcomes,
       ``converged``, ``violations``, ``max_dev_pu``, losses, load, ``cap_on``, ``tap_pos``,
       ``battery_p_mw``, ``soc`` from the true hour; ``unreachable`` and ``injected`` are the
@@ -166,7 +167,8 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
       ``CommChannel`` object (one per env).
     * ``observe_comms``: include the cyber blocks (default: unless the channel is ideal).
     * ``observe_topology``: include the ``closed`` block (every line's and transformer's
-      breaker status, as the RTUs report it with the voltages; not in the plant mode).
+      breaker status, as the RTUs report it with the voltages; in the plant mode the
+      breakers the branch RTUs report open, as the engine reads them).
     * ``load_perturbation``: a :class:`~gridresponder.cases.profiles.LoadPerturbation`
       (peak and valley scales and per-load variation drawn per day), or None.
     * ``battery``: ``"discrete"`` or ``"continuous"``.
@@ -223,9 +225,6 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
         self.weights = weights or rw.RewardWeights()
         self.layout = ActionLayout.of(self.case, check_battery_mode(battery))
         c = self.case
-        if observe_topology and isinstance(self.link, PlantLink):
-            msg = "observe_topology is not available with comms='plant' (its view has no breakers)"
-            raise InputError(msg)
         self.obs_layout = ObservationLayout.of(c, bool(observe_comms), observe_topology)
         self._branches = BranchStatus(c) if observe_topology else None
         self.load_perturbation = load_perturbation
@@ -445,8 +444,11 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
         if isinstance(link, PlantLink):
             v: PlantView = self._view
             comms = (v.reachable, v.rtt_ms, v.age_s) if self.obs_layout.comms else None
+            top = self.obs_layout.topology
+            reported = closed_vector(self.case, v.open_branches) if top else None
             return observation_vector(v.vm_pu, self.case.n_bus, v.cap_on, v.tap_pos,
-                                      self._tap_norm, v.soc, self._hour / HOURS, comms)  # fmt: skip
+                                      self._tap_norm, v.soc, self._hour / HOURS, comms,
+                                      reported)  # fmt: skip
         c = self._core
         if self._tel is not None:
             tel, cols, out = self._tel, c.cols, self._obs_buf
