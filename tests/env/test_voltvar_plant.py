@@ -211,3 +211,16 @@ def test_observed_topology_is_the_breaker_status_the_branch_rtus_report():
         others = np.delete(o[closed], keys.index(line))
         assert np.all(others == 1.0)
         assert o[col] == (0.0 if h >= 6 else 1.0), h
+
+
+def test_a_load_perturbation_shapes_the_plants_true_day():
+    from gridresponder.cases.profiles import LoadPerturbation
+
+    heavy = LoadPerturbation(peak=(1.1, 1.1), valley=(1.1, 1.1), bus_variation=(0.0, 0.0))
+    loads = {}
+    for name, perturb in (("plain", None), ("heavy", heavy)):
+        env = VoltVarEnv("wscc9", "normal", comms="plant", load_perturbation=perturb)
+        env.reset(seed=2, options={"day": 49})
+        loads[name] = env.step(HOLD_18)[-1]["load_mw"]
+    # hour 0's true load is 10 % heavier (per-load variation 0 in the perturbed day)
+    assert loads["heavy"] > 1.05 * loads["plain"]

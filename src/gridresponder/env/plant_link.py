@@ -35,6 +35,7 @@ import numpy.typing as npt
 
 from gridresponder.cases import Case
 from gridresponder.cases.calendar import HOURS
+from gridresponder.cases.profiles import LoadPerturbation
 from gridresponder.cases.scada import ScadaSpec
 from gridresponder.cases.scenarios import Scenario
 from gridresponder.cyber.channel import Telemetry
@@ -139,8 +140,14 @@ class PlantLink:
             raise InputError("the plant link has no plant yet: call start() (env.reset())")
         return self._wire
 
-    def start(self, scenario: Scenario, day: int, seed: int) -> PlantView:
-        """Build the episode's plant, begin hour 0 and poll it.
+    def start(
+        self,
+        scenario: Scenario,
+        day: int,
+        seed: int,
+        load_perturbation: LoadPerturbation | None = None,
+    ) -> PlantView:
+        """Build the episode's plant (its day drawn with ``load_perturbation``), begin hour 0, poll.
 
         Raises:
             InputError: a day outside 0–363 or a scenario that does not fit the case.
@@ -153,6 +160,7 @@ class PlantLink:
             noise=self.noise,
             channel=self.channel,
             flow=self._flow.clone(),
+            load_perturbation=load_perturbation,
         )
         self._wire = self._plant.wire()
         self._heard = set()

@@ -100,7 +100,8 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
 
     * ``reset``: draws the day (as above), then a plant seed from ``self.np_random`` (same
       env seed, same episode); the per-load variation is the plant's
-      (``day_profile(..., default_rng(plant_seed))``). Builds the plant for the day and the
+      (``day_profile(..., default_rng(plant_seed), load_perturbation)``: a load perturbation
+      shapes the plant's true day). Builds the plant for the day and the
       scenario, ``begin_hour(0)``, and the first observation is the wire's first poll.
     * ``step``: sends **every** device's setting of the action over the wire each hour
       (DIRECT_OPERATE; the plant changes only through an outstation that decoded it; a DoS
@@ -310,7 +311,7 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
         if isinstance(link, PlantLink):
             self._end_cap, self._end_tap = core.cap_on(0), core.tap_pos(0)
             self._acked_mw = [0.0] * len(self._pmax)
-            self._view = link.start(resolved.scenario, day, plant_seed)
+            self._view = link.start(resolved.scenario, day, plant_seed, self.load_perturbation)
             self._mirror(link.applied())
         elif self._tel is not None:
             self._tel.reset(self._row)

@@ -32,7 +32,7 @@ import numpy.typing as npt
 from gridresponder.cases import Case
 from gridresponder.cases.battery import BatteryBank, BatteryLimits
 from gridresponder.cases.calendar import HOURS, N_DAYS
-from gridresponder.cases.profiles import day_profile
+from gridresponder.cases.profiles import LoadPerturbation, day_profile
 from gridresponder.cases.scada import ScadaSpec
 from gridresponder.cases.scenarios import Scenario, resolve
 from gridresponder.cyber.attacks import DosAttack
@@ -69,6 +69,9 @@ class Plant:
         flow: a never-solved :class:`~gridresponder.grid.PowerFlow` of ``case`` for the plant
             to own (a clone of a template, :meth:`PowerFlow.clone`, spares converting the case
             once per plant); a new one when None.
+        load_perturbation: a day's load perturbation drawn first from the same generator
+            (``day_profile(..., default_rng(seed), load_perturbation)``, the env's draw with
+            its ``load_perturbation``), or None.
 
     Raises:
         InputError: a day outside 0–363 or a scenario that does not fit the case.
@@ -84,6 +87,7 @@ class Plant:
         noise: MeasurementNoise | None = None,
         channel: Dnp3ChannelConfig | None = None,
         flow: PowerFlow | None = None,
+        load_perturbation: LoadPerturbation | None = None,
     ) -> None:
         if not 0 <= day < N_DAYS:
             raise InputError(f"day {day} outside 0–{N_DAYS - 1}")
@@ -91,9 +95,8 @@ class Plant:
         self.scada = ScadaSpec.of(case)
         self.log = PlantLog(natures=tuple(e.nature for e in scenario.events))
         resolved = resolve(scenario, case)
-        profile = day_profile(
-            case.spec.profile, day, len(case.net.load), np.random.default_rng(seed)
-        )
+        profile = day_profile(case.spec.profile, day, len(case.net.load),
+                              np.random.default_rng(seed), load_perturbation)  # fmt: skip
         self._conditions = DayConditions(case, profile, resolved)
         self._offsets = resolved.measurement_offsets  # (24,) bus → vm offset, p.u.
         self._scenario_out = resolved.outages
