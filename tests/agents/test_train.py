@@ -159,10 +159,11 @@ def test_init_from_starts_from_the_given_models_weights(tmp_path):
     want = params(a.model_path)
     assert all(np.array_equal(got[k], want[k]) for k in want)
     assert not all(np.array_equal(before[k], want[k]) for k in want)
-    b = train(cfg, tmp_path / "b")  # and a run from it trains on
-    assert json.loads((b.out_dir / "model.json").read_text())["config"]["init_from"] == str(
-        tmp_path / "a"
-    )
+    b = train(cfg, tmp_path / "b")  # and a run from it trains on, recording where it began
+    meta = json.loads((b.out_dir / "model.json").read_text())
+    assert meta["config"]["init_from"] == str(tmp_path / "a")
+    assert meta["warm_start"]["model"] == str(a.model_path)
+    assert meta["warm_start"]["num_timesteps"] == a.num_timesteps
 
 
 def test_init_from_errors(tmp_path):

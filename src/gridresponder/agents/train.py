@@ -7,11 +7,13 @@ writes lives in ``out_dir``:
 ==========================  ==============================================================
 ``config.toml``             the resolved :class:`~gridresponder.agents.config.TrainConfig`
 ``model.zip``               the final SB3 model
-``model.json``              sidecar: algo, case, scenario, RID spec, command, config, timing
+``model.json``              sidecar: algo, case, scenario, RID spec, command, config, timing,
+                            warm start
 ``episodes.csv``            one row per training episode: every reward term, violations...
 ``voltages.csv``            per-bus mean voltage of every training episode (Fig. 9)
 ``progress.csv``            SB3 logger: ``train/*`` losses, ``time/*``, ``episode/*``
 ``checkpoints/latest.*``    the last checkpoint (``--resume`` restarts from it)
+``warm_start.json``         with ``init_from``: the model it started from (also in the sidecar)
 ==========================  ==============================================================
 """
 
@@ -123,6 +125,21 @@ def warm_start(model: BaseAlgorithm, path: Path) -> None:
         first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         raise InputError(f"init_from {path}: its network does not fit this config ({first})") from e
     logger.info("warm start from %s", path)
+
+
+def warm_start_record(path: Path) -> dict[str, Any]:
+    """What a warm-started run came from, for its sidecar: the model and its own sidecar's
+    step count, channel and command (None where the model has no sidecar)."""
+    side = next((q for q in (path.with_suffix(".json"), path.parent / "model.json")
+                 if q.is_file()), None)  # fmt: skip
+    meta: dict[str, Any] = _read_json(side) if side is not None else {}
+    return {
+        "model": path.name if path.parent.name == "pretrained" else str(path),
+        "num_timesteps": meta.get("num_timesteps"),
+        "comms": meta.get("comms"),
+        "wall_time_s": meta.get("wall_time_s"),
+        "command": meta.get("command"),
+    }
 
 
 def make_model(cfg: TrainConfig, env: VecEnv) -> BaseAlgorithm:
@@ -237,6 +254,9 @@ def train(
         raise InputError(f"{out} already holds a run: use --resume or another --out")
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.toml").write_text(cfg.to_toml(), encoding="utf-8")
+    ws_file = out / "warm_start.json"  # what a warm start came from, kept across resumes
+    if init_weights is not None:
+        ws_file.write_text(json.dumps(warm_start_record(init_weights), indent=2), encoding="utf-8")
 
     # -- envs -------------------------------------------------------------------------------
     case = load_case(cfg.case)
@@ -314,6 +334,7 @@ def train(
         "config": cfg.to_dict(),
         "training_scenarios": [s.name for s in mixture] if mixture else None,
         "imitation": imitation,
+        "warm_start": _read_json(ws_file) if ws_file.is_file() else None,
         **(extra_meta or {}),
     }
     (out / "model.json").write_text(json.dumps(sidecar, indent=2), encoding="utf-8")
