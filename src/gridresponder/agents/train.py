@@ -128,8 +128,11 @@ def warm_start(model: BaseAlgorithm, path: Path) -> None:
 
 
 def warm_start_record(path: Path) -> dict[str, Any]:
-    """What a warm-started run came from, for its sidecar: the model and its own sidecar's
-    step count, channel and command (None where the model has no sidecar)."""
+    """What a warm-started run came from, for its sidecar.
+
+    The model, and its own sidecar's step count, channel, wall time and command (None where
+    the model has no sidecar).
+    """
     side = next((q for q in (path.with_suffix(".json"), path.parent / "model.json")
                  if q.is_file()), None)  # fmt: skip
     meta: dict[str, Any] = _read_json(side) if side is not None else {}
