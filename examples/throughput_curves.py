@@ -3,8 +3,8 @@
     python examples/throughput_curves.py --out runs/curves \
         --config before=examples/train-before.toml --config after= --seeds 0 1 2
 
-Each ``NAME=PATH`` trains PPO with that TOML (empty: today's defaults) for ``--steps`` env
-steps per seed on ``--case`` / ``--scenario``, into ``OUT/NAME/seed-S``. Prints one markdown
+Each ``NAME=PATH`` trains with that TOML (empty: today's defaults; PPO unless it names another
+``algo``) for ``--steps`` env steps per seed on ``--case`` / ``--scenario``, into ``OUT/NAME/seed-S``. Prints one markdown
 table (steps/s, final reward = mean of the last 10 % of episodes, steps to the level the
 *first* config's median final reward reaches at 95 % of its improvement, or ``--level``) and writes
 ``OUT/curves.png`` (smoothed episode reward against env steps, one line per run).
@@ -55,6 +55,7 @@ def main() -> None:
     args = ap.parse_args()
     out = Path(args.out)
     runs: dict[str, list[tuple[int, Path, float]]] = {}
+    algos: set[str] = set()
     for spec in args.config:
         name, _, path = spec.partition("=")
         for seed in args.seeds:
@@ -67,6 +68,7 @@ def main() -> None:
             else:
                 sps = train(cfg, run_dir, progress=False).steps_per_s
             runs.setdefault(name, []).append((seed, run_dir, sps))
+            algos.add(cfg.algo.upper())
     first = next(iter(runs))
     level = args.level
     if level is None:
@@ -88,7 +90,8 @@ def main() -> None:
         ax.set_ylim(5 * level, 0)  # the approach to the final reward, not the first episodes
     ax.set_xlabel("env steps")
     ax.set_ylabel("episode reward (50-episode mean)")
-    ax.set_title(f"PPO {args.case} / {args.scenario}, seeds {', '.join(map(str, args.seeds))}")
+    algo = "/".join(sorted(algos))
+    ax.set_title(f"{algo} {args.case} / {args.scenario}, seeds {', '.join(map(str, args.seeds))}")
     ax.legend()
     fig.tight_layout()
     fig.savefig(out / "curves.png", dpi=120)
