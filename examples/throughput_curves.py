@@ -5,9 +5,10 @@
 
 Each ``NAME=PATH`` trains with that TOML (empty: today's defaults; PPO unless it names another
 ``algo``) for ``--steps`` env steps per seed on ``--case`` / ``--scenario``, into
-``OUT/NAME/seed-S``. Prints one markdown table (steps/s, final reward = mean of the last 10 % of episodes, steps to the level the
-*first* config's median final reward reaches at 95 % of its improvement, or ``--level``) and writes
-``OUT/curves.png`` (smoothed episode reward against env steps, one line per run).
+``OUT/NAME/seed-S``. Prints one markdown table (steps/s, final reward = mean of the last 10 %
+of episodes, steps to the level the *first* config's median final reward reaches at 95 % of
+its improvement, or ``--level``) and writes ``OUT/curves.png`` (smoothed episode reward
+against env steps, one line per run).
 """
 
 # ruff: noqa: T201  (a script: it prints its table)
