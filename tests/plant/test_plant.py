@@ -167,6 +167,33 @@ def test_deadband_holds_small_changes(wscc9) -> None:  # type: ignore[no-untyped
     assert np.abs(err0).max() < 1e-6  # no deadband, no noise: the solved value (float32)
 
 
+def _day_angles(case, noise: MeasurementNoise):  # type: ignore[no-untyped-def]
+    """(24, n_rtu_bus) the angles the bus RTUs report each hour of day 9, degrees."""
+    p = Plant(case, get_scenario(case.name, "normal"), day=9, seed=0, noise=noise)
+    buses = [r.bus for r in p.scada.of_kind("bus")]
+    out = []
+    for h in range(24):
+        p.begin_hour(h)
+        tel = p.wire().poll()
+        out.append([float(tel[f"Bus {b}"].values["va_deg"]) for b in buses])
+        p.end_hour()
+    return np.array(out)
+
+
+def test_angles_have_their_own_deadband_not_the_flows(wscc9) -> None:  # type: ignore[no-untyped-def]
+    solved = _day_angles(wscc9, OFF)
+    assert np.ptp(solved, axis=0).max() > 1.0  # the angles move over the day
+    # a flow deadband, however wide, does not hold an angle (it did: degrees read as MW)
+    wide_mw = MeasurementNoise(0.0, 0.0, 0.0, vm_deadband_pu=0.0, pq_deadband_mw=1e3,
+                               va_deadband_deg=0.0)  # fmt: skip
+    np.testing.assert_allclose(_day_angles(wscc9, wide_mw), solved, atol=1e-4)
+    wide_deg = MeasurementNoise(0.0, 0.0, 0.0, vm_deadband_pu=0.0, pq_deadband_mw=0.0,
+                                va_deadband_deg=1e3)  # fmt: skip
+    held = _day_angles(wscc9, wide_deg)
+    assert np.all(held == held[0])  # the angle deadband holds every angle at its first report
+    assert MeasurementNoise().va_deadband_deg < MeasurementNoise().va_sigma_deg
+
+
 def test_measurement_injection_offsets_that_bus_only(wscc9) -> None:  # type: ignore[no-untyped-def]
     scen = Scenario("mitm", "bus 6 reads high", (MeasurementInjection(6, 0.05, 2, 4),))
     p = Plant(wscc9, scen, day=9, seed=0, noise=OFF)

@@ -75,7 +75,7 @@ class FieldMeasurements:
         self._cap_q = np.array([c.q_mvar for c in case.capacitors], dtype=float)
         n = noise
         sigma_of = {"vm_pu": n.vm_sigma_pu, "va_deg": n.va_sigma_deg}
-        band_of = {"vm_pu": n.vm_deadband_pu}
+        band_of = {"vm_pu": n.vm_deadband_pu, "va_deg": n.va_deadband_deg}
         by_name = {o.map.name: o for o in outstations}
         gather: list[int] = []
         sigma: list[float] = []
@@ -92,7 +92,7 @@ class FieldMeasurements:
                     or (point in ("p_mw", "q_mvar") and r.kind in ("oltc", "capacitor"))
                 )
                 sigma.append(sigma_of.get(point, n.pq_sigma_mw) if measured else 0.0)
-                band.append(band_of.get(point, n.pq_deadband_mw) if measured else 0.0)
+                band.append(band_of.get(point, n.pq_deadband_mw) if measured else 0.0)  # MW: p, q
                 self._targets.append((by_name[r.outstation], r.device, point))
                 vm_bus.append(r.bus if (r.kind == "bus" and point == "vm_pu") else -1)
         self._gather = np.array(gather, dtype=np.int64)

@@ -34,6 +34,8 @@ class MeasurementNoise:
         pq_sigma_mw: σ of active / reactive flows and injections, MW (MVAr).
         vm_deadband_pu: deadband of voltage magnitudes, p.u.
         pq_deadband_mw: deadband of flows and injections, MW (MVAr).
+        va_deadband_deg: deadband of voltage angles, degrees (a fifth of their σ, as the
+            magnitudes' is a quarter of theirs).
     """
 
     vm_sigma_pu: float = 0.002
@@ -41,6 +43,7 @@ class MeasurementNoise:
     pq_sigma_mw: float = 0.3
     vm_deadband_pu: float = 0.0005
     pq_deadband_mw: float = 0.1
+    va_deadband_deg: float = 0.01
 
     def __post_init__(self) -> None:
         vals = (
@@ -49,6 +52,7 @@ class MeasurementNoise:
             self.pq_sigma_mw,
             self.vm_deadband_pu,
             self.pq_deadband_mw,
+            self.va_deadband_deg,
         )
         if not all(np.isfinite(v) and v >= 0 for v in vals):
             raise InputError("MeasurementNoise sigmas and deadbands must be finite and >= 0")
@@ -56,7 +60,7 @@ class MeasurementNoise:
     @classmethod
     def off(cls) -> MeasurementNoise:
         """No noise and no deadband: outstations report the solved values."""
-        return cls(0.0, 0.0, 0.0, 0.0, 0.0)
+        return cls(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True, slots=True)
