@@ -141,3 +141,14 @@ def test_to_dict_shape():
         d["branches"][0]
     )
     assert {b["name"] for b in d["branches"]} >= {"OLTC 1-4", "OLTC 2-8", "OLTC 3-6"}
+
+
+def test_a_resistive_shunt_is_refused_by_name() -> None:
+    import dataclasses
+
+    base = load_case("wscc9")
+    net = base.copy_net()  # the registry caches its cases: never mutate one
+    net.shunt.loc[net.shunt.index[0], "p_mw"] = 0.5
+    case = dataclasses.replace(base, net=net)
+    with pytest.raises(InputError, match=r"shunt \d+ draws 0.5 MW: resistive shunts are not"):
+        PowerFlow(case)

@@ -33,6 +33,7 @@ import numpy as np
 import numpy.typing as npt
 
 from gridresponder.cases import Case
+from gridresponder.errors import InputError
 from gridresponder.grid.results import BranchInfo, BranchRaw, PowerFlowResult
 from gridresponder.grid.setpoints import Setpoints, validate_setpoints
 
@@ -131,6 +132,22 @@ class ModelLayout:
 LARGE_CASE_BUSES = 500
 
 
+def check_modelled(net: Any, name: str) -> None:
+    """Raise InputError if ``net`` (pandapower) has what :class:`PowerFlow` does not model.
+
+    Today that is a shunt drawing active power (the power-balance losses assume none).
+    """
+    shunt_p = net.shunt.p_mw.to_numpy()
+    if np.any(shunt_p != 0.0):
+        k = int(np.flatnonzero(shunt_p != 0.0)[0])
+        msg = (
+            f"{name}: shunt {net.shunt.index[k]} draws {shunt_p[k]:g} MW: resistive shunts "
+            f"are not modelled (the loss balance assumes none; "
+            f"{int(np.count_nonzero(shunt_p))} such shunts in all)"
+        )
+        raise InputError(msg)
+
+
 class PowerFlow:
     """Warm-started AC power flow of one case.
 
@@ -142,6 +159,9 @@ class PowerFlow:
         max_iter: iteration cap; not converging within it is a diverged solve.
         validate: check every setpoint against the case (shapes, tap ranges); switch off only
             in a hot loop whose inputs are already validated.
+
+    Raises:
+        InputError: the network has a shunt that draws active power (not modelled).
     """
 
     def __init__(
@@ -154,6 +174,7 @@ class PowerFlow:
     ) -> None:
         from lightsim2grid.gridmodel import init_from_pandapower
 
+        check_modelled(case.net, case.name)
         self.case = case
         self.tol_pu = (
             tol_pu if tol_pu is not None else (1e-10 if case.n_bus <= LARGE_CASE_BUSES else 1e-8)
@@ -278,9 +299,6 @@ class PowerFlow:
             n_gen_model,
             n_sgen_model,
         )
-        if np.any(self.case.net.shunt.p_mw.to_numpy() != 0.0):
-            msg = f"{self.case.name}: a shunt with active power (the loss balance assumes none)"
-            raise ValueError(msg)
 
     def _apply_lists(
         self,
