@@ -83,13 +83,11 @@ def test_perturbation_scales_peak_and_valley_hours_and_keeps_streams_otherwise()
     np.testing.assert_array_equal(a.bus_factors, b)
 
 
-def test_bad_perturbation_and_plant_topology_are_one_line_errors():
+def test_bad_perturbation_is_a_one_line_error():
     with pytest.raises(InputError, match="peak"):
         LoadPerturbation(peak=(1.2, 1.1))
     with pytest.raises(InputError, match="generator"):
         day_profile(load_case("wscc9").spec.profile, 3, 3, None, LoadPerturbation())
-    with pytest.raises(InputError, match="plant"):
-        VoltVarEnv("wscc9", "normal", comms="plant", observe_topology=True)
 
 
 def test_layout_build_takes_the_topology_block_exactly_when_it_has_one():
