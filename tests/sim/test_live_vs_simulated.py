@@ -4,8 +4,8 @@ Without a DoS the two modes must give the same summary, key for key. Under a DoS
 in one documented way: the simulated flood drops a frame with its tail-drop probability (a
 late answer gets through now and then), while the live servers drop every frame of a flooded
 link. A battery whose poll leaks through in the simulation reports its state of charge there
-and not live, so the policy may set other batteries differently (the loss ratio moves); what
-the flood cannot change must still agree.
+and not live, so the engine may set the devices differently (the loss ratio moves); what the
+flood cannot change must still agree.
 """
 
 from __future__ import annotations

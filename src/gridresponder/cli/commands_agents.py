@@ -180,8 +180,10 @@ def evaluate(
     """
     checks.count("--days", days)
     checks.seed("--seed", seed)
-    if comms not in ("dos", "plant"):
-        raise InputError(f"--comms must be dos or plant, got {comms!r}")
+    from gridresponder.agents.evaluate import EVAL_COMMS
+
+    if comms not in EVAL_COMMS:
+        raise InputError(f"--comms must be {' or '.join(EVAL_COMMS)}, got {comms!r}")
     if feedback is not None:
         checks.input_file("--feedback", feedback)
     checks.number("--feedback-radius-pu", radius_pu, minimum=0.0)

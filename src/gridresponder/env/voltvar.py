@@ -12,7 +12,7 @@ import numpy.typing as npt
 from gridresponder.band import VoltageBand
 from gridresponder.cases import Case, load_case
 from gridresponder.cases.calendar import HOURS
-from gridresponder.cases.observation import closed_vector, observation_batch
+from gridresponder.cases.observation import observation_batch
 from gridresponder.cases.profiles import LoadPerturbation, day_profile
 from gridresponder.cases.scenarios import (
     DeviceUnreachable,
@@ -445,8 +445,8 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
         if isinstance(link, PlantLink):
             v: PlantView = self._view
             comms = (v.reachable, v.rtt_ms, v.age_s) if self.obs_layout.comms else None
-            top = self.obs_layout.topology
-            reported = closed_vector(self.case, v.open_branches) if top else None
+            # the breakers the branch RTUs report open (BranchStatus caches each set's row)
+            reported = None if self._branches is None else self._branches.row(v.open_branches)
             return observation_vector(v.vm_pu, self.case.n_bus, v.cap_on, v.tap_pos,
                                       self._tap_norm, v.soc, self._hour / HOURS, comms,
                                       reported)  # fmt: skip
