@@ -38,6 +38,7 @@ import typer
 from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
+import gridresponder
 import gridresponder.cases
 from gridresponder.cli import checks
 from gridresponder.cli import main as cli
@@ -637,6 +638,25 @@ def test_run_hmi_without_auto_apply_needs_a_decision_timeout():
     with workspace() as root:
         res = invoke(["run", "--hmi", "--port=0", f"--db={root / 'x.sqlite'}"])
     assert_refused(res, "--decision-timeout > 0")
+
+
+_IEEE24_POLICY = Path(gridresponder.__file__).parent / "agents" / "pretrained" / "ieee24.zip"
+
+
+@pytest.mark.parametrize(
+    ("argv", "says"),
+    [
+        (["--policy=greedy", f"--model={_IEEE24_POLICY}"], "greedy never uses"),
+        (["--policy=agent", "--model=no/such/model.zip"], "model file not found"),
+        (["--policy=agent", f"--model={_IEEE24_POLICY}"], "acts on case ieee24's devices"),
+    ],
+)  # fmt: skip
+@pytest.mark.parametrize("command", [["run"], ["bench", "respond"]])
+def test_a_bad_engine_model_is_refused_before_the_run(command, argv, says):
+    with workspace() as root:
+        db = [f"--db={root / 'x.sqlite'}"] if command == ["run"] else []
+        res = invoke([*command, "--case=wscc9", "--scenario=normal", *db, *argv])
+    assert_refused(res, says)
 
 
 # ---- the checks themselves --------------------------------------------------------------------

@@ -75,3 +75,36 @@ def test_soc_at_current_is_the_papers_literal_form(tiny_case):
     assert info["f_ctrl_soc"] == 0.0
     *_, info = env.step(np.array([0, 16, 16]))
     assert info["f_ctrl_soc"] == pytest.approx(10.0 / (0.9 * 40.0))
+
+
+def test_day_return_of_a_hand_made_plant_log():
+    from gridresponder.cases import load_case
+    from gridresponder.env.transition import day_return
+    from gridresponder.plant import HourTruth
+
+    case = load_case("wscc9")
+    w = rw.RewardWeights()
+    names = case.devices.names
+    base = {n: 0.0 for n in names}
+    cap0, oltc0, bat0 = case.capacitors[0].name, case.oltcs[0].name, case.batteries[0]
+    vm_ok = np.ones(case.n_bus)
+    vm_high = vm_ok.copy()
+    vm_high[3] = 1.07  # 0.02 pu over the band's 1.05
+    soc0 = bat0.soc_init
+    hours = [
+        # hour 0: capacitor 1 on, tap 2 steps up, battery discharging at full power
+        HourTruth(0, True, vm_high, 2.0, 100.0,
+                  {**base, cap0: 1.0, oltc0: 2.0, bat0.name: bat0.p_max_mw},
+                  np.array([soc0 - 0.1]), ()),
+        # hour 1: everything back at neutral, battery idle at the same SoC
+        HourTruth(1, True, vm_ok, 1.0, 100.0, dict(base), np.array([soc0 - 0.1]), ()),
+        # hour 2 diverges: the penalty covers 22 hours and the day ends there
+        HourTruth(2, False, np.full(case.n_bus, np.nan), math.nan, 0.0, dict(base),
+                  np.array([soc0 - 0.1]), ()),
+        HourTruth(3, True, vm_high, 1.0, 100.0, dict(base), np.array([soc0 - 0.1]), ()),
+    ]  # fmt: skip
+    r0 = -(0.02 + w.w_cap + 2 * w.w_reg + w.w_dis * 1.0 + w.w_soc * 0.1
+           + w.w_power * 2.0 / 102.0)  # fmt: skip
+    r1 = -(w.w_cap + 2 * w.w_reg + w.w_soc * 0.1 + w.w_power * 1.0 / 101.0)
+    r2 = -(w.w_soc * 0.1 + w.w_diverge * case.n_bus * 22)
+    assert day_return(case, hours, w) == pytest.approx(r0 + r1 + r2, rel=1e-12)

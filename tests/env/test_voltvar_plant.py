@@ -224,3 +224,32 @@ def test_a_load_perturbation_shapes_the_plants_true_day():
         loads[name] = env.step(HOLD_18)[-1]["load_mw"]
     # hour 0's true load is 10 % heavier (per-load variation 0 in the perturbed day)
     assert loads["heavy"] > 1.05 * loads["plain"]
+
+
+def test_a_plant_seed_makes_the_episode_the_runs_plant_day():
+    from gridresponder.agents.yardsticks import make_yardstick
+    from gridresponder.cases import load_case
+    from gridresponder.env.transition import day_return
+    from gridresponder.sim.run import no_control_day
+
+    case = load_case("wscc9")
+    scen = get_scenario("wscc9", "dos-battery1")
+    env = VoltVarEnv(case, scen, comms="plant")
+    noop = make_yardstick("noop")  # every device at neutral: the day without control
+    obs, _ = env.reset(seed=123, options={"day": 49, "plant_seed": 7})
+    noop.reset(env)
+    total, losses, done = 0.0, [], False
+    while not done:
+        obs, r, term, trunc, info = env.step(noop.act(obs, env))
+        total += float(r)
+        losses.append(info["losses_mw"])
+        done = term or trunc
+    twin = no_control_day(case, scen, 49, 7)
+    np.testing.assert_allclose(losses, [t.losses_mw for t in twin.log.hours], rtol=1e-12)
+    assert total == pytest.approx(day_return(case, twin.log.hours), rel=1e-12)
+    other = no_control_day(case, scen, 49, 8)  # another seed draws another day
+    assert [t.losses_mw for t in other.log.hours] != [t.losses_mw for t in twin.log.hours]
+    with pytest.raises(InputError, match="plant_seed"):
+        env.reset(options={"plant_seed": -1})
+    with pytest.raises(InputError, match="plant_seed"):
+        VoltVarEnv("wscc9", "normal", comms="dos").reset(options={"plant_seed": 3})

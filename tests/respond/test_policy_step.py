@@ -110,3 +110,45 @@ def test_engine_policy_names_are_checked(tmp_path):
     with pytest.raises(InputError, match="no trained policy"):
         ResponseEngine(EngineConfig(case="ieee24-rid", policy="pretrained"), store, plant24.wire())
     store.close()
+
+
+def test_agent_mode_sends_the_policy_plan_or_holds_and_never_searches(hour0):
+    case, engine, grid, cyber, est = hour0
+    free = list(case.devices.names)
+    planner = engine.planner
+    hold_cost = planner.cost(grid.settings, grid.settings)
+    greedy = planner.plan(grid.settings, grid.soc, free)
+    bad = {"OLTC 1-4": 16.0, "OLTC 2-8": -16.0, "Capacitor 1": 1.0, "Capacitor 2": 1.0}
+    for proposal, want in ((bad, "hold"), (greedy, "pretrained")):
+        stub = StubPolicy(case, proposal, comms=True, topology=True)
+        decider = HourDecider(case, planner, stub, search=False)  # type: ignore[arg-type]
+        evals = planner.n_evals
+        d = decider.decide(8, est.vm_pu, grid, cyber, free)
+        # two candidates, one predicted power flow each: the search never ran
+        assert planner.n_evals - evals == 2
+        mine = planner.cost(grid.settings, with_settings(case, grid.settings, proposal))
+        assert d.policy == want
+        assert d.predicted_cost == pytest.approx(min(mine, hold_cost))
+        if want == "hold":
+            assert mine > hold_cost and dict(d.changes) == {}
+    with pytest.raises(InputError, match="needs a trained policy"):
+        HourDecider(case, planner, None, search=False)
+
+
+def test_a_model_of_ones_own_is_checked_before_any_run(tmp_path):
+    from gridresponder.policy.loaded import case_policy_path
+    from gridresponder.respond.policy_step import check_engine_policy, engine_policy_path
+
+    shipped = case_policy_path("ieee24")
+    assert shipped is not None
+    wscc9 = load_case("wscc9")
+    with pytest.raises(InputError, match="greedy never uses"):
+        engine_policy_path("wscc9", "greedy", str(shipped))
+    with pytest.raises(InputError, match="model file not found"):
+        engine_policy_path("wscc9", "agent", str(tmp_path))  # a folder without model.zip
+    with pytest.raises(InputError, match="no trained policy is shipped"):
+        engine_policy_path("ieee24-rid", "agent")
+    assert engine_policy_path("wscc9", "agent", str(shipped)) == shipped
+    with pytest.raises(InputError, match="acts on case ieee24's devices"):
+        check_engine_policy(wscc9, "agent", str(shipped))
+    check_engine_policy(load_case("ieee24"), "agent", str(shipped))  # fits: no error

@@ -113,3 +113,47 @@ def test_false_alerts_allow_one_hour_for_the_traffic_just_read() -> None:
     alerts = [alert(2, "disturbance"), alert(4, "disturbance"), alert(6, "disturbance")]
     alerts += [alert(7, "disturbance"), alert(8, "limits")]
     assert false_and_band_alerts(log, alerts) == (2, 1)  # hours 2 and 7 are false
+
+
+def test_agent_policy_of_ones_own_model_runs_without_the_search(tmp_path: Path) -> None:
+    from gridresponder.policy.loaded import case_policy_path
+    from gridresponder.sim.run import run_identity
+
+    shipped = case_policy_path("wscc9")
+    assert shipped is not None
+    own = tmp_path / "run"  # a run folder, as `gridresponder train --out` writes it
+    own.mkdir()
+    (own / "model.zip").write_bytes(shipped.read_bytes())
+    (own / "model.json").write_bytes(shipped.with_suffix(".json").read_bytes())
+    cfg = RunConfig(case="wscc9", scenario="dos-battery1", day=TEST_DAYS[0], auto_apply=True,
+                    policy="agent", model=str(own))  # fmt: skip
+    scen = get_scenario("wscc9", "dos-battery1")
+    # the policy is named by its bytes, wherever the file lies
+    same = run_identity(
+        RunConfig(case="wscc9", scenario="dos-battery1", auto_apply=True, policy="agent"), scen
+    )
+    assert run_identity(cfg, scen).config_sha256 == same.config_sha256
+    store = EventStore.open(tmp_path / "s.sqlite")
+    s = run_day(cfg, store).summary
+    store.close()
+    assert s.policy_used and set(s.policy_used) <= {"pretrained", "hold"}
+    assert s.violations_with_engine <= s.violations_without_engine
+    assert s.commands_to_unreachable <= 1
+
+
+def test_the_day_is_scored_against_yardsticks_on_the_same_plant_day(dos_day) -> None:
+    from gridresponder.sim.yardstick import with_yardstick, yardstick_day
+
+    result, _ = dos_day
+    s = result.summary
+    case, scen = load_case("wscc9"), get_scenario("wscc9", "dos-battery1")
+    # the env's noop episode on the run's plant day returns what the run's twin day scored
+    noop = yardstick_day(case, scen, TEST_DAYS[0], 0, "noop")
+    assert noop.reward == pytest.approx(s.reward_without_engine, rel=1e-9)
+    assert noop.violations == s.violations_without_engine
+    mpc = yardstick_day(case, scen, TEST_DAYS[0], 0, "mpc")
+    assert mpc.reward > noop.reward
+    out = with_yardstick(s.to_dict(), [mpc])
+    want = (s.reward_with_engine - noop.reward) / (mpc.reward - noop.reward)
+    assert out["score"] == pytest.approx(want)
+    assert out["reward_mpc"] == mpc.reward and out["violations_mpc"] == mpc.violations

@@ -66,7 +66,12 @@ def eval_families(case: str) -> tuple[str, ...]:
 
 
 def run_day(
-    env: VoltVarEnv, policy: Policy, day: int, seed: int, scenario: str | Scenario | None = None
+    env: VoltVarEnv,
+    policy: Policy,
+    day: int,
+    seed: int,
+    scenario: str | Scenario | None = None,
+    plant_seed: int | None = None,
 ) -> dict[str, float]:
     """One episode of ``policy`` on ``day`` (per-load variation seeded by ``seed``).
 
@@ -76,6 +81,8 @@ def run_day(
         day: day of the year.
         seed: the episode's reset seed.
         scenario: this day's scenario (a name, a file path or a :class:`Scenario`).
+        plant_seed: plant mode only: the plant's seed (the env's ``reset`` option), e.g. the
+            ``--seed`` of the engine's ``run`` on the same day.
 
     Returns:
         The metrics of that day (keys :data:`METRICS`; ``mean_reward`` is the day's total).
@@ -83,6 +90,8 @@ def run_day(
     options: dict[str, Any] = {"day": day}
     if scenario is not None:
         options["scenario"] = scenario
+    if plant_seed is not None:
+        options["plant_seed"] = plant_seed
     obs, _ = env.reset(seed=seed, options=options)
     policy.reset(env)
     total = viol = viol_h = switches = 0.0
@@ -114,20 +123,30 @@ def run_day(
 SCORE_MIN_GAP = 1e-3
 
 
+def normalised_score(r: float, r_noop: float | None, r_mpc: float | None) -> float | None:
+    """``(r - r_noop) / (r_mpc - r_noop)``, the module docstring's score.
+
+    None without ``r_noop`` or ``r_mpc``, or when mpc does not beat noop by
+    :data:`SCORE_MIN_GAP` of noop's reward.
+    """
+    if r_noop is None or r_mpc is None:
+        return None
+    gap = r_mpc - r_noop
+    if not gap > max(1e-9, SCORE_MIN_GAP * abs(r_noop)):
+        return None
+    return (r - r_noop) / gap
+
+
 def with_scores(policies: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
     """``policies`` with each entry's ``score``.
 
-    None without ``noop`` and ``mpc``, or when mpc does not beat noop by
-    :data:`SCORE_MIN_GAP` of noop's reward.
+    :func:`normalised_score` against the entries ``noop`` and ``mpc``.
     """
     noop, mpc = policies.get("noop"), policies.get("mpc")
-    r0: float | None = None if noop is None else float(noop["mean_reward"])
-    den = None
-    if r0 is not None and mpc is not None:
-        gap = float(mpc["mean_reward"]) - r0
-        den = gap if gap > max(1e-9, SCORE_MIN_GAP * abs(r0)) else None
+    r0 = None if noop is None else float(noop["mean_reward"])
+    r_mpc = None if mpc is None else float(mpc["mean_reward"])
     for m in policies.values():
-        m["score"] = None if den is None or r0 is None else (m["mean_reward"] - r0) / den
+        m["score"] = normalised_score(float(m["mean_reward"]), r0, r_mpc)
     return policies
 
 

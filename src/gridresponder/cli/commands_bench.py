@@ -237,24 +237,33 @@ def bench_respond(
     ] = None,
     seed: Annotated[int, typer.Option()] = 0,
     live: Annotated[bool, typer.Option("--live", help="DNP3 over loopback TCP")] = False,
-    policy: Annotated[str, typer.Option(help="auto, pretrained or greedy")] = "auto",
+    policy: Annotated[str, typer.Option(help="auto, pretrained, agent or greedy")] = "auto",
+    model: Annotated[
+        str, typer.Option(help="a trained model (.zip or run folder) instead of the shipped one")
+    ] = "",
     rid: Annotated[bool, typer.Option("--rid", help="planner on RID's acting devices")] = False,
     json_out: Annotated[bool, typer.Option("--json")] = False,
 ) -> None:
     """Response engine: per-hour decision time (data in → recommendation out), no training.
 
-    ``stage_ms_median``: the decision's stages (read, estimate, assess, rid, policy, check).
+    ``stage_ms_median``: the decision's stages (read, estimate, assess, rid, policy, check);
+    ``decide_ms_median``: assess + rid + policy + check, after the state is estimated.
     """
     if day is not None:
         checks.day("--day", day)
     checks.seed("--seed", seed)
+    from gridresponder.cases import load_case
     from gridresponder.cases.calendar import TEST_DAYS
+    from gridresponder.cases.scenarios import get_scenario, resolve
+    from gridresponder.respond.policy_step import check_engine_policy
     from gridresponder.sim.bench import bench_respond as run
 
-    if policy not in ("auto", "pretrained", "greedy"):
-        raise typer.BadParameter(f"unknown policy {policy!r}", param_hint="--policy")
+    c = load_case(case)
+    resolve(get_scenario(c.name, scenario), c)
+    check_engine_policy(c, policy, model)
     first_day = TEST_DAYS[0] if day is None else day
-    res = run(case, scenario, day=first_day, seed=seed, live=live, policy=policy, use_rid=rid)
+    res = run(case, scenario, day=first_day, seed=seed, live=live, policy=policy, use_rid=rid,
+              model=model)  # fmt: skip
     if json_out:
         print_json(res.to_dict())
         return
@@ -267,6 +276,8 @@ def bench_respond(
     )
     stages = ", ".join(f"{k} {v:.1f}" for k, v in res.stage_ms_median.items())
     console.print(f"stage medians (ms): {stages}; policy {res.policy_used}")
+    console.print(f"after the estimate (assess + rid + policy + check): median "
+                  f"{res.decide_ms_median:.1f} ms")  # fmt: skip
 
 
 def register(app: typer.Typer) -> None:

@@ -73,11 +73,27 @@ def run(
     policy: Annotated[
         str,
         typer.Option(
-            help="pretrained (the case's trained policy, refined by the greedy planner, the "
-            "best by predicted objective kept each hour), greedy (the planner alone) or auto "
-            "(pretrained where the case ships a policy, else greedy)"
+            help="pretrained (the trained policy, refined by the greedy planner, the best by "
+            "predicted objective kept each hour), agent (the trained policy's plan, sent only "
+            "where the model predicts it beats holding: no search), greedy (the planner "
+            "alone) or auto (pretrained where a policy is at hand, else greedy)"
         ),
     ] = "auto",
+    model: Annotated[
+        str,
+        typer.Option(
+            help="a trained model (.zip or run folder of `gridresponder train`) instead of "
+            "the case's shipped policy"
+        ),
+    ] = "",
+    score: Annotated[
+        bool,
+        typer.Option(
+            "--score",
+            help="also run the mpc yardstick on each day's plant (same day, scenario and seed) "
+            "and report the normalised score (R_engine - R_noop) / (R_mpc - R_noop)",
+        ),
+    ] = False,
     json_out: Annotated[bool, typer.Option("--json")] = False,
 ) -> None:
     """Run the response engine against the plant hour by hour; score the day from the truth.
@@ -111,12 +127,14 @@ def run(
     from gridresponder.cases import load_case
     from gridresponder.cases.calendar import TEST_DAYS, spread_days
     from gridresponder.cases.scenarios import get_scenario, resolve
+    from gridresponder.respond.policy_step import check_engine_policy
     from gridresponder.respond.store import EventStore
     from gridresponder.sim.run import RunConfig, run_day, run_identity
     from gridresponder.sim.summary_stats import mean_summary
 
     c = load_case(case)
     resolve(get_scenario(c.name, scenario), c)  # a bad scenario fails here, before any work
+    check_engine_policy(c, policy, model)
     if live:
         checks.port_block("--live-port", live_port, outstation_count(c))
     if days_split is not None:
@@ -176,6 +194,7 @@ def run(
             use_detector=detector,
             base_port=live_port,
             policy=policy,
+            model=model,
         )
         for d in run_days
     ]
@@ -202,6 +221,15 @@ def run(
     if stop_hmi is not None:
         stop_hmi()
     summary = summaries[0] if len(summaries) == 1 else mean_summary(summaries)
+    if score:
+        from gridresponder.sim.yardstick import SCORE_YARDSTICK, with_yardstick, yardstick_day
+
+        yard = []
+        for d in run_days:
+            yard.append(yardstick_day(c, scen, d, seed))
+            if not json_out:
+                err_console.print(f"day {d}: {SCORE_YARDSTICK} R = {yard[-1].reward:.4f}")
+        summary = with_yardstick(summary, yard)
     if json_out:
         print_json(summary)
         return
@@ -215,6 +243,12 @@ def run(
         f"{summary['detection_delays_hours']} h"
         + (f"; report {report_dir / 'report.html'}" if len(summaries) == 1 else "")
     )
+    r_with, r_without = summary["reward_with_engine"], summary["reward_without_engine"]
+    line = f"reward R: {r_without:.4f} without the engine → {r_with:.4f} with it"
+    if score:
+        sc = summary["score"]
+        line += f"; mpc {summary['reward_mpc']:.4f}; score " + ("-" if sc is None else f"{sc:.3f}")
+    console.print(line)
 
 
 def serve_hmi_thread(db: Path, port: int) -> tuple[str, Callable[[], None]]:

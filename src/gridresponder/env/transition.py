@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 import operator
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
@@ -17,6 +17,7 @@ from gridresponder.env.spaces import observation_vector
 from gridresponder.plant import HourTruth
 
 if TYPE_CHECKING:
+    from gridresponder.cases import Case
     from gridresponder.env.batch import BatchStep, DeviceColumns
     from gridresponder.env.voltvar import VoltVarEnv
 
@@ -143,7 +144,8 @@ def step_info(
 
 
 def truth_transition(
-    env: VoltVarEnv,
+    case: Case,
+    weights: rw.RewardWeights,
     truth: HourTruth,
     prev_cap: list[int],
     prev_tap: list[int],
@@ -155,7 +157,8 @@ def truth_transition(
     """The :class:`Transition` of one plant hour, every reward term from its truth.
 
     Args:
-        env: the env (its case, weights, band and battery ratings).
+        case: the case (its band and battery ratings).
+        weights: the reward weights.
         truth: the plant's :class:`~gridresponder.plant.HourTruth` of hour ``h``.
         prev_cap: (n_cap,) true capacitor status at the end of the previous hour.
         prev_tap: (n_oltc,) true tap positions at the end of the previous hour.
@@ -169,15 +172,15 @@ def truth_transition(
         load and the terms of ``R = -F_volt - F_ctrl - F_power`` (a non-converged hour:
         ``-F_ctrl - F_diverge``).
     """
-    c, st = env.case, truth.settings
+    c, st = case, truth.settings
     cap = [1 if st[x.name] >= 0.5 else 0 for x in c.capacitors]
     tap = [round(st[x.name]) for x in c.oltcs]
     p = [float(st[x.name]) for x in c.batteries]
     soc = [float(x) for x in truth.soc]
-    w = env.weights
+    w = weights
     soc_c = soc if w.soc_at == "next" else prev_soc
     soc0 = [b.soc_init for b in c.batteries]
-    pmax = list(env.battery_p_max_mw)
+    pmax = [b.p_max_mw for b in c.batteries]
     c_cap, c_reg, c_dis, c_soc = rw.f_ctrl(w, prev_cap, cap, prev_tap, tap, p, pmax, soc_c, soc0)
     losses, load = truth.losses_mw, truth.load_mw
     total = load + losses + sum(-x for x in p if x < 0.0)
@@ -187,9 +190,39 @@ def truth_transition(
             0.0, c_cap, c_reg, c_dis, c_soc, 0.0, rw.f_diverge(w, c.n_bus, HOURS - h)
         )
     else:
-        f_volt = env.band.excess_pu(vm.tolist())
+        f_volt = c.spec.band.excess_pu(vm.tolist())
         terms = rw.RewardTerms(f_volt, c_cap, c_reg, c_dis, c_soc, rw.f_power(w, losses, total))
     return Transition(cap, tap, battery_set_mw, p, soc, vm, losses, load, total, terms, delivered)
+
+
+def day_return(
+    case: Case, hours: Sequence[HourTruth], weights: rw.RewardWeights | None = None
+) -> float:
+    """The episode return of a plant day, from its truth alone (``R``, summed hour by hour).
+
+    What a plant-mode :class:`~gridresponder.env.voltvar.VoltVarEnv` episode returns, scored
+    on any plant log (the engine's day, the day without control): the devices start at
+    neutral (capacitors off, taps 0, SoC at its initial value) as the plant does, and the day
+    ends with its first diverged hour, whose penalty covers the hours left, as the episode
+    does.
+
+    Args:
+        case: the case.
+        hours: the plant's :class:`~gridresponder.plant.HourTruth` records, hour 0 first.
+        weights: the reward weights (default :class:`~gridresponder.env.reward.RewardWeights`).
+    """
+    w = weights or rw.RewardWeights()
+    cap, tap = [0] * len(case.capacitors), [0] * len(case.oltcs)
+    soc = [b.soc_init for b in case.batteries]
+    zero, sent = [0.0] * len(case.batteries), [False] * len(case.devices.names)
+    total = 0.0
+    for truth in hours:
+        t = truth_transition(case, w, truth, cap, tap, soc, zero, sent, truth.hour)
+        total += t.terms.reward
+        if t.vm_pu is None:
+            break
+        cap, tap, soc = t.cap_on, t.tap_pos, t.soc
+    return total
 
 
 def read_telemetry(

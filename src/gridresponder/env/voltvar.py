@@ -271,9 +271,17 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[npt.NDArray[np.float32], dict[str, Any]]:
-        """Start a day: ``options`` may hold ``"day"`` (0..363) and ``"scenario"``.
+        """Start a day: ``options`` may hold ``"day"``, ``"scenario"``, ``"plant_seed"``.
 
-        The scenario is a name, a file path or a :class:`Scenario`.
+        ``day`` is 0..363. The scenario is a name, a file path or a :class:`Scenario`.
+        ``plant_seed`` (plant mode only, an int >= 0) is the plant's seed (its load variation,
+        noise and network), else drawn from the env's generator: with it, the episode is the
+        plant day of ``Plant(case, scenario, day=day, seed=plant_seed)``, the day
+        ``gridresponder run --seed`` runs, so a policy can be scored on exactly the engine's
+        day.
+
+        Raises:
+            InputError: a bad day or scenario; ``plant_seed`` outside plant mode or negative.
         """
         super().reset(seed=seed)
         opts = options or {}
@@ -296,8 +304,14 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
             day = self.days[int(self.np_random.integers(len(self.days)))]
         rng = self.np_random
         plant_seed = 0
+        given_seed = opts.get("plant_seed")
+        if given_seed is not None and (
+            not isinstance(link, PlantLink) or not isinstance(given_seed, int) or given_seed < 0
+        ):
+            msg = f"options['plant_seed'] must be an int >= 0 in plant mode, got {given_seed!r}"
+            raise InputError(msg)
         if isinstance(link, PlantLink):
-            plant_seed = int(rng.integers(2**32))
+            plant_seed = int(rng.integers(2**32)) if given_seed is None else given_seed
             rng = np.random.default_rng(plant_seed)  # the plant's own draw of the day
         profile = day_profile(self.case.spec.profile, day, len(self.case.net.load), rng,
                               self.load_perturbation)  # fmt: skip
@@ -399,8 +413,9 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
         self._mirror(link.applied())
         truth = link.end_hour()
         prev_cap, prev_tap = self._end_cap, self._end_tap
-        t = truth_transition(self, truth, prev_cap, prev_tap, core.soc[0].tolist(),
-                             core.battery_set_mw(0), delivered, h)  # fmt: skip
+        t = truth_transition(self.case, self.weights, truth, prev_cap, prev_tap,
+                             core.soc[0].tolist(), core.battery_set_mw(0), delivered,
+                             h)  # fmt: skip
         cols = core.cols
         core.setting[0, cols.cap], core.setting[0, cols.tap] = t.cap_on, t.tap_pos
         core.battery_p_mw[0], core.soc[0] = t.battery_p_mw, t.soc

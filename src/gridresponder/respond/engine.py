@@ -166,10 +166,13 @@ class EngineConfig:
             of its share of the load beyond the system-wide change in one hour is alerted on
             (load loss, feeder trip).
         load_step_min_mw: the smallest such move alerted on, MW.
-        policy: ``greedy`` (the planner alone), ``pretrained`` (the case's trained policy,
-            refined by the planner, the best candidate by predicted objective:
-            :mod:`gridresponder.respond.policy_step`) or ``auto`` (``pretrained`` where the
-            case ships a policy, else ``greedy``).
+        policy: ``greedy`` (the planner alone), ``pretrained`` (the trained policy, refined
+            by the planner, the best candidate by predicted objective:
+            :mod:`gridresponder.respond.policy_step`), ``agent`` (the trained policy's plan
+            against holding, no search) or ``auto`` (``pretrained`` where a policy is at
+            hand, else ``greedy``).
+        model: a trained model (``.zip`` or run folder) instead of the case's shipped policy
+            ("": the shipped one).
     """
 
     case: str = "wscc9"
@@ -183,15 +186,16 @@ class EngineConfig:
     load_step_fraction: float = 0.3
     load_step_min_mw: float = 10.0
     policy: str = "auto"
+    model: str = ""
 
 
 def _case_policy(config: EngineConfig) -> LoadedPolicy | None:
     """The trained policy ``config.policy`` asks for (None: the planner alone).
 
     Raises:
-        InputError: an unknown policy name, or ``pretrained`` where the case ships none.
+        InputError: as :func:`~gridresponder.respond.policy_step.engine_policy_path`.
     """
-    path = engine_policy_path(config.case, config.policy)
+    path = engine_policy_path(config.case, config.policy, config.model)
     return None if path is None else load_policy(path)
 
 
@@ -242,7 +246,9 @@ class ResponseEngine:
         self._cyber_parts: list[npt.NDArray[np.float64]] = []  # the day's, hour by hour
         self._readings: list[GridReading] = []  # the day's grid readings, hour by hour
         self.planner = GreedyPlanner(self.case, self.model)
-        self.decider = HourDecider(self.case, self.planner, _case_policy(config))
+        self.decider = HourDecider(
+            self.case, self.planner, _case_policy(config), search=config.policy != "agent"
+        )
         self.rid = RidAdvisor(self.case)
         self.rules = AlertRules(
             self.case,

@@ -11,8 +11,14 @@ hour's estimated operating point) and keeps the one with the lowest predicted ob
 3. ``greedy`` — the greedy planner from the reported settings.
 
 With ``policy="greedy"`` only (3) is made (``auto``: ``pretrained`` where the case ships a
-policy, else ``greedy``). The candidate kept is the hour's
-``policy_used``. Ties keep the earlier candidate (the policy's own plan first).
+policy, else ``greedy``). With ``policy="agent"`` no search runs: the candidates are (1) and
+``hold`` (every device stays), so the hour costs one policy forward pass and one predicted
+power flow per candidate, and a plan the model predicts to be worse than doing nothing is
+never sent. The candidate kept is the hour's ``policy_used``. Ties keep the earlier candidate
+(the policy's own plan first).
+
+The policy is the case's shipped one (``agents/pretrained/<case>.zip``) or, with ``model``, a
+trained model of the user's own (a ``.zip`` or a run folder: ``gridresponder train --out``).
 
 The observation (the env's, :mod:`gridresponder.cases.observation`): the *estimated* bus
 voltages, the device settings and SoC as reported, the hour, and, when the policy observes
@@ -40,7 +46,7 @@ from gridresponder.cases import Case
 from gridresponder.cases.observation import ObservationLayout
 from gridresponder.cyber.channel import DosChannel
 from gridresponder.errors import InputError
-from gridresponder.policy import LoadedPolicy
+from gridresponder.policy import LoadedPolicy, load_policy
 from gridresponder.policy.loaded import case_policy_path
 from gridresponder.respond.plan import GreedyPlanner
 from gridresponder.respond.reading import CyberReading, GridReading, settings_of, with_settings
@@ -51,27 +57,57 @@ _TRAINED = DosChannel()
 
 _S_PER_H = 3600.0
 
-#: Engine policies (``run --policy``): ``auto`` is ``pretrained`` where the case ships a
-#: policy, else ``greedy``.
-ENGINE_POLICIES = ("auto", "pretrained", "greedy")
+#: Engine policies (``run --policy``): ``auto`` is ``pretrained`` where a policy is at hand
+#: (the case ships one, or ``--model`` names one), else ``greedy``; ``agent`` is the policy
+#: without the search (module docstring).
+ENGINE_POLICIES = ("auto", "pretrained", "agent", "greedy")
 
 
-def engine_policy_path(case_name: str, policy: str) -> Path | None:
+def engine_policy_path(case_name: str, policy: str, model: str = "") -> Path | None:
     """The trained policy file ``policy`` means for the case (None: the planner alone).
 
+    Args:
+        case_name: the case.
+        policy: one of :data:`ENGINE_POLICIES`.
+        model: a model ``.zip`` or run folder to use instead of the case's shipped policy
+            ("": the shipped one).
+
     Raises:
-        InputError: an unknown policy, or ``pretrained`` where the case ships none.
+        InputError: an unknown policy; ``model`` with ``greedy``; a ``model`` that is not a
+            file; ``pretrained`` or ``agent`` where no policy is at hand.
     """
     if policy not in ENGINE_POLICIES:
         known = ", ".join(ENGINE_POLICIES)
         raise InputError(f"unknown engine policy {policy!r} (known: {known})")
+    if model and policy == "greedy":
+        raise InputError("--model names a trained policy, which --policy greedy never uses")
     if policy == "greedy":
         return None
+    if model:
+        given = Path(model) / "model.zip" if Path(model).is_dir() else Path(model)
+        if not given.is_file():
+            raise InputError(f"model file not found: {given}")
+        return given
     path = case_policy_path(case_name)
-    if path is None and policy == "pretrained":
-        msg = f"no trained policy is shipped for case {case_name}: use --policy greedy or auto"
+    if path is None and policy in ("pretrained", "agent"):
+        msg = (f"no trained policy is shipped for case {case_name}: give --model, or use "
+               "--policy greedy or auto")  # fmt: skip
         raise InputError(msg)
     return path
+
+
+def check_engine_policy(case: Case, policy: str, model: str = "") -> None:
+    """Fail now if ``policy`` and ``model`` cannot drive the engine on ``case``.
+
+    Loads the policy (about a second) and checks it acts on ``case``'s devices and buses.
+
+    Raises:
+        InputError: as :func:`engine_policy_path`, or a model for another case or an
+            unreadable one.
+    """
+    path = engine_policy_path(case.name, policy, model)
+    if path is not None:
+        load_policy(path).obs_layout(case)
 
 
 @dataclass(frozen=True, slots=True)
@@ -81,7 +117,7 @@ class HourDecision:
     Attributes:
         changes: device → new setting (capacitor 0/1, tap position, battery MW), only the
             devices that change.
-        policy: ``pretrained``, ``pretrained+greedy`` or ``greedy``.
+        policy: ``pretrained``, ``pretrained+greedy``, ``greedy`` or ``hold``.
         predicted_cost: the planner's objective of the chosen settings (lower is better).
     """
 
@@ -97,12 +133,27 @@ class HourDecider:
         case: the case.
         planner: the greedy planner (its model holds the hour's operating point).
         policy: the case's trained policy, or None (greedy only).
+        search: run the greedy search (candidates 2 and 3); False: the policy's plan against
+            ``hold`` only (``policy="agent"``).
+
+    Raises:
+        InputError: ``search=False`` without a policy.
     """
 
-    def __init__(self, case: Case, planner: GreedyPlanner, policy: LoadedPolicy | None) -> None:
+    def __init__(
+        self,
+        case: Case,
+        planner: GreedyPlanner,
+        policy: LoadedPolicy | None,
+        *,
+        search: bool = True,
+    ) -> None:
+        if policy is None and not search:
+            raise InputError("an engine without the greedy search needs a trained policy")
         self.case = case
         self.planner = planner
         self.policy = policy
+        self.search = search
         self._layout: ObservationLayout | None = None if policy is None else policy.obs_layout(case)
 
     def policy_observation(
@@ -169,13 +220,17 @@ class HourDecider:
             mine = {n: v for n, v in proposal.items() if n in free}
             mine = _clip_batteries(c, mine, planner.battery_limits(grid.soc))
             cands.append(("pretrained", mine))
-            start = with_settings(c, current, mine)
-            refined = planner.plan(current, grid.soc, free, start=start)
-            # plan() names only what differs from ``current``: a policy change the search
-            # undid is back at its current value
-            undone = {n: base[n] for n in mine if n not in refined}
-            cands.append(("pretrained+greedy", {**undone, **refined}))
-        cands.append(("greedy", planner.plan(current, grid.soc, free)))
+            if not self.search:
+                cands.append(("hold", {}))
+            else:
+                start = with_settings(c, current, mine)
+                refined = planner.plan(current, grid.soc, free, start=start)
+                # plan() names only what differs from ``current``: a policy change the search
+                # undid is back at its current value
+                undone = {n: base[n] for n in mine if n not in refined}
+                cands.append(("pretrained+greedy", {**undone, **refined}))
+        if self.search:
+            cands.append(("greedy", planner.plan(current, grid.soc, free)))
         best: HourDecision | None = None
         for name, changes in cands:
             cost = planner.cost(current, with_settings(c, current, changes))

@@ -6,6 +6,10 @@ recommendations. No training is timed (the detector is fitted before the day sta
 whose RID misses its cache (a new topology or reachability: a pandapower solve) is reported
 separately; the day's median and p95 are over the other hours. The state estimator runs
 every hour and is included.
+
+``decide_ms_median`` is the part after the state is known (assess + RID + policy + check,
+summed per hour): what the policy choice changes, reported apart from reading the wire and
+estimating the state.
 """
 
 from __future__ import annotations
@@ -23,6 +27,9 @@ from gridresponder.sim.score import policy_counts
 
 #: The latency target of the engine's median decision time, ms.
 TARGET_MEDIAN_MS = 50.0
+
+#: The stages after the state estimate (``decide_ms_median``).
+DECIDE_STAGES = ("assess", "rid", "policy", "check")
 
 
 @dataclass(frozen=True, slots=True)
@@ -43,6 +50,7 @@ class RespondBench:
         stage_ms_median: per stage of the decision (``read``, ``estimate``, ``assess``, ``rid``,
             ``policy``, ``check``), its median over the hours without a RID cache miss that
             ran it, ms.
+        decide_ms_median: median over the same hours of assess + RID + policy + check, ms.
         policy_used: hours decided by each policy (as ``run``'s summary counts them).
         target_median_ms: the target for the median, ms.
         meets_target: median below the target.
@@ -59,6 +67,7 @@ class RespondBench:
     rid_hours: tuple[int, ...]
     decision_ms_by_hour: tuple[float, ...]
     stage_ms_median: dict[str, float]
+    decide_ms_median: float
     policy_used: dict[str, int]
     target_median_ms: float
     meets_target: bool
@@ -80,6 +89,7 @@ def bench_respond(
     live: bool = False,
     policy: str = "auto",
     use_rid: bool = False,
+    model: str = "",
 ) -> RespondBench:
     """Run one day of the engine (auto-apply) and time every hour's decision.
 
@@ -91,12 +101,14 @@ def bench_respond(
         live: live mode (DNP3 over loopback TCP) instead of the simulated channel.
         policy: the engine's policy (:class:`~gridresponder.sim.run.RunConfig`).
         use_rid: restrict the planner to RID's acting devices.
+        model: a trained model instead of the case's shipped policy (:class:`RunConfig`).
     """
     with tempfile.TemporaryDirectory(prefix="gr-bench-") as tmp:
         store = EventStore.open(Path(tmp) / "bench.sqlite")
         try:
             cfg = RunConfig(case=case, scenario=scenario, day=day, seed=seed, live=live,
-                            auto_apply=True, policy=policy, use_rid=use_rid)  # fmt: skip
+                            auto_apply=True, policy=policy, use_rid=use_rid,
+                            model=model)  # fmt: skip
             result = run_day(cfg, store)
             rid_hours = tuple(sorted({e.hour for e in store.events(result.summary.run_id, "rid")}))
         finally:
@@ -105,10 +117,12 @@ def bench_respond(
     rest = np.array([x for h, x in enumerate(by_hour) if h not in rid_hours] or [np.nan])
     median = float(np.median(rest))
     stages: dict[str, list[float]] = {}
+    decide: list[float] = []
     for h, r in enumerate(result.hours):
         if h not in rid_hours:
             for stage, ms in r.stage_ms:
                 stages.setdefault(stage, []).append(ms)
+            decide.append(sum(ms for stage, ms in r.stage_ms if stage in DECIDE_STAGES))
     first = by_hour[rid_hours[0]] if rid_hours else None
     return RespondBench(
         case=case,
@@ -122,6 +136,7 @@ def bench_respond(
         rid_hours=rid_hours,
         decision_ms_by_hour=by_hour,
         stage_ms_median={k: float(np.median(v)) for k, v in stages.items()},
+        decide_ms_median=float(np.median(decide or [np.nan])),
         policy_used=policy_counts(result.hours),
         target_median_ms=TARGET_MEDIAN_MS,
         meets_target=bool(median < TARGET_MEDIAN_MS),

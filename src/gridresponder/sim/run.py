@@ -34,6 +34,7 @@ import numpy.typing as npt
 from gridresponder.cases import Case, load_case
 from gridresponder.cases.calendar import HOURS, TEST_DAYS, split_of
 from gridresponder.cases.scenarios import Scenario, get_scenario, resolve
+from gridresponder.env.transition import day_return
 from gridresponder.errors import InputError
 from gridresponder.plant import Plant
 from gridresponder.respond.engine import (
@@ -85,10 +86,13 @@ class RunConfig:
         use_detector: hand the engine the case's online detector, fitted here on training days
             only (:func:`gridresponder.sim.detector.fit_case_detector`; cached per case).
         base_port: first outstation port in live mode (0: free ports).
-        policy: the engine's policy: ``pretrained`` (the case's trained policy, refined by
-            the greedy planner, best kept), ``greedy`` (the planner alone) or ``auto``
-            (``pretrained`` where the case ships a policy, else ``greedy``). The policy file's
-            SHA-256 is part of the run's identity.
+        policy: the engine's policy: ``pretrained`` (the trained policy, refined by the
+            greedy planner, best kept), ``agent`` (the trained policy against holding, no
+            search), ``greedy`` (the planner alone) or ``auto`` (``pretrained`` where a policy
+            is at hand, else ``greedy``). The policy file's SHA-256 is part of the run's
+            identity.
+        model: a trained model (``.zip`` or run folder) instead of the case's shipped policy
+            ("": the shipped one).
     """
 
     case: str = "wscc9"
@@ -102,6 +106,7 @@ class RunConfig:
     use_detector: bool = False
     base_port: int = 0
     policy: str = "auto"
+    model: str = ""
 
 
 @dataclass(frozen=True, slots=True)
@@ -145,7 +150,9 @@ def run_identity(cfg: RunConfig, scenario: Scenario) -> RunIdentity:
     settings = {k: v for k, v in asdict(cfg).items() if k not in ("case", "scenario", "day")}
     settings.pop("seed")
     settings.pop("base_port")
-    path = engine_policy_path(cfg.case, cfg.policy)  # a bad policy fails here, before any run
+    settings.pop("model")  # the file's SHA-256 below says which policy, wherever it lies
+    # a bad policy or model fails here, before any run
+    path = engine_policy_path(cfg.case, cfg.policy, cfg.model)
     settings["policy_sha256"] = (
         None if path is None else hashlib.sha256(path.read_bytes()).hexdigest()
     )
@@ -298,6 +305,7 @@ def _drive(
             decision_timeout_s=cfg.decision_timeout_s,
             use_rid=cfg.use_rid,
             policy=cfg.policy,
+            model=cfg.model,
         ),
         store,
         JournaledWire(base, journal),
@@ -364,6 +372,8 @@ def _score(
         violations_without_engine=violations(case, vm_without),
         loss_ratio_with_engine=loss_ratio(plant.log),
         loss_ratio_without_engine=loss_ratio(twin.log),
+        reward_with_engine=day_return(case, plant.log.hours),
+        reward_without_engine=day_return(case, twin.log.hours),
         commands_sent=len(mine),
         commands_delivered=sum(int(c.delivered) for c in mine),
         commands_to_unreachable=len(plant.log.unreached("master")),

@@ -47,6 +47,9 @@ class DaySummary:
         violations_with_engine: true bus-hours outside the band with the engine in control.
         violations_without_engine: the same day with every device left at neutral.
         loss_ratio_with_engine, loss_ratio_without_engine: mean hourly losses / load.
+        reward_with_engine, reward_without_engine: the day's return ``R`` (the env's reward,
+            :func:`~gridresponder.env.transition.day_return`) scored on the plant's truth,
+            as a plant-mode episode on the same day and seed would return it.
         commands_sent: commands the engine sent over DNP3.
         commands_delivered: of those, acknowledged by the outstation.
         commands_to_unreachable: commands whose frames never reached their outstation.
@@ -75,6 +78,8 @@ class DaySummary:
     violations_without_engine: int
     loss_ratio_with_engine: float
     loss_ratio_without_engine: float
+    reward_with_engine: float
+    reward_without_engine: float
     commands_sent: int
     commands_delivered: int
     commands_to_unreachable: int
