@@ -55,12 +55,6 @@ def test_cli_bad_input_is_one_line_exit_2(tmp_path: Path) -> None:
     assert "nosuchcase" in res.stderr and "Traceback" not in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "x.toml").exists()
-    # a network with what the power flow does not model (case300's resistive shunts)
-    res = run("cases", "generate", "--net", "case300", "--out", str(tmp_path / "y.toml"))
-    assert res.returncode == 2 and "Traceback" not in res.stderr
-    assert "resistive shunts are not modelled" in res.stderr
-    assert len(res.stderr.strip().splitlines()) == 1
-    assert not (tmp_path / "y.toml").exists()
 
 
 @pytest.mark.slow

@@ -143,12 +143,45 @@ def test_to_dict_shape():
     assert {b["name"] for b in d["branches"]} >= {"OLTC 1-4", "OLTC 2-8", "OLTC 3-6"}
 
 
-def test_a_resistive_shunt_is_refused_by_name() -> None:
+def test_resistive_shunts_draw_power_and_the_balance_losses_leave_it_out() -> None:
     import dataclasses
+
+    import pandapower as pp
+
+    from gridresponder.grid.batch import BatchPowerFlow
+    from gridresponder.grid.reference import apply_to_net
 
     base = load_case("wscc9")
     net = base.copy_net()  # the registry caches its cases: never mutate one
-    net.shunt.loc[net.shunt.index[0], "p_mw"] = 0.5
+    # two resistive shunts, one rated at another voltage than its bus (a (230/220)² scale)
+    pp.create_shunt(net, bus=int(net.bus.index[4]), q_mvar=0.0, p_mw=3.0)
+    pp.create_shunt(net, bus=int(net.bus.index[6]), q_mvar=-2.0, p_mw=1.5,
+                    vn_kv=float(net.bus.vn_kv.iloc[6]) * 220 / 230)  # fmt: skip
     case = dataclasses.replace(base, net=net)
-    with pytest.raises(InputError, match=r"shunt \d+ draws 0.5 MW: resistive shunts are not"):
-        PowerFlow(case)
+    sp = Setpoints.neutral(case)
+    flow = PowerFlow(case)
+    res = flow.solve(sp)
+    lists = [x.tolist() for x in (sp.tap_pos, sp.cap_on, sp.battery_p_mw, sp.battery_q_mvar,
+                                  sp.load_p_mw, sp.load_q_mvar, sp.gen_p_mw)]  # fmt: skip
+    _, lean_losses = flow.solve_lean(*lists, sgen_p_mw=sp.sgen_p_mw.tolist())
+    # the reference: pandapower's own Newton on the same network at neutral settings
+    ref = apply_to_net(case, sp)
+    pp.runpp(ref, tolerance_mva=1e-10, numba=False, init="flat")
+    branch_mw = float(ref.res_line.pl_mw.sum() + ref.res_trafo.pl_mw.sum())
+    shunt_mw = float(ref.res_shunt.p_mw.sum())
+    assert shunt_mw > 4.0  # they draw: without their term the losses would be this much off
+    np.testing.assert_allclose(res.vm_pu, ref.res_bus.vm_pu.to_numpy(), atol=1e-8)
+    assert res.losses_mw == pytest.approx(branch_mw, abs=1e-6)
+    assert lean_losses == pytest.approx(branch_mw, abs=1e-3)  # float32 injections
+    n = 2
+    sol = BatchPowerFlow(case, n).solve(
+        None,
+        np.zeros((n, len(case.capacitors) + len(case.oltcs))),
+        np.zeros((n, len(case.batteries))),
+        np.tile(sp.load_p_mw, (n, 1)).astype(np.float32),
+        np.tile(sp.load_q_mvar, (n, 1)).astype(np.float32),
+        np.tile(sp.gen_p_mw, (n, 1)).astype(np.float32),
+        np.tile(sp.sgen_p_mw, (n, 1)).astype(np.float32),
+        [frozenset()] * n,
+    )
+    np.testing.assert_allclose(sol.losses_mw, branch_mw, atol=1e-3)

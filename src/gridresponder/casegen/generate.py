@@ -44,7 +44,6 @@ from gridresponder.cases.scenarios import get_scenario
 from gridresponder.cases.spec import CapacitorSpec, CaseSpec, ProfileSpec
 from gridresponder.env.voltvar import VoltVarEnv
 from gridresponder.errors import InputError
-from gridresponder.grid import check_modelled
 
 log = logging.getLogger(__name__)
 
@@ -189,7 +188,6 @@ def generate_case(
     cfg.validate()
     say = progress or (lambda _line: None)
     net = base_network(base)
-    check_modelled(net, base)  # before any long work
     n_bus = len(net.bus)
     retired = uncommitted_buses(net) if cfg.retire_uncommitted else ()
     spec = CaseSpec(

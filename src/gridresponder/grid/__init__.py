@@ -1,6 +1,6 @@
 """Grid: the fast AC power-flow engine and its pandapower reference."""
 
-from gridresponder.grid.powerflow import PowerFlow, branch_info, check_modelled
+from gridresponder.grid.powerflow import PowerFlow, branch_info
 from gridresponder.grid.results import BranchInfo, PowerFlowResult
 from gridresponder.grid.setpoints import OUTAGE_ELEMENTS, Setpoints, validate_setpoints
 
@@ -11,6 +11,5 @@ __all__ = [
     "PowerFlowResult",
     "Setpoints",
     "branch_info",
-    "check_modelled",
     "validate_setpoints",
 ]

@@ -66,6 +66,7 @@ class BatchPowerFlow:
         self._n_gen, self._n_sgen = len(case.net.gen), len(case.net.sgen)
         self._bat = np.asarray(lay.battery_storage, dtype=np.int64)
         self._n_cap = len(case.capacitors)
+        self._shunt_bus, self._shunt_p_mw = base.resistive_shunt_bus, base.resistive_shunt_p_mw
         # what each model holds now (PowerFlow's neutral start: capacitors off, taps 0)
         self._switched = np.zeros((n, self._n_cap + len(case.oltcs)))
         self._gens = np.zeros((n, lay.n_gen), dtype=np.float32)
@@ -172,6 +173,8 @@ class BatchPowerFlow:
             + bat32.sum(axis=1, dtype=np.float64)
             - load
         )
+        if len(self._shunt_p_mw):
+            losses -= (vm[:, self._shunt_bus] ** 2) @ self._shunt_p_mw
         if not ok.all():
             for k in np.flatnonzero(~ok).tolist():
                 self._flows[rows[k]].reset_warm_start()  # non-finite: start flat next time

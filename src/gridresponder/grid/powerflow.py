@@ -132,20 +132,19 @@ class ModelLayout:
 LARGE_CASE_BUSES = 500
 
 
-def check_modelled(net: Any, name: str) -> None:
-    """Raise InputError if ``net`` (pandapower) has what :class:`PowerFlow` does not model.
+def resistive_shunts(net: Any) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]:
+    """The in-service shunts of ``net`` that draw active power: ``(bus, p_mw)``.
 
-    Today that is a shunt drawing active power (the power-balance losses assume none).
+    ``bus``: (k,) pandapower bus indices; ``p_mw``: (k,) their draw at 1 p.u., MW
+    (pandapower's ``p_mw * step``, scaled by ``(vn_bus / vn_shunt)²``), so a shunt draws
+    ``p_mw * vm²`` at bus voltage ``vm``.
     """
-    shunt_p = net.shunt.p_mw.to_numpy()
-    if np.any(shunt_p != 0.0):
-        k = int(np.flatnonzero(shunt_p != 0.0)[0])
-        msg = (
-            f"{name}: shunt {net.shunt.index[k]} draws {shunt_p[k]:g} MW: resistive shunts "
-            f"are not modelled (the loss balance assumes none; "
-            f"{int(np.count_nonzero(shunt_p))} such shunts in all)"
-        )
-        raise InputError(msg)
+    sh = net.shunt
+    p = sh.p_mw.to_numpy(dtype=float) * sh.step.to_numpy(dtype=float)
+    on = sh.in_service.to_numpy(dtype=bool) & (p != 0.0)
+    bus = sh.bus.to_numpy(dtype=np.int64)[on]
+    scale = (net.bus.vn_kv.loc[bus].to_numpy(dtype=float) / sh.vn_kv.to_numpy(dtype=float)[on]) ** 2
+    return bus, p[on] * scale
 
 
 class PowerFlow:
@@ -161,7 +160,8 @@ class PowerFlow:
             in a hot loop whose inputs are already validated.
 
     Raises:
-        InputError: the network has a shunt that draws active power (not modelled).
+    Shunts that draw active power (case300 has 17) are modelled: the solver includes them,
+    and the power-balance losses take their ``p_mw * vm²`` out (:func:`resistive_shunts`).
     """
 
     def __init__(
@@ -174,7 +174,6 @@ class PowerFlow:
     ) -> None:
         from lightsim2grid.gridmodel import init_from_pandapower
 
-        check_modelled(case.net, case.name)
         self.case = case
         self.tol_pu = (
             tol_pu if tol_pu is not None else (1e-10 if case.n_bus <= LARGE_CASE_BUSES else 1e-8)
@@ -183,6 +182,13 @@ class PowerFlow:
         self.validate = validate
         net = case.copy_net()
         net.shunt["in_service"] = True
+        # lightsim2grid 1.2 takes a shunt's p/q as drawn at its bus's rated voltage: rate every
+        # shunt there (pandapower scales a shunt rated otherwise by (vn_bus / vn_shunt)²)
+        vn_bus = net.bus.vn_kv.loc[net.shunt.bus].to_numpy(dtype=float)
+        scale = (vn_bus / net.shunt.vn_kv.to_numpy(dtype=float)) ** 2
+        net.shunt["p_mw"] *= scale
+        net.shunt["q_mvar"] *= scale
+        net.shunt["vn_kv"] = vn_bus
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             self._gm: Any = init_from_pandapower(net)
@@ -205,6 +211,11 @@ class PowerFlow:
         self._bat_pos = np.array(
             [ref.storage.index.get_loc(b.storage_index) for b in case.batteries], dtype=np.int64
         )
+        cap_shunts = {int(c.shunt_index) for c in case.capacitors}
+        if any(ref.shunt.p_mw.loc[sorted(cap_shunts)].to_numpy() != 0.0):
+            raise InputError(f"{case.name}: a capacitor device's shunt draws active power")
+        #: (k,) buses and (k,) MW at 1 p.u. of the fixed resistive shunts
+        self.resistive_shunt_bus, self.resistive_shunt_p_mw = resistive_shunts(ref)
         self.branches = branch_info(case)
         self.bus_numbers = case.bus_numbers
         self._n_line = len(ref.line)
@@ -645,14 +656,18 @@ class PowerFlow:
     def balance_losses_mw(self) -> float:
         """Branch losses after :meth:`newton` from the power balance, MW.
 
-        ``gens (slack included) + sgens + batteries (+ discharge) - in-service loads``, each
-        as applied (float32); equal to the branches' summed ``p_from + p_to`` within the
-        solver's tolerance. :class:`~gridresponder.grid.batch.BatchPowerFlow` uses the same
-        formula on arrays.
+        ``gens (slack included) + sgens + batteries (+ discharge) - in-service loads -
+        resistive shunts (p_mw * vm²)``, each as applied (float32); equal to the branches'
+        summed ``p_from + p_to`` within the solver's tolerance.
+        :class:`~gridresponder.grid.batch.BatchPowerFlow` uses the same formula on arrays.
         """
         sgen = float(self._sgen_buf.sum(dtype=np.float64))
         bat = -float(self._bat_buf.sum(dtype=np.float64))
-        return float(self.gen_p_mw().sum()) + sgen + bat - self.load_mw()
+        shunt = 0.0
+        if len(self.resistive_shunt_p_mw):
+            vm = np.abs(self._v_warm[self.resistive_shunt_bus])
+            shunt = float(self.resistive_shunt_p_mw @ vm**2)
+        return float(self.gen_p_mw().sum()) + sgen + bat - self.load_mw() - shunt
 
     def load_mw(self) -> float:
         """Total active demand of the in-service loads last applied (as applied, float32), MW."""
