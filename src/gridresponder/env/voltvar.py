@@ -99,7 +99,8 @@ class VoltVarEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[Any]]):
     (:mod:`gridresponder.env.plant_link`); its own power flow is not used for the episode.
 
     * ``reset``: draws the day (as above), then a plant seed from ``self.np_random`` (same
-      env seed, same episode); the per-load variation is the plant's
+      env seed, same episode), or takes ``options["plant_seed"]`` (the episode is then the
+      plant day ``gridresponder run --seed`` runs); the per-load variation is the plant's
       (``day_profile(..., default_rng(plant_seed), load_perturbation)``: a load perturbation
       shapes the plant's true day). Builds the plant for the day and the
       scenario, ``begin_hour(0)``, and the first observation is the wire's first poll.
