@@ -66,3 +66,16 @@ def test_shipped_spec_is_the_procedure_s_output(name: str, net: str, load_max: f
     g = generate_case(net, GenerateConfig(name=name, load_max=load_max))
     assert g.accepted
     assert g.spec == load_case(name).spec  # the shipped file is what the procedure writes
+
+
+def test_the_wan_tree_follows_the_grid_from_the_slack_substation() -> None:
+    from gridresponder.casegen.placement import wan_uplinks
+
+    wscc9 = load_case("wscc9")
+    # by hand: A = {1, 4} holds the slack, B = {2, 8}, C = {3, 6}; buses 5, 7, 9 are in no
+    # substation and join A-C (Lines 4-5, 5-6), C-B (6-7, 7-8) and B-A (8-9, 9-4): both B
+    # and C are one hop from A
+    assert dict(wan_uplinks(wscc9, wscc9.spec.substations)) == {"B": "A", "C": "A"}
+    for name in ("case118", "illinois200"):  # the shipped tables are the procedure's
+        case = load_case(name)
+        assert wan_uplinks(case, case.spec.substations) == case.spec.wan_uplinks

@@ -228,12 +228,14 @@ def generate_case(
             caps = pl.place_capacitors(
                 cands, sens, nc.deficit_pu, case.bus_numbers, n_caps, q_max_mvar=cfg.q_max_mvar
             )
+        subs = pl.substations(case, cfg.substation_buses)
         spec = replace(
             bare,
             capacitors=caps,
             oltcs=pl.place_oltcs(case, nc, n_oltc),
             batteries=pl.place_batteries(case, n_bat, cfg.battery_share),
-            substations=pl.substations(case, cfg.substation_buses),
+            substations=subs,
+            wan_uplinks=pl.wan_uplinks(case, subs),
         )
         greedy, noop = _greedy_check(spec, check)
         rounds.append(Round(len(caps), margin, greedy, noop, time.perf_counter() - t0))

@@ -331,6 +331,70 @@ def substations(case: Case, max_buses: int) -> tuple[tuple[str, tuple[int, ...]]
     )
 
 
+def wan_uplinks(
+    case: Case, subs: tuple[tuple[str, tuple[int, ...]], ...]
+) -> tuple[tuple[str, str], ...]:
+    """The SCADA WAN as a tree over the grid (step 6): ``(substation, its uplink)`` pairs.
+
+    The control centre's WAN router links to the substation of the slack bus (the first
+    substation when no substation holds it); every other substation links to the substation
+    it is first reached from in a breadth-first walk over the lines and transformers between
+    substations (neighbours in name order), so a message to a substation crosses one WAN hop per
+    substation on the way, as a utility's ring or tree of substation links carries it. Buses
+    in no substation join the substations they connect (through any run of such buses). A
+    substation the walk does not reach (an island) links to the control centre.
+    """
+    if not subs:
+        return ()
+    net = case.net
+    of_bus = {b: s for s, buses in subs for b in buses}
+    order = {s: k for k, (s, _) in enumerate(subs)}
+    pos = net.bus.index
+    # union-find: a bus in no substation is merged with every bus it connects to, so the
+    # substations such a run of buses touches end up in one set with it
+    group = list(range(case.n_bus + 1))  # by bus number
+
+    def find(b: int) -> int:
+        while group[b] != b:
+            group[b] = group[group[b]]
+            b = group[b]
+        return b
+
+    edges: list[tuple[int, int]] = []
+    for table, f, t in (("line", "from_bus", "to_bus"), ("trafo", "hv_bus", "lv_bus")):
+        on = net[table].in_service.to_numpy(dtype=bool)
+        for a, b in zip(net[table][f][on], net[table][t][on], strict=True):
+            ba, bb = pos.get_loc(a) + 1, pos.get_loc(b) + 1
+            edges.append((ba, bb))
+            if ba not in of_bus or bb not in of_bus:
+                group[find(ba)] = find(bb)
+    adj: dict[str, set[str]] = {s: set() for s, _ in subs}
+    touching: dict[int, set[str]] = {}  # a run of buses in no substation → what it touches
+    for ba, bb in edges:
+        sa, sb = of_bus.get(ba), of_bus.get(bb)
+        if sa is not None and sb is not None:
+            if sa != sb:
+                adj[sa].add(sb)
+                adj[sb].add(sa)
+        elif sa is not None or sb is not None:
+            s, free = (sa, bb) if sa is not None else (sb, ba)
+            touching.setdefault(find(free), set()).add(s)  # type: ignore[arg-type]
+    for ss in touching.values():
+        for s in ss:
+            adj[s] |= ss - {s}
+    slack = [of_bus.get(pos.get_loc(b) + 1) for b in net.ext_grid.bus[net.ext_grid.in_service]]
+    root = next((s for s in slack if s is not None), subs[0][0])
+    parent: dict[str, str] = {}
+    seen, queue = {root}, deque([root])
+    while queue:
+        s = queue.popleft()
+        for nb in sorted(adj[s] - seen, key=order.__getitem__):
+            seen.add(nb)
+            parent[nb] = s
+            queue.append(nb)
+    return tuple((s, parent[s]) for s, _ in subs if s in parent)
+
+
 def _merge_small(
     groups: list[list[int]],
     adj: dict[int, set[int]],

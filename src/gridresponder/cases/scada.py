@@ -38,7 +38,9 @@ Layouts of the shipped cases:
 
 On the simulated network (``gridresponder.cyber.netsim.build_topology``) every outstation is an
 RTU node behind its substation's switch: WSCC-9 has 3 control-centre nodes + 3 substations ×
-(router, firewall, switch) + 9 outstations = **21 nodes**.
+(router, firewall, switch) + 9 outstations = **21 nodes**. The WAN between the substation
+routers is the case spec's ``[wan_uplinks]`` tree (:attr:`ScadaSpec.wan_uplinks`; the
+generated case118 and illinois200 have one, up to 5 WAN hops deep), else a star.
 """
 
 from __future__ import annotations
@@ -248,10 +250,13 @@ class ScadaSpec:
     Attributes:
         case_name: the case the spec was built for.
         rows: devices first (case order), then per substation its buses, then its branches.
+        wan_uplinks: substation → the substation its WAN link goes to (the case spec's
+            ``[wan_uplinks]``; absent: the control centre).
     """
 
     case_name: str
     rows: tuple[ScadaRow, ...]
+    wan_uplinks: tuple[tuple[str, str], ...] = ()
 
     @classmethod
     def of(cls, case: Case, default_substation: str | None = None) -> ScadaSpec:
@@ -280,7 +285,7 @@ class ScadaSpec:
             dup = sorted({n for n in names if names.count(n) > 1})
             msg = f"{case.name}: SCADA device names are not unique: {dup}"
             raise InputError(msg)
-        return cls(case.name, tuple(rows))
+        return cls(case.name, tuple(rows), case.spec.wan_uplinks)
 
     @property
     def outstations(self) -> tuple[str, ...]:

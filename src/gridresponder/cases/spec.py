@@ -251,7 +251,13 @@ def _validate_rid(r: RidSpec, where: str) -> None:
 
 @dataclass(frozen=True, slots=True)
 class CaseSpec:
-    """A whole augmentation: base network, removals, devices and profile mapping."""
+    """A whole augmentation: base network, removals, devices and profile mapping.
+
+    ``substations``: name → its bus numbers (the SCADA layout). ``wan_uplinks``: substation →
+    the substation whose router its WAN link goes to; a substation not listed hangs off the
+    control centre's WAN router (so a spec without the table is a star). Each WAN link is a
+    hop of ``cyber.topology.WAN_LINK`` (about 5 ms one way).
+    """
 
     name: str
     base: str
@@ -266,6 +272,7 @@ class CaseSpec:
     vm_max_pu: float = 1.05
     profile: ProfileSpec = field(default_factory=ProfileSpec)
     substations: tuple[tuple[str, tuple[int, ...]], ...] = ()
+    wan_uplinks: tuple[tuple[str, str], ...] = ()
     rid: RidSpec = field(default_factory=RidSpec)
 
     @property
@@ -356,6 +363,11 @@ def parse_spec(raw: dict[str, Any], source: str = "spec") -> CaseSpec:
     subs = tuple(
         (str(k), _int_tuple(v, f"{source}: substation {k}") or ()) for k, v in subs_raw.items()
     )
+    wan_raw = raw.pop("wan_uplinks", {})
+    if not isinstance(wan_raw, dict) or not all(isinstance(v, str) for v in wan_raw.values()):
+        msg = f"{source}: [wan_uplinks] must map substation names to substation names"
+        raise InputError(msg)
+    wan = tuple((str(k), v) for k, v in wan_raw.items())
     rid = parse_rid(raw.pop("rid", {}), f"{source}: [rid]")
     remove = _int_tuple(raw.pop("remove_gen_buses", []), f"{source}: remove_gen_buses") or ()
     vm_raw = raw.pop("vm_setpoints", {})
@@ -381,6 +393,7 @@ def parse_spec(raw: dict[str, Any], source: str = "spec") -> CaseSpec:
         vm_max_pu=spec.vm_max_pu,
         profile=profile,
         substations=subs,
+        wan_uplinks=wan,
         rid=rid,
     )
     validate_spec(spec)
@@ -430,6 +443,26 @@ def validate_spec(spec: CaseSpec) -> None:
     if not 0 < p.load_min <= p.load_max or not 0 <= p.bus_variation < 1:
         msg = f"{spec.name}: need 0 < load_min ≤ load_max and 0 ≤ bus_variation < 1"
         raise InputError(msg)
+    _validate_wan(spec)
+
+
+def _validate_wan(spec: CaseSpec) -> None:
+    """``[wan_uplinks]``: known substations, each chain of uplinks ends at the control centre."""
+    subs = {name for name, _ in spec.substations}
+    up = dict(spec.wan_uplinks)
+    for child, parent in spec.wan_uplinks:
+        for s in (child, parent):
+            if s not in subs:
+                msg = f"{spec.name}: [wan_uplinks] names {s!r}, which is no substation"
+                raise InputError(msg)
+    for start in up:
+        seen, s = {start}, start
+        while s in up:
+            s = up[s]
+            if s in seen:
+                msg = f"{spec.name}: [wan_uplinks] has a loop through {s!r}"
+                raise InputError(msg)
+            seen.add(s)
 
 
 def load_spec(path: str | Path) -> CaseSpec:

@@ -62,6 +62,9 @@ def spec_to_toml(spec: CaseSpec) -> str:
         "[substations]",
         *(f"{_value(name)} = {_value(buses)}" for name, buses in spec.substations),
     ]
+    if spec.wan_uplinks:
+        out += ["", "[wan_uplinks]",
+                *(f"{_value(a)} = {_value(b)}" for a, b in spec.wan_uplinks)]  # fmt: skip
     for key, items in (
         ("capacitor", spec.capacitors),
         ("oltc", spec.oltcs),

@@ -92,7 +92,8 @@ class Dnp3Channel(_FastTransport, _Phenomena):
             o.name for o in self.point_map.outstations
         ]:
             raise InputError("Dnp3Channel: served outstations do not match the point map")
-        self.topology = build_topology(self.point_map, wan=self.config.wan, lan=self.config.lan)
+        self.topology = build_topology(self.point_map, wan=self.config.wan, lan=self.config.lan,
+                                       uplinks=dict(self.config.wan_uplinks))  # fmt: skip
         self._rng = rng if rng is not None else np.random.default_rng(0)
         self.network = SimNetwork(self.topology, self._rng)
         self._init_fast()

@@ -58,6 +58,8 @@ class Dnp3ChannelConfig:
         count_traffic: keep the network tap's counts (``Dnp3Channel.drain_traffic``). None:
             on in served mode (a plant's network), off otherwise (the env's channels, codec
             and fast path, pay nothing for it).
+        wan_uplinks: ``(substation, its uplink substation)`` pairs: the WAN as a tree of
+            ``wan`` hops (:func:`~gridresponder.cyber.topology.build_topology`); empty: a star.
     """
 
     master: MasterConfig = field(default_factory=MasterConfig)
@@ -69,6 +71,7 @@ class Dnp3ChannelConfig:
     startup: bool = True
     fast: bool = False
     count_traffic: bool | None = None
+    wan_uplinks: tuple[tuple[str, str], ...] = ()
 
 
 #: A frame put on the simulated wire: (sender node, receiver node, sent at s, arrived at s or

@@ -7,11 +7,17 @@ per substation (``gridresponder.cases.scada``), WSCC-9 (3 substations, 6 devices
 3 + 3·3 + 6 + 3 = **21 nodes**. A legacy whole-substation outstation (name without ``/``) is
 one RTU with an IED node per device behind it: the demo list gives 3 + 3·4 + 6 = 21 as well.
 An attacker node, when an attack needs one, hangs off the WAN router (node 22).
+
+The WAN: each substation router has one WAN link (:data:`WAN_LINK`, ~5 ms one way), to the
+control centre's WAN router (a star, the default) or, with ``uplinks``, to another
+substation's router, so the WAN is a tree and a message to a substation crosses one WAN link
+per substation on the way (the generated cases: ``[wan_uplinks]``, ``docs/cases.md``).
 """
 
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -133,6 +139,7 @@ def build_topology(
     wan: LinkParams = WAN_LINK,
     lan: LinkParams = LAN_LINK,
     attacker: bool = True,
+    uplinks: Mapping[str, str] | None = None,
 ) -> Topology:
     """The control-centre / WAN / substation network for a point map (see module docstring).
 
@@ -140,6 +147,13 @@ def build_topology(
     them) are grouped per substation: router, firewall and switch per substation, and each
     outstation an RTU node behind its substation's switch. An outstation named without ``/``
     is a whole-substation RTU with one IED node per field device behind it.
+
+    ``uplinks``: substation → the substation whose router its WAN link goes to (a tree of
+    WAN hops, each a ``wan`` link, so latency adds up per hop); a substation not in it links
+    to the control centre's WAN router (None: every one does, a star).
+
+    Raises:
+        InputError: an uplink to a substation without outstations, or a loop of uplinks.
     """
     nodes = [
         Node("scada-master", "master", "10.0.0.10"),
@@ -155,6 +169,16 @@ def build_topology(
     subs: dict[str, list[OutstationMap]] = {}
     for om in pmap.outstations:
         subs.setdefault(substation_of_outstation(om.name), []).append(om)
+    up = dict(uplinks or {})
+    for child, parent in up.items():
+        if child in subs and parent not in subs:
+            raise InputError(f"WAN uplink of {child!r}: substation {parent!r} has no outstations")
+        seen = {child}
+        while parent in up:
+            if parent in seen:
+                raise InputError(f"WAN uplinks loop through {parent!r}")
+            seen.add(parent)
+            parent = up[parent]
     for k, (s, members) in enumerate(subs.items(), start=1):
         net = f"10.0.{k}"
         names = (f"{s}-router", f"{s}-firewall", f"{s}-switch")
@@ -162,7 +186,7 @@ def build_topology(
         for j, (name, role) in enumerate(zip(names, roles, strict=True), start=1):
             nodes.append(Node(name, role, f"{net}.{j}", s))
         links += [
-            ("wan-router", names[0], wan),
+            (f"{up[s]}-router" if s in up else "wan-router", names[0], wan),
             (names[0], names[1], lan),
             (names[1], names[2], lan),
         ]

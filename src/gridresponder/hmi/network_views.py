@@ -64,7 +64,9 @@ def scada_network(case_name: str) -> ScadaNetwork:
         InputError: an unknown case.
     """
     spec = ScadaSpec.of(load_case(case_name))
-    topo = build_topology(build_point_map(spec.device_rows()), attacker=False)
+    topo = build_topology(
+        build_point_map(spec.device_rows()), attacker=False, uplinks=dict(spec.wan_uplinks)
+    )
     served: dict[str, list[str]] = {}
     for row in spec.rows:
         served.setdefault(row.outstation, []).append(row.device)

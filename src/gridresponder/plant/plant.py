@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import logging
 import math
+from dataclasses import replace
 
 import numpy as np
 import numpy.typing as npt
@@ -65,7 +66,8 @@ class Plant:
             the network's draws in the next: a control centre that restarts mid-hour and
             reads its devices back leaves the following hours as they would have been).
         noise: measurement noise and deadbands (default :class:`MeasurementNoise`).
-        channel: simulated network and master settings.
+        channel: simulated network and master settings (its ``wan_uplinks`` are the case's:
+            the WAN is part of the case's SCADA layout).
         flow: a never-solved :class:`~gridresponder.grid.PowerFlow` of ``case`` for the plant
             to own (a clone of a template, :meth:`PowerFlow.clone`, spares converting the case
             once per plant); a new one when None.
@@ -133,7 +135,8 @@ class Plant:
             noise or MeasurementNoise(),
             np.random.default_rng(noise_ss),
         )
-        self._net = Dnp3Channel.serving(self.outstations, np.random.default_rng(net_ss), channel)
+        config = replace(channel or Dnp3ChannelConfig(), wan_uplinks=self.scada.wan_uplinks)
+        self._net = Dnp3Channel.serving(self.outstations, np.random.default_rng(net_ss), config)
         #: the scenario's network and attacker actions (plant side: never give these out).
         self.attacks: tuple[CyberAction, ...] = cyber_trace(scenario, case, self.scada)
         for action in self.attacks:
