@@ -142,16 +142,19 @@ def test_agent_policy_of_ones_own_model_runs_without_the_search(tmp_path: Path) 
 
 
 def test_the_day_is_scored_against_yardsticks_on_the_same_plant_day(dos_day) -> None:
-    from gridresponder.sim.yardstick import with_yardstick, yardstick_day
+    from gridresponder.sim.yardstick import with_yardstick, yardstick_days
 
     result, _ = dos_day
     s = result.summary
     case, scen = load_case("wscc9"), get_scenario("wscc9", "dos-battery1")
     # the env's noop episode on the run's plant day returns what the run's twin day scored
-    noop = yardstick_day(case, scen, TEST_DAYS[0], 0, "noop")
+    (noop,) = yardstick_days(case, scen, [TEST_DAYS[0]], 0, "noop")
     assert noop.reward == pytest.approx(s.reward_without_engine, rel=1e-9)
     assert noop.violations == s.violations_without_engine
-    mpc = yardstick_day(case, scen, TEST_DAYS[0], 0, "mpc")
+    # one env serves several days: an earlier day leaves nothing behind
+    _, again = yardstick_days(case, scen, [TEST_DAYS[1], TEST_DAYS[0]], 0, "noop")
+    assert again == noop
+    (mpc,) = yardstick_days(case, scen, [TEST_DAYS[0]], 0, "mpc")
     assert mpc.reward > noop.reward
     out = with_yardstick(s.to_dict(), [mpc])
     want = (s.reward_with_engine - noop.reward) / (mpc.reward - noop.reward)

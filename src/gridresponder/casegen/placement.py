@@ -376,9 +376,10 @@ def wan_uplinks(
             if sa != sb:
                 adj[sa].add(sb)
                 adj[sb].add(sa)
-        elif sa is not None or sb is not None:
-            s, free = (sa, bb) if sa is not None else (sb, ba)
-            touching.setdefault(find(free), set()).add(s)  # type: ignore[arg-type]
+        elif sa is not None:
+            touching.setdefault(find(bb), set()).add(sa)
+        elif sb is not None:
+            touching.setdefault(find(ba), set()).add(sb)
     for ss in touching.values():
         for s in ss:
             adj[s] |= ss - {s}

@@ -222,13 +222,12 @@ def run(
         stop_hmi()
     summary = summaries[0] if len(summaries) == 1 else mean_summary(summaries)
     if score:
-        from gridresponder.sim.yardstick import SCORE_YARDSTICK, with_yardstick, yardstick_day
+        from gridresponder.sim.yardstick import SCORE_YARDSTICK, with_yardstick, yardstick_days
 
-        yard = []
-        for d in run_days:
-            yard.append(yardstick_day(c, scen, d, seed))
-            if not json_out:
-                err_console.print(f"day {d}: {SCORE_YARDSTICK} R = {yard[-1].reward:.4f}")
+        yard = yardstick_days(c, scen, run_days, seed)
+        if not json_out:
+            for d, y in zip(run_days, yard, strict=True):
+                err_console.print(f"day {d}: {SCORE_YARDSTICK} R = {y.reward:.4f}")
         summary = with_yardstick(summary, yard)
     if json_out:
         print_json(summary)

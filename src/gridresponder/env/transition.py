@@ -190,7 +190,7 @@ def truth_transition(
             0.0, c_cap, c_reg, c_dis, c_soc, 0.0, rw.f_diverge(w, c.n_bus, HOURS - h)
         )
     else:
-        f_volt = c.spec.band.excess_pu(vm.tolist())
+        f_volt = rw.f_volt(vm.tolist(), c.spec.vm_min_pu, c.spec.vm_max_pu)
         terms = rw.RewardTerms(f_volt, c_cap, c_reg, c_dis, c_soc, rw.f_power(w, losses, total))
     return Transition(cap, tap, battery_set_mw, p, soc, vm, losses, load, total, terms, delivered)
 

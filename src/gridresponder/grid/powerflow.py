@@ -159,9 +159,12 @@ class PowerFlow:
         validate: check every setpoint against the case (shapes, tap ranges); switch off only
             in a hot loop whose inputs are already validated.
 
-    Raises:
     Shunts that draw active power (case300 has 17) are modelled: the solver includes them,
     and the power-balance losses take their ``p_mw * vm²`` out (:func:`resistive_shunts`).
+
+    Raises:
+        InputError: a capacitor device's shunt draws active power (its switching would move
+            a resistive load the losses do not follow).
     """
 
     def __init__(

@@ -48,21 +48,26 @@ class YardstickDay:
     loss_ratio: float
 
 
-def yardstick_day(
-    case: Case, scenario: Scenario, day: int, seed: int, name: str = SCORE_YARDSTICK
-) -> YardstickDay:
-    """Run yardstick ``name`` on the plant day ``gridresponder run --day day --seed seed`` runs.
+def yardstick_days(
+    case: Case, scenario: Scenario, days: Sequence[int], seed: int, name: str = SCORE_YARDSTICK
+) -> tuple[YardstickDay, ...]:
+    """Run yardstick ``name`` on each plant day ``gridresponder run --day d --seed seed`` runs.
+
+    One plant-mode env serves every day (the case is converted once).
 
     Raises:
         InputError: an unknown yardstick, a bad day.
     """
     policy = make_yardstick(name)
-    env = VoltVarEnv(case, scenario, comms="plant", days=[day])
+    env = VoltVarEnv(case, scenario, comms="plant", days=list(days))
+    out = []
     try:
-        m = run_episode(env, policy, day, seed, plant_seed=seed)
+        for day in days:
+            m = run_episode(env, policy, day, seed, plant_seed=seed)
+            out.append(YardstickDay(name, m["mean_reward"], m["violations"], m["loss_ratio"]))
     finally:
         env.close()
-    return YardstickDay(name, m["mean_reward"], m["violations"], m["loss_ratio"])
+    return tuple(out)
 
 
 def with_yardstick(summary: Mapping[str, Any], days: Sequence[YardstickDay]) -> dict[str, Any]:
