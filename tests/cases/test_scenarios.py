@@ -66,8 +66,11 @@ def test_bad_events(scenario, message):
 
 
 def test_unknown_or_misplaced_scenario():
-    with pytest.raises(InputError, match="unknown scenario 'zzz'"):
+    with pytest.raises(InputError, match="unknown scenario 'zzz'") as err:
         get_scenario("wscc9", "zzz")
+    known = str(err.value).split("known for wscc9: ")[1].rstrip(")").split(", ")
+    assert known == list(scenario_names("wscc9"))  # the case's own, not every case's
+    assert "uc1" not in known  # an ieee24 scenario
     with pytest.raises(InputError, match="defined for ieee24, ieee24-rid, ieee24-sized, not wscc9"):
         get_scenario("wscc9", "uc1")
 

@@ -94,8 +94,14 @@ class LinearSchedule:
     anneal: bool
 
     def __call__(self, progress_remaining: float) -> float:
-        """The value at ``progress_remaining`` (1 at the start, 0 at the end)."""
-        return self.initial * progress_remaining if self.anneal else self.initial
+        """The value at ``progress_remaining`` (1 at the start, 0 at the end).
+
+        The last rollout ends past ``total_steps`` (a run is whole rollouts), where SB3's
+        progress goes negative: the value stays at 0 there. (It used to go negative: a
+        ``total_steps = 1`` run after behaviour cloning stepped PPO with a learning rate of
+        -0.61 and undid the cloning.)
+        """
+        return self.initial * max(progress_remaining, 0.0) if self.anneal else self.initial
 
 
 def init_weights_path(cfg: TrainConfig) -> Path:

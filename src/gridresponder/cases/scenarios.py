@@ -378,7 +378,8 @@ def get_scenario(case_name: str, name: str) -> Scenario:
             raise InputError(msg)
         return entry.scenario
     if name not in lib:
-        msg = f"unknown scenario '{name}' (known: {', '.join(scenario_names())})"
+        known = ", ".join(scenario_names(case_name))
+        msg = f"unknown scenario '{name}' (known for {case_name}: {known})"
         raise InputError(msg)
     by_case = lib[name]
     found = by_case.get(case_name) or by_case.get(_EVERY_CASE)
