@@ -99,3 +99,62 @@ def test_a_one_rollout_run_after_cloning_keeps_the_cloned_policy(tmp_path):
     pred, _ = model.predict(demos.obs, deterministic=True, action_masks=demos.masks)
     acc = float(np.mean(np.all(pred == demos.actions, axis=1)))
     assert acc == pytest.approx(meta["imitation"]["bc_accuracy"])
+
+
+class _Constant:
+    """A learner that always answers ``action`` (it takes no action masks)."""
+
+    policy = object()
+
+    def __init__(self, action: np.ndarray) -> None:
+        self.action = action
+
+    def predict(self, obs, deterministic=True):
+        return self.action, None
+
+
+def test_a_dagger_round_follows_the_learner_and_labels_with_the_teacher():
+    from gridresponder.agents.baselines import RulePolicy
+    from gridresponder.env.voltvar import VoltVarEnv
+
+    cfg = make_config({**TINY, "bc_days": 2})
+    layout = ActionLayout.of(load_case("wscc9"))
+    coding = TapDeltaCoding.of(layout, list(range(layout.size)), cfg.tap_delta_steps, False)
+    const = np.asarray(coding.nvec) - 1  # every device at its last code
+    r = 30  # the teacher's share of the hours, 0.5 ** 30, is nil
+    demos = demonstrate(cfg, learner=_Constant(const), round_index=r)
+    # replay independently: the learner's actions drive the env, the rule labels each hour
+    env = VoltVarEnv("wscc9", "normal", days=cfg.train_days, comms="ideal")
+    teacher = RulePolicy()
+    rng = np.random.default_rng([cfg.seed + 10_000, r])
+    row, acted_viol = 0, 0
+    for i in range(2):
+        day = cfg.train_days[int(rng.integers(len(cfg.train_days)))]
+        rng.integers(1)  # the scenario draw (one scenario)
+        obs, _ = env.reset(seed=cfg.seed + 10_000 + r * 2 + i, options={"day": day})
+        teacher.reset(env)
+        done = False
+        while not done:
+            hold = env.hold_action()
+            label = relative_action(coding, np.asarray(teacher.act(obs, env)), hold)
+            assert np.array_equal(demos.obs[row], obs)
+            assert np.array_equal(demos.actions[row], label)
+            obs, _, term, trunc, info = env.step(coding.absolute(const, hold))
+            acted_viol += info["violations"]
+            done, row = term or trunc, row + 1
+    assert row == len(demos.obs)
+    assert demos.teacher_violations == pytest.approx(acted_viol / 2)
+    assert not np.all(demos.actions == const)  # the labels are the teacher's, not the learner's
+
+
+def test_imitate_adds_a_round_of_hours_per_dagger_round():
+    from gridresponder.agents.envs import make_vec_env
+    from gridresponder.agents.imitation import imitate
+
+    cfg = make_config({**TINY, "bc_days": 1, "bc_epochs": 5, "bc_dagger_rounds": 2})
+    model = make_model(cfg, make_vec_env(cfg, None))
+    out = imitate(cfg, model)
+    assert out["bc_samples"] == 3 * 24
+    for r in (1, 2):
+        assert 0.0 <= out[f"dagger_accuracy_{r}"] <= 1.0 and out[f"dagger_violations_{r}"] >= 0
+    assert out["teacher_violations"] == demonstrate(cfg).teacher_violations  # round 0's

@@ -55,7 +55,12 @@ class TrainConfig:
     bc_days: int = 100
     """training days (episodes) the teacher demonstrates"""
     bc_epochs: int = 20
-    """passes of behaviour cloning over the demonstrations"""
+    """passes of behaviour cloning over the demonstrations (each fit, DAgger's included)"""
+    bc_dagger_rounds: int = 0
+    """rounds of DAgger after the cloning (:mod:`gridresponder.agents.imitation`): each runs
+    the clone on ``bc_days`` more training days, the teacher acting in an hour with
+    probability ``0.5 ** round``, labels every hour with the teacher's action and re-fits on
+    all the hours so far; 0 = the clone alone"""
     load_perturbation: bool = False
     """draw a load perturbation per training day (peak and valley scaled 0.9..1.1, per-load
     variation 0..0.15: :class:`~gridresponder.cases.profiles.LoadPerturbation`)"""
@@ -147,6 +152,8 @@ class TrainConfig:
             (not (self.rid and self.bc_teacher), "bc_teacher does not support rid yet"),
             (not (self.init_from and self.bc_teacher), "init_from and bc_teacher: choose one"),
             (self.bc_days >= 1 and self.bc_epochs >= 1, "bc_days and bc_epochs must be >= 1"),
+            (self.bc_dagger_rounds >= 0, "bc_dagger_rounds must be >= 0"),
+            (self.bc_teacher or not self.bc_dagger_rounds, "bc_dagger_rounds needs a bc_teacher"),
             (self.n_steps >= 2 and self.a2c_n_steps >= 1, "n_steps >= 2 and a2c_n_steps >= 1"),
             (self.batch_size >= 2, "batch_size must be >= 2"),
             (self.n_epochs >= 1, "n_epochs must be >= 1"),

@@ -9,12 +9,21 @@ then PPO improves on it from there (:func:`gridresponder.agents.train.train` wit
 
 The teacher runs on **training days only** (``cfg.train_days``) and on the config's own
 training scenarios (:func:`~gridresponder.agents.envs.training_scenarios`), in the env the
-agent trains on (same channel, observation blocks and load perturbation); day ``i`` is reset
-with ``cfg.seed + 10_000 + i``. Its actions are written in the agent's coding (OLTC moves as
-relative steps clipped to ``±tap_delta_steps``; the env is stepped with that clipped action,
-so the states are those the agent's coding can reach). The policy network is then fitted by
-maximum likelihood on those actions (with the action masks of the hour) and the value
-network on the teacher's discounted scaled returns.
+agent trains on (same channel, observation blocks and load perturbation); day ``i`` of round
+``r`` is reset with ``cfg.seed + 10_000 + r * cfg.bc_days + i``, its day and scenario drawn
+from ``np.random.default_rng(cfg.seed + 10_000)`` (round 0) or
+``np.random.default_rng([cfg.seed + 10_000, r])``. Its actions are written in
+the agent's coding (OLTC moves as relative steps clipped to ``±tap_delta_steps``; the env is
+stepped with that clipped action, so the states are those the agent's coding can reach). The
+policy network is then fitted by maximum likelihood on those actions (with the action masks
+of the hour) and the value network on the discounted scaled returns.
+
+A clone only ever saw the teacher's states: one wrong tap move leads it where the teacher
+never went, and its errors compound (case118: a clone that matched every device of 68 % of
+the teacher's hours left more violations than no control). ``bc_dagger_rounds`` adds DAgger
+(Ross, Gordon & Bagnell, AISTATS 2011): round ``r`` runs the clone itself on ``bc_days`` more
+days, handing each hour to the teacher with probability ``0.5 ** r``, labels every hour it
+visited with the teacher's action there, and re-fits on all the hours so far.
 """
 
 from __future__ import annotations
@@ -53,8 +62,9 @@ class Demonstrations:
         actions: (n, n_entries) int64 actions in the agent's coding.
         masks: (n, sum(agent nvec)) bool action masks of the hour.
         returns: (n,) discounted returns-to-go of the scaled reward (the value target).
-        teacher_reward: mean day reward of the teacher (unscaled).
-        teacher_violations: mean violation bus-hours a day of the teacher.
+        teacher_reward: mean day reward of whoever acted (unscaled): the teacher, or in a
+            DAgger round the clone with the teacher's help.
+        teacher_violations: mean violation bus-hours a day of whoever acted.
     """
 
     obs: npt.NDArray[np.float32]
@@ -78,8 +88,26 @@ def make_teacher(name: str) -> Policy:
     raise InputError(f"config: bc_teacher must be one of {', '.join(TEACHERS)} or empty")
 
 
-def demonstrate(cfg: TrainConfig, progress: Callable[[int], None] | None = None) -> Demonstrations:
-    """Run the config's teacher on ``cfg.bc_days`` training days (module docstring)."""
+def demonstrate(
+    cfg: TrainConfig,
+    progress: Callable[[int], None] | None = None,
+    *,
+    learner: BaseAlgorithm | None = None,
+    round_index: int = 0,
+) -> Demonstrations:
+    """The teacher's actions on ``cfg.bc_days`` training days (module docstring).
+
+    Args:
+        cfg: the run's config (teacher, days, env).
+        progress: called with 1 after each day.
+        learner: round ``round_index >= 1`` of DAgger: this policy acts, except in the hours
+            handed to the teacher (probability ``0.5 ** round_index``); the labels stay the
+            teacher's. None: the teacher acts in every hour.
+        round_index: which round (its days and seeds; 0 = the teacher's own days).
+
+    Returns:
+        The hours; ``teacher_reward`` and ``teacher_violations`` are those of whoever acted.
+    """
     teacher = make_teacher(cfg.bc_teacher)
     scen = training_scenarios(cfg)
     scens = [scen] if isinstance(scen, str) else list(scen)
@@ -88,14 +116,17 @@ def demonstrate(cfg: TrainConfig, progress: Callable[[int], None] | None = None)
                      observe_topology=cfg.observe_topology, load_perturbation=perturb)  # fmt: skip
     coding = TapDeltaCoding.of(env.layout, list(range(env.layout.size)), cfg.tap_delta_steps,
                                cfg.toggle_caps)  # fmt: skip
-    rng = np.random.default_rng(cfg.seed + _SEED_OFFSET)
+    base = cfg.seed + _SEED_OFFSET
+    rng = np.random.default_rng(base if round_index == 0 else [base, round_index])
+    hand_over = np.random.default_rng([base, round_index, 1])
+    p_teacher = 0.5**round_index
     obs_rows: list[npt.NDArray[np.float32]] = []
     act_rows: list[npt.NDArray[np.int64]] = []
     mask_rows: list[npt.NDArray[np.bool_]] = []
     ret_rows: list[float] = []
     day_rewards, day_viol = [], []
     for i in range(cfg.bc_days):
-        seed = cfg.seed + _SEED_OFFSET + i
+        seed = base + round_index * cfg.bc_days + i
         day = cfg.train_days[int(rng.integers(len(cfg.train_days)))]
         s = scens[int(rng.integers(len(scens)))]
         obs, _ = env.reset(seed=seed, options={"day": day, "scenario": s})
@@ -106,10 +137,14 @@ def demonstrate(cfg: TrainConfig, progress: Callable[[int], None] | None = None)
             hold = env.hold_action()
             want = np.asarray(teacher.act(obs, env), dtype=np.int64)
             rel = relative_action(coding, want, hold)
+            mask = coding.mask(env.action_masks())
             obs_rows.append(obs)
             act_rows.append(rel)
-            mask_rows.append(coding.mask(env.action_masks()))
-            obs, r, term, trunc, info = env.step(coding.absolute(rel, hold))
+            mask_rows.append(mask)
+            acted = rel
+            if learner is not None and hand_over.random() >= p_teacher:
+                acted = predict(learner, obs, mask)
+            obs, r, term, trunc, info = env.step(coding.absolute(acted, hold))
             rewards.append(float(r))
             viol += int(info["violations"])
             done = term or trunc
@@ -131,6 +166,57 @@ def demonstrate(cfg: TrainConfig, progress: Callable[[int], None] | None = None)
         float(np.mean(day_rewards)),
         float(np.mean(day_viol)),
     )
+
+
+def predict(
+    model: BaseAlgorithm, obs: npt.NDArray[np.float32], mask: npt.NDArray[np.bool_]
+) -> npt.NDArray[np.int64]:
+    """``model``'s deterministic action for one observation (masked where it takes masks)."""
+    kw = {"action_masks": mask} if _masked(model) else {}
+    action, _ = model.predict(obs, deterministic=True, **kw)  # type: ignore[arg-type]
+    return np.asarray(action, dtype=np.int64)
+
+
+def _masked(model: BaseAlgorithm) -> bool:
+    policy: Any = model.policy
+    return hasattr(policy, "action_dist") and "Maskable" in type(policy).__name__
+
+
+def imitate(
+    cfg: TrainConfig, model: BaseAlgorithm, progress: Callable[[int], None] | None = None
+) -> dict[str, float]:
+    """Clone the teacher into ``model``, then ``cfg.bc_dagger_rounds`` rounds of DAgger.
+
+    Returns:
+        :func:`clone`'s figures after the last fit, the teacher's own day reward and
+        violations (round 0), and per DAgger round ``r`` the violations a day of the hours
+        as acted (``dagger_violations_r``: the clone with the teacher's help) and the
+        accuracy on that round's hours before re-fitting (``dagger_accuracy_r``).
+    """
+    demos = demonstrate(cfg, progress)
+    out = clone(model, demos, cfg.bc_epochs, cfg.seed)
+    rounds = {
+        "teacher_reward": demos.teacher_reward,
+        "teacher_violations": demos.teacher_violations,
+    }
+    for r in range(1, cfg.bc_dagger_rounds + 1):
+        new = demonstrate(cfg, progress, learner=model, round_index=r)
+        pred = np.stack([predict(model, o, m) for o, m in zip(new.obs, new.masks, strict=True)])
+        before = float(np.mean(np.all(pred == new.actions, axis=1)))
+        demos = Demonstrations(
+            np.concatenate([demos.obs, new.obs]),
+            np.concatenate([demos.actions, new.actions]),
+            np.concatenate([demos.masks, new.masks]),
+            np.concatenate([demos.returns, new.returns]),
+            demos.teacher_reward,
+            demos.teacher_violations,
+        )
+        out = clone(model, demos, cfg.bc_epochs, cfg.seed + r)
+        rounds[f"dagger_violations_{r}"] = new.teacher_violations
+        rounds[f"dagger_accuracy_{r}"] = before
+        logger.info("DAgger round %d: %.1f violations a day as acted, accuracy %.3f before "
+                    "re-fitting", r, new.teacher_violations, before)  # fmt: skip
+    return {**out, **rounds}
 
 
 def relative_action(
@@ -163,7 +249,7 @@ def clone(model: BaseAlgorithm, demos: Demonstrations, epochs: int, seed: int) -
     ret = torch.as_tensor(demos.returns)
     opt = torch.optim.Adam(policy.parameters(), lr=1e-3)
     n, batch = len(obs), 256
-    masked = hasattr(policy, "action_dist") and "Maskable" in type(policy).__name__
+    masked = _masked(model)
 
     def evaluate(idx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         kw = {"action_masks": masks[idx.numpy()]} if masked else {}

@@ -285,13 +285,10 @@ def train(
         if init_weights is not None:
             warm_start(model, init_weights)
         elif cfg.bc_teacher:
-            from gridresponder.agents.imitation import clone, demonstrate
+            from gridresponder.agents.imitation import imitate
 
             t_bc = time.perf_counter()
-            demos = demonstrate(cfg)
-            imitation = clone(model, demos, cfg.bc_epochs, cfg.seed)
-            imitation["teacher_reward"] = demos.teacher_reward
-            imitation["teacher_violations"] = demos.teacher_violations
+            imitation = imitate(cfg, model)
             imitation["wall_time_s"] = round(time.perf_counter() - t_bc, 2)
             prior_wall_s += imitation["wall_time_s"]
     model.set_logger(Logger(str(out), [AppendCsvWriter(out / "progress.csv")]))
