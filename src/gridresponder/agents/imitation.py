@@ -19,8 +19,9 @@ policy network is then fitted by maximum likelihood on those actions (with the a
 of the hour) and the value network on the discounted scaled returns.
 
 A clone only ever saw the teacher's states: one wrong tap move leads it where the teacher
-never went, and its errors compound (case118: a clone that matched every device of 68 % of
-the teacher's hours left more violations than no control). ``bc_dagger_rounds`` adds DAgger
+never went, and its errors compound (case118, 5 normal validation days: a clone that matched
+every device in 68 % of the teacher's hours left 33.2 violation bus-hours a day, the rule
+baseline 12.4; two rounds of DAgger brought it to 5.0). ``bc_dagger_rounds`` adds DAgger
 (Ross, Gordon & Bagnell, AISTATS 2011): round ``r`` runs the clone itself on ``bc_days`` more
 days, handing each hour to the teacher with probability ``0.5 ** r``, labels every hour it
 visited with the teacher's action there, and re-fits on all the hours so far.
