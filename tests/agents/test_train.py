@@ -62,6 +62,8 @@ def test_toml_overrides_and_cli_overrides(tmp_path):
         ('algo = "dqn"\n', "unknown algo"),
         ("gamma = 2.0\n", "gamma"),
         ("n_envs = [\n", "malformed"),
+        ("bc_dagger_rounds = 2\n", "bc_dagger_rounds needs a bc_teacher"),
+        ('bc_teacher = "rule"\nbc_dagger_rounds = -1\n', "bc_dagger_rounds must be >= 0"),
     ],
 )
 def test_bad_config(tmp_path, text, match):

@@ -153,7 +153,10 @@ class TrainConfig:
             (not (self.init_from and self.bc_teacher), "init_from and bc_teacher: choose one"),
             (self.bc_days >= 1 and self.bc_epochs >= 1, "bc_days and bc_epochs must be >= 1"),
             (self.bc_dagger_rounds >= 0, "bc_dagger_rounds must be >= 0"),
-            (self.bc_teacher or not self.bc_dagger_rounds, "bc_dagger_rounds needs a bc_teacher"),
+            (
+                self.bc_dagger_rounds == 0 or self.bc_teacher != "",
+                "bc_dagger_rounds needs a bc_teacher",
+            ),
             (self.n_steps >= 2 and self.a2c_n_steps >= 1, "n_steps >= 2 and a2c_n_steps >= 1"),
             (self.batch_size >= 2, "batch_size must be >= 2"),
             (self.n_epochs >= 1, "n_epochs must be >= 1"),

@@ -172,10 +172,22 @@ def demonstrate(
 def predict(
     model: BaseAlgorithm, obs: npt.NDArray[np.float32], mask: npt.NDArray[np.bool_]
 ) -> npt.NDArray[np.int64]:
-    """``model``'s deterministic action for one observation (masked where it takes masks)."""
+    """``model``'s deterministic action(s) (masked where it takes masks).
+
+    Args:
+        model: the policy.
+        obs: (obs size,) one observation, or (n, obs size).
+        mask: the matching (sum(nvec),) or (n, sum(nvec)) action masks.
+    """
     kw = {"action_masks": mask} if _masked(model) else {}
     action, _ = model.predict(obs, deterministic=True, **kw)  # type: ignore[arg-type]
     return np.asarray(action, dtype=np.int64)
+
+
+def accuracy(model: BaseAlgorithm, demos: Demonstrations) -> float:
+    """Share of the demonstrated hours where ``model`` picks the teacher's action everywhere."""
+    pred = predict(model, demos.obs, demos.masks)
+    return float(np.mean(np.all(pred == demos.actions, axis=1)))
 
 
 def _masked(model: BaseAlgorithm) -> bool:
@@ -202,8 +214,7 @@ def imitate(
     }
     for r in range(1, cfg.bc_dagger_rounds + 1):
         new = demonstrate(cfg, progress, learner=model, round_index=r)
-        pred = np.stack([predict(model, o, m) for o, m in zip(new.obs, new.masks, strict=True)])
-        before = float(np.mean(np.all(pred == new.actions, axis=1)))
+        before = accuracy(model, new)
         demos = Demonstrations(
             np.concatenate([demos.obs, new.obs]),
             np.concatenate([demos.actions, new.actions]),
@@ -271,9 +282,7 @@ def clone(model: BaseAlgorithm, demos: Demonstrations, epochs: int, seed: int) -
     with torch.no_grad():
         idx = torch.arange(n)
         values, log_prob = evaluate(idx)
-        kw = {"action_masks": masks} if masked else {}
-        pred, _ = model.predict(demos.obs, deterministic=True, **kw)  # type: ignore[arg-type]
-        acc = float(np.mean(np.all(np.asarray(pred) == demos.actions, axis=1)))
+        acc = accuracy(model, demos)
     out = {
         "bc_nll": float(-log_prob.mean()),
         "bc_accuracy": acc,
