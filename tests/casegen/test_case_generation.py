@@ -26,8 +26,11 @@ def test_case14_is_placed_checked_and_reproducible() -> None:
     b = generate_case("case14", FAST)
     assert a.spec == b.spec  # the same procedure, the same spec
     assert a.no_control.violations_per_day > 0  # a problem to solve
-    # case14 without its synchronous condensers: the OPF fails, and the spec says so
-    assert ("did not converge" in a.spec.provenance) == (not a.opf.converged)
+    # case14 without its synchronous condensers cannot hold the margin: the OPF falls back
+    # to a narrower inset, and the spec says which band it held
+    assert a.opf.converged and a.opf.inset_pu < FAST.margin_pu
+    lo, hi = FAST.vm_min_pu + a.opf.inset_pu, FAST.vm_max_pu - a.opf.inset_pu
+    assert f"holding every bus within [{lo:.4f}, {hi:.4f}] pu" in a.spec.provenance
     assert a.spec.capacitors and a.spec.oltcs and a.spec.batteries
     last = a.rounds[-1]
     assert a.accepted == (last.greedy_violations_per_day <= FAST.accept_violations_per_day)
@@ -79,3 +82,29 @@ def test_the_wan_tree_follows_the_grid_from_the_slack_substation() -> None:
     for name in ("case118", "illinois200"):  # the shipped tables are the procedure's
         case = load_case(name)
         assert wan_uplinks(case, case.spec.substations) == case.spec.wan_uplinks
+
+
+@pytest.mark.parametrize(("net", "opf_runs"), [("case14", 1), ("case30", 2)])
+def test_later_rounds_keep_an_opf_that_could_not_hold_the_margin(
+    monkeypatch, net: str, opf_runs: int
+) -> None:
+    # case14 cannot hold the first round's margin (its OPF falls back), case30 can: only
+    # case30's second round, with its wider margin, runs the OPF again
+    from gridresponder.casegen import generate as gen
+    from gridresponder.casegen import placement as pl
+
+    margins: list[float] = []
+    real = pl.opf_setpoints
+
+    def counted(spec, margin_pu):
+        margins.append(margin_pu)
+        return real(spec, margin_pu)
+
+    monkeypatch.setattr(pl, "opf_setpoints", counted)
+    monkeypatch.setattr(gen, "_greedy_check", lambda spec, days: (1.0, 5.0))  # never accepted
+    cfg = GenerateConfig(load_max=1.6, tune_days=1, check_days=1, max_rounds=2)
+    g = generate_case(net, cfg)
+    assert len(g.rounds) == 2 and not g.accepted
+    assert margins == [0.01, 0.015][:opf_runs]
+    assert ("(round 1's, kept)" in g.spec.provenance) == (opf_runs == 1)
+    assert dict(g.spec.vm_setpoints) == dict(g.opf.vm_setpoints)

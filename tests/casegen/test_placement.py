@@ -85,3 +85,72 @@ def test_bad_config_is_one_line() -> None:
         GenerateConfig(load_min=2.0, load_max=1.0).validate()
     with pytest.raises(InputError, match="device counts"):
         GenerateConfig(n_capacitors=-1).validate()
+
+
+def _reference_opf(net, lo: float, hi: float, *, ratings: bool = True):
+    """pandapower's OPF at light load (x0.6) within [lo, hi]: the net solved, or None."""
+    import copy
+    import math
+    import warnings
+
+    import pandapower as pp
+
+    ref = copy.deepcopy(net)
+    ref.load[["p_mw", "q_mvar"]] *= 0.6
+    ref.gen["p_mw"] *= 0.6
+    ref.gen["vm_pu"] = ref.gen.vm_pu.clip(0.96, 1.04)
+    ref.ext_grid["vm_pu"] = ref.ext_grid.vm_pu.clip(0.96, 1.04)
+    ref.bus["min_vm_pu"], ref.bus["max_vm_pu"] = lo, hi
+    if not ratings:
+        ref.line["max_loading_percent"] = math.inf
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            pp.runopp(ref, numba=False, verbose=False)
+        except pp.optimal_powerflow.OPFNotConverged:
+            return None
+    return ref
+
+
+def _generator_voltages(ref) -> list[tuple[int, float]]:
+    buses = [*ref.gen.bus[ref.gen.in_service], *ref.ext_grid.bus]
+    return sorted((int(b) + 1, round(float(ref.res_bus.vm_pu.at[b]), 4)) for b in buses)
+
+
+def test_an_infeasible_margin_falls_back_to_the_largest_inset_that_converges() -> None:
+    from gridresponder.cases.registry import case_from_spec
+    from gridresponder.cases.spec import CaseSpec, ProfileSpec
+
+    spec = CaseSpec(name="c14", base="case14", remove_gen_buses=uncommitted_buses(pn.case14()),
+                    profile=ProfileSpec(0.6, 1.3, 0.05))  # fmt: skip
+    opf = pl.opf_setpoints(spec, 0.01)
+    # independently: pandapower's OPF on the same light-load grid, inset by inset
+    net = case_from_spec(spec).copy_net()
+    for inset in (0.01, *pl.OPF_FALLBACK_INSETS_PU):
+        ref = _reference_opf(net, 0.95 + inset, 1.05 - inset)
+        if ref is not None:
+            break
+    assert ref is not None and inset < 0.01  # case14 cannot hold [0.96, 1.04]
+    assert opf.converged and opf.inset_pu == inset and opf.branch_limits
+    assert list(opf.vm_setpoints) == _generator_voltages(ref)
+    assert opf.cost == pytest.approx(float(ref.res_cost))
+
+
+def test_branch_ratings_no_dispatch_can_meet_are_dropped_last(monkeypatch) -> None:
+    from gridresponder.cases.registry import case_from_spec
+    from gridresponder.cases.spec import CaseSpec, ProfileSpec
+
+    def overloaded(spec):  # every line rated at 1 % of its ampacity: no dispatch meets that
+        case = case_from_spec(spec)
+        case.net.line["max_loading_percent"] = 1.0
+        return case
+
+    monkeypatch.setattr(pl, "case_from_spec", overloaded)
+    spec = CaseSpec(name="c30", base="case30", profile=ProfileSpec(0.6, 1.3, 0.05))
+    opf = pl.opf_setpoints(spec, 0.01)
+    assert opf.converged and not opf.branch_limits and opf.inset_pu == 0.01
+    net = overloaded(spec).copy_net()
+    insets = (0.01, *pl.OPF_FALLBACK_INSETS_PU)
+    assert all(_reference_opf(net, 0.95 + x, 1.05 - x) is None for x in insets)
+    ref = _reference_opf(net, 0.96, 1.04, ratings=False)
+    assert ref is not None and list(opf.vm_setpoints) == _generator_voltages(ref)

@@ -207,15 +207,21 @@ def generate_case(
     normal = get_scenario(spec.name, "normal")
     margin = cfg.margin_pu
     rounds: list[Round] = []
+    t0 = time.perf_counter()
+    opf, opf_round, opf_margin = pl.opf_setpoints(spec, margin), 1, margin
     for k in range(cfg.max_rounds):
-        t0 = time.perf_counter()
-        opf = pl.opf_setpoints(spec, margin)
+        # a wider margin asks the OPF to hold the buses further in; once it could not hold
+        # one margin, its set-points stay (a re-run from another start point only lands on
+        # another local optimum of the same fallback)
+        if k and _held(opf, opf_margin):
+            opf, opf_round, opf_margin = pl.opf_setpoints(spec, margin), k + 1, margin
         bare = replace(  # this round places every device afresh
             spec, vm_setpoints=opf.vm_setpoints, capacitors=(), oltcs=(), batteries=()
         )
         case = case_from_spec(bare)
         nc = pl.no_control(case, tune, normal, margin)
-        say(f"round {k + 1}: OPF {'converged' if opf.converged else 'did not converge'}, "
+        kept = "" if opf_round == k + 1 else f" (round {opf_round}'s set-points kept)"
+        say(f"round {k + 1}: OPF {_opf_outcome(opf, cfg, opf_margin)}{kept}, "
             f"no control {nc.violations_per_day:.1f} violation bus-hours a day, "
             f"{nc.diverged} hours diverged")  # fmt: skip
         reg = pl.regulated_buses(case)
@@ -239,6 +245,7 @@ def generate_case(
         )
         greedy, noop = _greedy_check(spec, check)
         rounds.append(Round(len(caps), margin, greedy, noop, time.perf_counter() - t0))
+        t0 = time.perf_counter()
         say(f"round {k + 1}: {len(caps)} capacitors; greedy {greedy:.2f} vs no control "
             f"{noop:.1f} violation bus-hours a day on {len(check)} training days")  # fmt: skip
         if greedy <= cfg.accept_violations_per_day:
@@ -246,12 +253,35 @@ def generate_case(
         n_caps = math.ceil(n_caps * 1.5)
         margin = min(margin + 0.005, 0.045)
     accepted = rounds[-1].greedy_violations_per_day <= cfg.accept_violations_per_day
+    step1 = (
+        f"Step 1: OPF at load x{opf.load_scale:g}: {_opf_outcome(opf, cfg, opf_margin)}"
+        + (f" (round {opf_round}'s, kept)" if opf_round != len(rounds) else "")
+        + f"; {len(opf.vm_setpoints)} generator set-points."
+    )
     final = replace(
         spec,
         description=_description(spec, n_bus),
-        provenance=_provenance(base, cfg, retired, opf, nc, tuple(rounds), check, accepted),
+        provenance=_provenance(base, cfg, retired, step1, nc, tuple(rounds), check, accepted),
     )
     return Generated(final, opf, retired, nc, tuple(rounds), accepted)
+
+
+def _held(opf: pl.OpfSetpoints, margin_pu: float) -> bool:
+    """Whether the OPF converged holding every bus ``margin_pu`` inside the band, rated."""
+    return opf.converged and opf.inset_pu >= margin_pu and opf.branch_limits
+
+
+def _opf_outcome(opf: pl.OpfSetpoints, cfg: GenerateConfig, margin_pu: float) -> str:
+    """``converged, cost C``, with the band it held when the round's margin was infeasible."""
+    if not opf.converged:
+        return "did not converge"
+    held = ""
+    if opf.inset_pu < margin_pu:
+        lo, hi = cfg.vm_min_pu + opf.inset_pu, cfg.vm_max_pu - opf.inset_pu
+        held = f" holding every bus within [{lo:.4f}, {hi:.4f}] pu (infeasible inside the margin)"
+    if not opf.branch_limits:
+        held += " without the case's branch ratings (infeasible with them)"
+    return f"converged{held}, cost {opf.cost:.1f}"
 
 
 def _description(spec: CaseSpec, n_bus: int) -> str:
@@ -266,7 +296,7 @@ def _provenance(
     base: str,
     cfg: GenerateConfig,
     retired: tuple[int, ...],
-    opf: pl.OpfSetpoints,
+    step1: str,
     nc: pl.NoControl,
     rounds: tuple[Round, ...],
     check: tuple[int, ...],
@@ -277,9 +307,7 @@ def _provenance(
         f"Step 0: {len(retired)} buses whose units are dispatched at 0 MW retired"
         if retired
         else "Step 0: no units retired",
-        f"Step 1: OPF at load x{opf.load_scale:g}: "
-        + (f"converged, cost {opf.cost:.1f}" if opf.converged else "did not converge")
-        + f"; {len(opf.vm_setpoints)} generator set-points.",
+        step1,
         f"Step 2: no control on training days {list(nc.days)}: "
         f"{nc.violations_per_day:.2f} violation bus-hours a day, worst deficit "
         f"{float(nc.deficit_pu.max()):.3f} pu at day {nc.worst[0]} hour {nc.worst[1]}"

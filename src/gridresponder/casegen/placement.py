@@ -4,7 +4,8 @@ Every step is a measurement on the case's own power flow (:class:`~gridresponder
 the RTS-79 profile of :mod:`gridresponder.cases.profiles`), never a guess:
 
 1. **Generator voltages** (:func:`opf_setpoints`): pandapower's AC OPF at the profile's lightest
-   load, with every bus held ``margin_pu`` inside the band. Light load is when the voltages run
+   load, with every bus held ``margin_pu`` inside the band (where that is infeasible, on the
+   band or slightly wider, then without branch ratings). Light load is when the voltages run
    high; fixing the generators there leaves the day's heavy hours to sag, which is the problem
    the devices are placed for.
 2. **The no-control day** (:func:`no_control`): each sampled day's 24 hours solved with every
@@ -45,6 +46,13 @@ from gridresponder.errors import InputError
 from gridresponder.grid import PowerFlow, Setpoints
 from gridresponder.grid.operating import DayConditions
 
+#: How far inside the band the OPF holds every bus when the margin is infeasible, p.u., tried
+#: in order (negative: outside the band): the largest inset that converges, in 0.0025 pu
+#: steps, then the band widened. Some grids cannot hold every bus that far in with generator
+#: voltages alone (case300: 0.0025 pu is its most); a slightly wider band still gives the
+#: generators an optimised voltage profile, and the devices placed next cover the rest.
+OPF_FALLBACK_INSETS_PU = (0.0075, 0.005, 0.0025, 0.0, -0.01, -0.02)
+
 
 @dataclass(frozen=True, slots=True)
 class OpfSetpoints:
@@ -52,16 +60,22 @@ class OpfSetpoints:
 
     Attributes:
         vm_setpoints: ``(bus, vm_pu)`` for every in-service generator and slack bus.
-        converged: whether pandapower's OPF converged (when not, the case's own set-points
-            are kept, clipped into the shrunk band, and the evidence says so).
+        converged: whether pandapower's OPF converged at some inset (when not, the case's
+            own set-points are kept, clipped into the shrunk band, and the evidence says so).
         load_scale: the load multiplier the OPF ran at.
         cost: the OPF's objective (NaN when it did not converge).
+        inset_pu: how far inside the band the converged OPF held every bus, p.u.: the
+            margin, else the first of :data:`OPF_FALLBACK_INSETS_PU` that converged
+            (negative: outside the band; NaN when none converged).
+        branch_limits: whether the converged OPF kept the case's branch ratings.
     """
 
     vm_setpoints: tuple[tuple[int, float], ...]
     converged: bool
     load_scale: float
     cost: float
+    inset_pu: float
+    branch_limits: bool
 
 
 def opf_setpoints(spec: CaseSpec, margin_pu: float) -> OpfSetpoints:
@@ -69,37 +83,51 @@ def opf_setpoints(spec: CaseSpec, margin_pu: float) -> OpfSetpoints:
 
     The OPF runs on the spec's network (its ``remove_gen_buses`` applied, no devices). Loads
     and dispatch are scaled by ``spec.profile.load_min``; every bus is held within
-    ``[vm_min + margin, vm_max - margin]``.
+    ``[vm_min + inset, vm_max - inset]``: the inset is ``margin_pu``, or, where that OPF does
+    not converge, the first of :data:`OPF_FALLBACK_INSETS_PU` (below the margin) that does.
+    Where none does, the same insets are tried without the case's branch ratings: the OPF
+    is here for voltages, and some cases' own base case overloads their branches
+    (case1354pegase loads 64 transformers rated 100 MVA to up to 300 %).
     """
     bare = replace(spec, vm_setpoints=(), capacitors=(), oltcs=(), batteries=())
-    net = case_from_spec(bare).copy_net()
+    base = case_from_spec(bare)
+    lo, hi = spec.vm_min_pu + margin_pu, spec.vm_max_pu - margin_pu
     scale = spec.profile.load_min
-    net.load[["p_mw", "q_mvar"]] *= scale
-    net.gen["p_mw"] *= scale
-    net.sgen["p_mw"] *= scale
-    net.bus["min_vm_pu"] = spec.vm_min_pu + margin_pu
-    net.bus["max_vm_pu"] = spec.vm_max_pu - margin_pu
-    net.gen["vm_pu"] = net.gen.vm_pu.clip(spec.vm_min_pu + margin_pu, spec.vm_max_pu - margin_pu)
-    net.ext_grid["vm_pu"] = net.ext_grid.vm_pu.clip(
-        spec.vm_min_pu + margin_pu, spec.vm_max_pu - margin_pu
-    )
-    converged, cost = True, math.nan
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        try:
-            pp.runopp(net, numba=False, verbose=False)
-            cost = float(net.res_cost)
-            vm_bus = net.res_bus.vm_pu
-        except pp.optimal_powerflow.OPFNotConverged:
-            converged = False
+    insets = (margin_pu, *(x for x in OPF_FALLBACK_INSETS_PU if x < margin_pu))
+    net = base.copy_net()
+    for limits, inset in ((limits, x) for limits in (True, False) for x in insets):
+        net = base.copy_net()
+        if not limits:
+            for table in ("line", "trafo"):
+                if len(net[table]):
+                    net[table]["max_loading_percent"] = math.inf
+        net.load[["p_mw", "q_mvar"]] *= scale
+        net.gen["p_mw"] *= scale
+        net.sgen["p_mw"] *= scale
+        net.bus["min_vm_pu"] = spec.vm_min_pu + inset
+        net.bus["max_vm_pu"] = spec.vm_max_pu - inset
+        net.gen["vm_pu"] = net.gen.vm_pu.clip(lo, hi)
+        net.ext_grid["vm_pu"] = net.ext_grid.vm_pu.clip(lo, hi)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            try:
+                pp.runopp(net, numba=False, verbose=False)
+            except pp.optimal_powerflow.OPFNotConverged:
+                continue
+        vm_bus = net.res_bus.vm_pu
+        break
+    else:
+        inset, limits, vm_bus = math.nan, True, None
     setpoints: dict[int, float] = {}
     for table in ("gen", "ext_grid"):
         t = net[table]
         for i in t.index[t.in_service.to_numpy(dtype=bool)]:
             b = int(t.at[i, "bus"])
-            vm = float(vm_bus.at[b]) if converged else float(t.at[i, "vm_pu"])
+            vm = float(t.at[i, "vm_pu"]) if vm_bus is None else float(vm_bus.at[b])
             setpoints[b + 1] = round(vm, 4)
-    return OpfSetpoints(tuple(sorted(setpoints.items())), converged, scale, cost)
+    converged = vm_bus is not None
+    cost = float(net.res_cost) if converged else math.nan
+    return OpfSetpoints(tuple(sorted(setpoints.items())), converged, scale, cost, inset, limits)
 
 
 @dataclass(frozen=True, slots=True)
