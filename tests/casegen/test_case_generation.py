@@ -29,7 +29,8 @@ def test_case14_is_placed_checked_and_reproducible() -> None:
     # case14 without its synchronous condensers cannot hold the margin: the OPF falls back
     # to a narrower inset, and the spec says which band it held
     assert a.opf.converged and a.opf.inset_pu < FAST.margin_pu
-    lo, hi = FAST.vm_min_pu + a.opf.inset_pu, FAST.vm_max_pu - a.opf.inset_pu
+    lo, hi = a.opf.band_pu
+    assert lo == pytest.approx(FAST.vm_min_pu + a.opf.inset_pu)
     assert f"holding every bus within [{lo:.4f}, {hi:.4f}] pu" in a.spec.provenance
     assert a.spec.capacitors and a.spec.oltcs and a.spec.batteries
     last = a.rounds[-1]

@@ -87,6 +87,12 @@ def test_bad_config_is_one_line() -> None:
         GenerateConfig(n_capacitors=-1).validate()
 
 
+def test_the_opf_insets_step_down_from_the_margin_then_widen_the_band() -> None:
+    assert pl.opf_insets(0.015) == (0.015, 0.0125, 0.01, 0.0075, 0.005, 0.0025, 0.0, -0.01, -0.02)
+    assert pl.opf_insets(0.004) == (0.004, 0.0015, 0.0, -0.01, -0.02)  # then the band itself
+    assert pl.opf_insets(0.0) == (0.0, -0.01, -0.02)
+
+
 def _reference_opf(net, lo: float, hi: float, *, ratings: bool = True):
     """pandapower's OPF at light load (x0.6) within [lo, hi]: the net solved, or None."""
     import copy
@@ -103,6 +109,7 @@ def _reference_opf(net, lo: float, hi: float, *, ratings: bool = True):
     ref.bus["min_vm_pu"], ref.bus["max_vm_pu"] = lo, hi
     if not ratings:
         ref.line["max_loading_percent"] = math.inf
+        ref.trafo["max_loading_percent"] = math.inf
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         try:
@@ -126,17 +133,18 @@ def test_an_infeasible_margin_falls_back_to_the_largest_inset_that_converges() -
     opf = pl.opf_setpoints(spec, 0.01)
     # independently: pandapower's OPF on the same light-load grid, inset by inset
     net = case_from_spec(spec).copy_net()
-    for inset in (0.01, *pl.OPF_FALLBACK_INSETS_PU):
+    for inset in pl.opf_insets(0.01):
         ref = _reference_opf(net, 0.95 + inset, 1.05 - inset)
         if ref is not None:
             break
     assert ref is not None and inset < 0.01  # case14 cannot hold [0.96, 1.04]
     assert opf.converged and opf.inset_pu == inset and opf.branch_limits
+    assert opf.band_pu == pytest.approx((0.95 + inset, 1.05 - inset))
     assert list(opf.vm_setpoints) == _generator_voltages(ref)
     assert opf.cost == pytest.approx(float(ref.res_cost))
 
 
-def test_branch_ratings_no_dispatch_can_meet_are_dropped_last(monkeypatch) -> None:
+def test_branch_ratings_are_dropped_when_no_rated_band_converges(monkeypatch) -> None:
     from gridresponder.cases.registry import case_from_spec
     from gridresponder.cases.spec import CaseSpec, ProfileSpec
 
@@ -150,7 +158,7 @@ def test_branch_ratings_no_dispatch_can_meet_are_dropped_last(monkeypatch) -> No
     opf = pl.opf_setpoints(spec, 0.01)
     assert opf.converged and not opf.branch_limits and opf.inset_pu == 0.01
     net = overloaded(spec).copy_net()
-    insets = (0.01, *pl.OPF_FALLBACK_INSETS_PU)
+    insets = pl.opf_insets(0.01)
     assert all(_reference_opf(net, 0.95 + x, 1.05 - x) is None for x in insets)
     ref = _reference_opf(net, 0.96, 1.04, ratings=False)
     assert ref is not None and list(opf.vm_setpoints) == _generator_voltages(ref)

@@ -7,7 +7,8 @@ The procedure (each step in :mod:`gridresponder.casegen.placement`):
    buses where every unit is uncommitted. Without this the large cases have a generator at
    nearly every other bus holding its voltage with unlimited reactive power (the power flow
    does not enforce Q limits) and no device would have anything to do.
-1. Generator voltage set-points from pandapower's OPF at the lightest load.
+1. Generator voltage set-points from pandapower's OPF at the lightest load, with fallbacks
+   where it does not converge inside the margin (:func:`.placement.opf_setpoints`).
 2. The no-control day on ``tune_days`` days spread over the **training** split.
 3. Capacitors by the dV/dQ greedy cover of the worst hour's deficits.
 4. OLTCs on the existing transformers nearest the violations; 5. batteries at the load
@@ -16,8 +17,11 @@ The procedure (each step in :mod:`gridresponder.casegen.placement`):
    which sees the true state: a yardstick, not a controller) runs ``check_days`` other training
    days with the devices placed. A round that leaves more than ``accept_violations_per_day``
    bus-hours a day places again with 50 % more capacitors and a wider margin (at most
-   ``max_rounds`` rounds). The spec is accepted only if a round passes; either way every
-   round's figures are written into the spec's provenance, so the file carries its evidence.
+   ``max_rounds`` rounds). The OPF re-runs at the wider margin only if the last one held its
+   own margin; one that fell back, or did not converge, keeps its set-points (a local solver
+   started elsewhere only lands on another optimum of the same fallback). The spec is
+   accepted only if a round passes; either way every round's figures are written into the
+   spec's provenance, so the file carries its evidence.
 
 Nothing here reads the validation or test days: the figures reported on those are measured on
 data this procedure never saw.
@@ -57,8 +61,9 @@ class GenerateConfig:
         vm_min_pu, vm_max_pu: the voltage band.
         load_min, load_max: the RTS-79 profile's multiplier range (``[profile]``).
         retire_uncommitted: step 0.
-        margin_pu: the OPF keeps buses this far inside the band; the deficits to cover are
-            measured to ``vm_min + margin``.
+        margin_pu: the first round's margin: the OPF tries to keep buses this far inside
+            the band (:func:`~gridresponder.casegen.placement.opf_insets`), and the deficits
+            to cover are measured to ``vm_min + margin``.
         n_capacitors: most capacitors of the first round (default ``max(4, n_bus // 12)``).
         n_oltcs: OLTCs (default ``max(3, n_bus // 25)``, at most one per transformer pair).
         n_batteries: batteries (default ``max(2, n_bus // 50)``).
@@ -221,7 +226,7 @@ def generate_case(
         case = case_from_spec(bare)
         nc = pl.no_control(case, tune, normal, margin)
         kept = "" if opf_round == k + 1 else f" (round {opf_round}'s set-points kept)"
-        say(f"round {k + 1}: OPF {_opf_outcome(opf, cfg, opf_margin)}{kept}, "
+        say(f"round {k + 1}: OPF {_opf_outcome(opf, opf_margin)}{kept}, "
             f"no control {nc.violations_per_day:.1f} violation bus-hours a day, "
             f"{nc.diverged} hours diverged")  # fmt: skip
         reg = pl.regulated_buses(case)
@@ -254,7 +259,7 @@ def generate_case(
         margin = min(margin + 0.005, 0.045)
     accepted = rounds[-1].greedy_violations_per_day <= cfg.accept_violations_per_day
     step1 = (
-        f"Step 1: OPF at load x{opf.load_scale:g}: {_opf_outcome(opf, cfg, opf_margin)}"
+        f"Step 1: OPF at load x{opf.load_scale:g}: {_opf_outcome(opf, opf_margin)}"
         + (f" (round {opf_round}'s, kept)" if opf_round != len(rounds) else "")
         + f"; {len(opf.vm_setpoints)} generator set-points."
     )
@@ -271,16 +276,16 @@ def _held(opf: pl.OpfSetpoints, margin_pu: float) -> bool:
     return opf.converged and opf.inset_pu >= margin_pu and opf.branch_limits
 
 
-def _opf_outcome(opf: pl.OpfSetpoints, cfg: GenerateConfig, margin_pu: float) -> str:
-    """``converged, cost C``, with the band it held when the round's margin was infeasible."""
+def _opf_outcome(opf: pl.OpfSetpoints, margin_pu: float) -> str:
+    """``converged, cost C``, with the band it held when not at ``margin_pu``."""
     if not opf.converged:
         return "did not converge"
     held = ""
     if opf.inset_pu < margin_pu:
-        lo, hi = cfg.vm_min_pu + opf.inset_pu, cfg.vm_max_pu - opf.inset_pu
-        held = f" holding every bus within [{lo:.4f}, {hi:.4f}] pu (infeasible inside the margin)"
+        lo, hi = opf.band_pu
+        held = f" holding every bus within [{lo:.4f}, {hi:.4f}] pu (not inside the margin)"
     if not opf.branch_limits:
-        held += " without the case's branch ratings (infeasible with them)"
+        held += " without the case's branch ratings (not with them)"
     return f"converged{held}, cost {opf.cost:.1f}"
 
 

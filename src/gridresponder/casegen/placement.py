@@ -4,10 +4,10 @@ Every step is a measurement on the case's own power flow (:class:`~gridresponder
 the RTS-79 profile of :mod:`gridresponder.cases.profiles`), never a guess:
 
 1. **Generator voltages** (:func:`opf_setpoints`): pandapower's AC OPF at the profile's lightest
-   load, with every bus held ``margin_pu`` inside the band (where that is infeasible, on the
-   band or slightly wider, then without branch ratings). Light load is when the voltages run
-   high; fixing the generators there leaves the day's heavy hours to sag, which is the problem
-   the devices are placed for.
+   load, with every bus held ``margin_pu`` inside the band (where that OPF does not converge,
+   a little less far in, the band itself or slightly wider, then without branch ratings).
+   Light load is when the voltages run high; fixing the generators there leaves the day's
+   heavy hours to sag, which is the problem the devices are placed for.
 2. **The no-control day** (:func:`no_control`): each sampled day's 24 hours solved with every
    device at neutral; per bus, the bus-hours below and above the band and the worst deficit.
 3. **Capacitors** (:func:`place_capacitors`): a probe case with a capacitor of ``probe_mvar`` at
@@ -46,12 +46,26 @@ from gridresponder.errors import InputError
 from gridresponder.grid import PowerFlow, Setpoints
 from gridresponder.grid.operating import DayConditions
 
-#: How far inside the band the OPF holds every bus when the margin is infeasible, p.u., tried
-#: in order (negative: outside the band): the largest inset that converges, in 0.0025 pu
-#: steps, then the band widened. Some grids cannot hold every bus that far in with generator
-#: voltages alone (case300: 0.0025 pu is its most); a slightly wider band still gives the
-#: generators an optimised voltage profile, and the devices placed next cover the rest.
-OPF_FALLBACK_INSETS_PU = (0.0075, 0.005, 0.0025, 0.0, -0.01, -0.02)
+#: The fallback insets step down from the margin by this much, to the band itself, p.u.
+OPF_INSET_STEP_PU = 0.0025
+#: Then the band is widened by these, p.u. (insets below 0: outside the band).
+OPF_WIDENINGS_PU = (0.01, 0.02)
+
+
+def opf_insets(margin_pu: float) -> tuple[float, ...]:
+    """How far inside the band the OPF tries to hold every bus, in order, p.u.
+
+    The margin, then down in :data:`OPF_INSET_STEP_PU` steps to 0 (the band itself), then
+    the band widened by :data:`OPF_WIDENINGS_PU` (negative insets). Some grids' OPF does
+    not converge with every bus that far in, with generator voltages alone (case300
+    converges at 0.0025 pu, not at 0.005); a slightly narrower or wider band still gives the
+    generators an optimised voltage profile, and the devices placed next cover the rest.
+    """
+    n = math.floor(round(margin_pu / OPF_INSET_STEP_PU, 6))
+    steps = [round(margin_pu - k * OPF_INSET_STEP_PU, 6) for k in range(n + 1)]
+    if steps[-1] > 0:
+        steps.append(0.0)
+    return (*steps, *(-w for w in OPF_WIDENINGS_PU))
 
 
 @dataclass(frozen=True, slots=True)
@@ -64,10 +78,13 @@ class OpfSetpoints:
             own set-points are kept, clipped into the shrunk band, and the evidence says so).
         load_scale: the load multiplier the OPF ran at.
         cost: the OPF's objective (NaN when it did not converge).
-        inset_pu: how far inside the band the converged OPF held every bus, p.u.: the
-            margin, else the first of :data:`OPF_FALLBACK_INSETS_PU` that converged
-            (negative: outside the band; NaN when none converged).
-        branch_limits: whether the converged OPF kept the case's branch ratings.
+        inset_pu: how far inside the band the converged OPF held every bus, p.u.: the first
+            of :func:`opf_insets` that converged (negative: outside the band; NaN when none
+            converged).
+        band_pu: ``(vm_min, vm_max)`` the converged OPF held every bus within, p.u. (NaN,
+            NaN when none converged).
+        branch_limits: whether the converged OPF kept the case's branch ratings (True when
+            none converged: nothing was dropped).
     """
 
     vm_setpoints: tuple[tuple[int, float], ...]
@@ -75,6 +92,7 @@ class OpfSetpoints:
     load_scale: float
     cost: float
     inset_pu: float
+    band_pu: tuple[float, float]
     branch_limits: bool
 
 
@@ -82,32 +100,37 @@ def opf_setpoints(spec: CaseSpec, margin_pu: float) -> OpfSetpoints:
     """Generator voltages of pandapower's AC OPF at the profile's lightest load (step 1).
 
     The OPF runs on the spec's network (its ``remove_gen_buses`` applied, no devices). Loads
-    and dispatch are scaled by ``spec.profile.load_min``; every bus is held within
-    ``[vm_min + inset, vm_max - inset]``: the inset is ``margin_pu``, or, where that OPF does
-    not converge, the first of :data:`OPF_FALLBACK_INSETS_PU` (below the margin) that does.
-    Where none does, the same insets are tried without the case's branch ratings: the OPF
-    is here for voltages, and some cases' own base case overloads their branches
-    (case1354pegase loads 64 transformers rated 100 MVA to up to 300 %).
+    and dispatch are scaled by ``spec.profile.load_min``; the generators start from their
+    own set-points clipped into ``[vm_min + margin, vm_max - margin]``, and every bus is
+    held within ``[vm_min + inset, vm_max - inset]`` for the first of
+    :func:`opf_insets` (``margin_pu``) whose OPF converges. Where none does, the same
+    insets are tried without the case's branch ratings: the OPF is here for voltages, and
+    some cases' own base case overloads their branches (case1354pegase loads 64
+    transformers rated 100 MVA to up to 300 %).
     """
     bare = replace(spec, vm_setpoints=(), capacitors=(), oltcs=(), batteries=())
     base = case_from_spec(bare)
     lo, hi = spec.vm_min_pu + margin_pu, spec.vm_max_pu - margin_pu
     scale = spec.profile.load_min
-    insets = (margin_pu, *(x for x in OPF_FALLBACK_INSETS_PU if x < margin_pu))
-    net = base.copy_net()
-    for limits, inset in ((limits, x) for limits in (True, False) for x in insets):
+
+    def light_load() -> pp.pandapowerNet:
         net = base.copy_net()
+        net.load[["p_mw", "q_mvar"]] *= scale
+        net.gen["p_mw"] *= scale
+        net.sgen["p_mw"] *= scale
+        net.gen["vm_pu"] = net.gen.vm_pu.clip(lo, hi)
+        net.ext_grid["vm_pu"] = net.ext_grid.vm_pu.clip(lo, hi)
+        return net
+
+    insets = opf_insets(margin_pu)
+    for limits, inset in ((limits, x) for limits in (True, False) for x in insets):
+        net = light_load()
         if not limits:
             for table in ("line", "trafo"):
                 if len(net[table]):
                     net[table]["max_loading_percent"] = math.inf
-        net.load[["p_mw", "q_mvar"]] *= scale
-        net.gen["p_mw"] *= scale
-        net.sgen["p_mw"] *= scale
         net.bus["min_vm_pu"] = spec.vm_min_pu + inset
         net.bus["max_vm_pu"] = spec.vm_max_pu - inset
-        net.gen["vm_pu"] = net.gen.vm_pu.clip(lo, hi)
-        net.ext_grid["vm_pu"] = net.ext_grid.vm_pu.clip(lo, hi)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             try:
@@ -116,8 +139,8 @@ def opf_setpoints(spec: CaseSpec, margin_pu: float) -> OpfSetpoints:
                 continue
         vm_bus = net.res_bus.vm_pu
         break
-    else:
-        inset, limits, vm_bus = math.nan, True, None
+    else:  # none converged: the case's own set-points, clipped
+        net, inset, limits, vm_bus = light_load(), math.nan, True, None
     setpoints: dict[int, float] = {}
     for table in ("gen", "ext_grid"):
         t = net[table]
@@ -127,7 +150,10 @@ def opf_setpoints(spec: CaseSpec, margin_pu: float) -> OpfSetpoints:
             setpoints[b + 1] = round(vm, 4)
     converged = vm_bus is not None
     cost = float(net.res_cost) if converged else math.nan
-    return OpfSetpoints(tuple(sorted(setpoints.items())), converged, scale, cost, inset, limits)
+    band = (spec.vm_min_pu + inset, spec.vm_max_pu - inset)
+    return OpfSetpoints(
+        tuple(sorted(setpoints.items())), converged, scale, cost, inset, band, limits
+    )
 
 
 @dataclass(frozen=True, slots=True)

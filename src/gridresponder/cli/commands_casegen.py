@@ -95,6 +95,8 @@ def cases_generate(
         "substations": len(g.spec.substations),
         "retired_buses": list(g.retired_buses),
         "opf_converged": g.opf.converged,
+        "opf_band_pu": list(g.opf.band_pu) if g.opf.converged else None,
+        "opf_branch_ratings": g.opf.branch_limits,
         "no_control_violations_per_day": g.no_control.violations_per_day,
         "no_control_diverged_hours": g.no_control.diverged,
         "rounds": [dataclasses.asdict(r) for r in g.rounds],
