@@ -124,7 +124,7 @@ def _generator_voltages(ref) -> list[tuple[int, float]]:
     return sorted((int(b) + 1, round(float(ref.res_bus.vm_pu.at[b]), 4)) for b in buses)
 
 
-def test_an_infeasible_margin_falls_back_to_the_largest_inset_that_converges() -> None:
+def test_a_margin_the_opf_cannot_hold_falls_back_to_the_first_inset_that_converges() -> None:
     from gridresponder.cases.registry import case_from_spec
     from gridresponder.cases.spec import CaseSpec, ProfileSpec
 
