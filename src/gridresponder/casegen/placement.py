@@ -150,7 +150,7 @@ def opf_setpoints(spec: CaseSpec, margin_pu: float) -> OpfSetpoints:
             setpoints[b + 1] = round(vm, 4)
     converged = vm_bus is not None
     cost = float(net.res_cost) if converged else math.nan
-    band = (spec.vm_min_pu + inset, spec.vm_max_pu - inset)
+    band = (round(spec.vm_min_pu + inset, 6), round(spec.vm_max_pu - inset, 6))  # 0.9525
     return OpfSetpoints(
         tuple(sorted(setpoints.items())), converged, scale, cost, inset, band, limits
     )
