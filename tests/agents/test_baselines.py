@@ -74,3 +74,28 @@ def test_baseline_cli_json_and_bad_input():
     assert set(out["policies"]["noop"]) == {*METRICS, "score"}
     r = CliRunner().invoke(app, ["baseline", "--case", "wscc9", "--policy", "ppo"])
     assert isinstance(r.exception, InputError)
+
+
+@pytest.mark.parametrize(
+    ("vm_pu", "cap_on", "reactor_on"), [(1.045, False, True), (0.955, True, False)]
+)
+def test_the_rule_switches_a_reactor_the_other_way_round_from_a_capacitor(
+    vm_pu, cap_on, reactor_on
+):
+    # a capacitor and a reactor at one bus: near the top of the band the capacitor goes out
+    # and the reactor in; near the bottom the other way round
+    from dataclasses import replace
+
+    from gridresponder.cases import load_case
+    from gridresponder.cases.registry import case_from_spec
+    from gridresponder.cases.spec import CapacitorSpec
+
+    base = load_case("wscc9").spec
+    shunts = (CapacitorSpec("C 5", 5, 10.0), CapacitorSpec("R 5", 5, -10.0))
+    case = case_from_spec(replace(base, capacitors=shunts))
+    env = VoltVarEnv(case, "normal")
+    obs, _ = env.reset(seed=0, options={"day": 4})
+    k = list(case.bus_numbers).index(5)
+    obs[env.obs_layout.slices()["vm_pu"]][k] = vm_pu
+    a = env.discrete_layout.decode(RulePolicy(cap_margin_pu=0.01).act(obs, env))
+    assert list(a.cap_on) == [cap_on, reactor_on]

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from conftest import run_cli
-from gridresponder.casegen.generate import GenerateConfig, generate_case
+from gridresponder.casegen.generate import GenerateConfig, Generated, generate_case
 from gridresponder.cases import load_case
 from gridresponder.cases.registry import case_from_spec
 from gridresponder.cases.scenario_files import load_scenario_file
@@ -18,11 +18,16 @@ from gridresponder.cases.spec import parse_spec
 run = run_cli
 
 
-FAST = GenerateConfig(load_max=1.6, tune_days=2, check_days=1, max_rounds=1)
+FAST = GenerateConfig(load_max=1.6, tune_days=2, check_days=1, max_rounds=1, n_reactors=2)
 
 
-def test_case14_is_placed_checked_and_reproducible() -> None:
-    a = generate_case("case14", FAST)
+@pytest.fixture(scope="module")
+def case14() -> Generated:
+    return generate_case("case14", FAST)
+
+
+def test_case14_is_placed_checked_and_reproducible(case14: Generated) -> None:
+    a = case14
     b = generate_case("case14", FAST)
     assert a.spec == b.spec  # the same procedure, the same spec
     assert a.no_control.violations_per_day > 0  # a problem to solve
@@ -40,14 +45,18 @@ def test_case14_is_placed_checked_and_reproducible() -> None:
     assert {c.bus for c in case.capacitors} == {c.bus for c in a.spec.capacitors}
 
 
-def test_cli_writes_spec_and_scenarios(tmp_path: Path) -> None:
+def test_cli_writes_spec_and_scenarios(tmp_path: Path, case14: Generated) -> None:
     out = tmp_path / "c14.toml"
     res = run("cases", "generate", "--net", "case14", "--out", str(out), "--load-max", "1.6",
+              "--tune-days", "2", "--check-days", "1", "--max-rounds", "1", "--n-reactors", "2",
               "--scenarios-out", str(tmp_path / "scen"), "--json")  # fmt: skip
     assert res.returncode in (0, 1), res.stderr
     summary = json.loads(res.stdout)
     spec = parse_spec(tomllib.loads(out.read_text()), "c14")
-    assert len(spec.capacitors) == summary["capacitors"]
+    assert len(spec.capacitors) == summary["capacitors"] + summary["reactors"]
+    assert summary["reactors"] == 0  # case14's light-load OPF leaves no bus above the band
+    assert len(summary["rounds"]) == 1 and summary["rounds"][0]["n_capacitors"] > 0
+    assert case14.spec == spec  # the options are FAST's settings
     files = sorted((tmp_path / "scen").glob("*.toml"))
     assert files and all(load_scenario_file(f).events for f in files)
     assert (res.returncode == 0) == summary["accepted"]
@@ -70,19 +79,6 @@ def test_shipped_spec_is_the_procedure_s_output(name: str, net: str, load_max: f
     g = generate_case(net, GenerateConfig(name=name, load_max=load_max))
     assert g.accepted
     assert g.spec == load_case(name).spec  # the shipped file is what the procedure writes
-
-
-def test_the_wan_tree_follows_the_grid_from_the_slack_substation() -> None:
-    from gridresponder.casegen.placement import wan_uplinks
-
-    wscc9 = load_case("wscc9")
-    # by hand: A = {1, 4} holds the slack, B = {2, 8}, C = {3, 6}; buses 5, 7, 9 are in no
-    # substation and join A-C (Lines 4-5, 5-6), C-B (6-7, 7-8) and B-A (8-9, 9-4): both B
-    # and C are one hop from A
-    assert dict(wan_uplinks(wscc9, wscc9.spec.substations)) == {"B": "A", "C": "A"}
-    for name in ("case118", "illinois200"):  # the shipped tables are the procedure's
-        case = load_case(name)
-        assert wan_uplinks(case, case.spec.substations) == case.spec.wan_uplinks
 
 
 @pytest.mark.parametrize(("net", "opf_runs"), [("case14", 1), ("case30", 2)])

@@ -29,21 +29,6 @@ def test_capacitor_cover_by_hand() -> None:
     assert none == ()
 
 
-@pytest.mark.parametrize("name", ["case118", "illinois200", "ieee24"])
-def test_substations_partition_the_buses(name: str) -> None:
-    case = load_case(name)
-    subs = pl.substations(case, 8)
-    buses = [b for _, group in subs for b in group]
-    assert sorted(buses) == sorted(int(b) for b in case.bus_numbers)  # each bus exactly once
-    assert max(len(g) for _, g in subs) <= 12  # 1.5 x 8 after folding small groups in
-    net = case.net
-    of = {b: k for k, (_, g) in enumerate(subs) for b in g}
-    for hv, lv in zip(net.trafo.hv_bus, net.trafo.lv_bus, strict=True):
-        assert of[int(hv) + 1] == of[int(lv) + 1]  # a transformer's two ends are one site
-    with pytest.raises(InputError, match="substation_buses"):
-        pl.substations(case, 0)
-
-
 def test_uncommitted_units_are_the_zero_dispatch_buses() -> None:
     g = pn.case118().gen
     expect = {int(b) + 1 for b, grp in g.groupby("bus") if (grp.p_mw == 0).all()}
@@ -80,11 +65,76 @@ def test_dv_dq_matches_pandapower_with_the_probe() -> None:
     np.testing.assert_allclose((on.vm_pu - ref.vm_pu) / 10.0, sens[0], atol=1e-8)
 
 
+def test_reactor_cover_by_hand() -> None:
+    # the capacitor example mirrored: excess above the band, drop per MVAr absorbed
+    drop = np.array([[0.002, 0.0015, 0.0], [0.0, 0.0, 0.001]])  # pu per MVAr
+    excess = np.array([0.02, 0.03, 0.005])  # pu
+    reac = pl.place_reactors((1, 3), drop, excess, np.array([1, 2, 3]), 2, q_max_mvar=100.0)
+    assert [(c.name, c.bus, c.q_mvar) for c in reac] == [
+        ("Reactor 1", 1, -20.0),
+        ("Reactor 3", 3, -5.0),
+    ]
+    assert (
+        pl.place_reactors((1, 3), drop, np.zeros(3), np.array([1, 2, 3]), 2, q_max_mvar=1.0) == ()
+    )
+
+
+def test_a_reactor_probe_gives_the_drop_pandapower_solves() -> None:
+    from gridresponder.cases.registry import case_from_spec
+    from gridresponder.cases.scenarios import get_scenario
+    from gridresponder.grid.reference import solve_reference
+
+    spec = replace(load_case("case118").spec, capacitors=(), oltcs=(), batteries=())
+    bare = case_from_spec(spec)
+    sp = pl.hour_setpoints(bare, 10, 3, get_scenario("case118", "normal"))
+    drop = pl.dv_dq(spec, (17, 34), sp, -10.0)
+    pos = {int(b): k for k, b in enumerate(bare.bus_numbers)}
+    assert drop[0, pos[17]] > 0 and drop[0, pos[17]] == drop[0].max()
+    # independently: pandapower's power flow with a 10 MVAr reactor switched in at bus 17
+    ref = solve_reference(bare, sp)
+    probe = case_from_spec(replace(spec, capacitors=(CapacitorSpec("r", 17, -10.0),)))
+    on = solve_reference(probe, sp.with_(cap_on=np.array([True])))
+    assert on.vm_pu[pos[17]] < ref.vm_pu[pos[17]] - 1e-3  # it absorbs: the bus drops
+    assert float(probe.net.shunt.q_mvar.iloc[-1]) == 10.0  # pandapower counts Q drawn as > 0
+    np.testing.assert_allclose((ref.vm_pu - on.vm_pu) / 10.0, drop[0], atol=1e-8)
+
+
+def test_reactors_cover_the_buses_a_high_night_takes_above_the_band() -> None:
+    from gridresponder.cases.registry import case_from_spec
+    from gridresponder.cases.scenarios import get_scenario
+    from gridresponder.cases.spec import CaseSpec, ProfileSpec
+    from gridresponder.grid.reference import solve_reference
+
+    # case14 with every generator held at 1.065 pu: at light load the load buses run high
+    gens = ((1, 1.065), (2, 1.065), (3, 1.065), (6, 1.065), (8, 1.065))
+    spec = CaseSpec(name="case14", base="case14", vm_setpoints=gens,
+                    profile=ProfileSpec(0.4, 0.8, 0.0))  # fmt: skip
+    case, normal = case_from_spec(spec), get_scenario("case14", "normal")
+    nc = pl.no_control(case, (4,), normal, 0.01)
+    assert nc.over.sum() > 0
+    kw = {"q_max_mvar": 50.0, "probe_mvar": 10.0, "scenario": normal}
+    reactors = pl.reactor_cover(spec, case, nc, 0.01, 3, **kw)
+    assert reactors and all(r.q_mvar < 0 and r.name == f"Reactor {r.bus}" for r in reactors)
+    pos = {int(b): k for k, b in enumerate(case.bus_numbers)}
+    regulated = {b for b, _ in gens}
+    assert all(nc.over[pos[r.bus]] > 0 and r.bus not in regulated for r in reactors)
+    # independently, pandapower at the highest hour: switched in, they pull the top down
+    sp = pl.hour_setpoints(case, *nc.highest, normal)
+    with_r = case_from_spec(replace(spec, capacitors=reactors))
+    off = solve_reference(with_r, sp.with_(cap_on=np.zeros(len(reactors), dtype=bool)))
+    on = solve_reference(with_r, sp.with_(cap_on=np.ones(len(reactors), dtype=bool)))
+    free = [k for b, k in pos.items() if b not in regulated]
+    assert on.vm_pu[free].max() < off.vm_pu[free].max() - 0.005
+    assert pl.reactor_cover(spec, case, nc, 0.01, 0, **kw) == ()
+
+
 def test_bad_config_is_one_line() -> None:
     with pytest.raises(InputError, match="load_min"):
         GenerateConfig(load_min=2.0, load_max=1.0).validate()
     with pytest.raises(InputError, match="device counts"):
         GenerateConfig(n_capacitors=-1).validate()
+    with pytest.raises(InputError, match="device counts"):
+        GenerateConfig(n_reactors=-1).validate()
 
 
 def test_the_opf_insets_step_down_from_the_margin_then_widen_the_band() -> None:

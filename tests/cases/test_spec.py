@@ -39,7 +39,10 @@ def test_generic_augment_on_case14(tmp_path):
     [
         ({"base": "case14"}, "'name' (a string) is required"),
         ({**MINIMAL, "colour": "red"}, "unknown key(s) colour"),
-        ({**MINIMAL, "capacitor": [{"name": "C", "bus": 2, "q_mvar": -1.0}]}, "q_mvar must be > 0"),
+        (
+            {**MINIMAL, "capacitor": [{"name": "C", "bus": 2, "q_mvar": 0.0}]},
+            "q_mvar must be non-zero",
+        ),
         ({**MINIMAL, "capacitor": [{"name": "C", "bus": 2}]}, "capacitor 1"),
         (
             {**MINIMAL, "capacitor": [{"name": "C", "bus": 2, "q_mvar": 1.0}] * 2},

@@ -98,7 +98,8 @@ class RulePolicy:
 
     Args:
         cap_margin_pu: a capacitor switches on below ``vm_min + margin`` and off above
-            ``vm_max - margin``; it holds in between.
+            ``vm_max - margin``; it holds in between (a reactor, ``q_mvar < 0``, the other
+            way round).
         reg_target_pu: the OLTC's regulated-bus target voltage.
         reg_band_pu: half-bandwidth around the target inside which the tap holds.
         reg_max_steps: most tap steps per hour.
@@ -135,9 +136,10 @@ class RulePolicy:
         caps = []
         for cap, on in zip(c.capacitors, now.cap_on, strict=True):
             v = vm[pos[cap.bus]]
-            caps.append(
-                1 if v < lo + self.cap_margin_pu else 0 if v > hi - self.cap_margin_pu else on
-            )
+            low, high = v < lo + self.cap_margin_pu, v > hi - self.cap_margin_pu
+            if cap.q_mvar < 0:  # a reactor: in when the voltage runs high
+                low, high = high, low
+            caps.append(1 if low else 0 if high else on)
         taps = []
         for (bus, sens), t, t_lo, t_hi in zip(
             _oltc_regulation(c), now.tap_pos, lay.tap_min, lay.tap_max, strict=True

@@ -10,7 +10,8 @@ The procedure (each step in :mod:`gridresponder.casegen.placement`):
 1. Generator voltage set-points from pandapower's OPF at the lightest load, with fallbacks
    where it does not converge inside the margin (:func:`.placement.opf_setpoints`).
 2. The no-control day on ``tune_days`` days spread over the **training** split.
-3. Capacitors by the dV/dQ greedy cover of the worst hour's deficits.
+3. Capacitors by the dV/dQ greedy cover of the worst hour's deficits (3b, when asked for:
+   shunt reactors by the same cover of the highest hour's excess).
 4. OLTCs on the existing transformers nearest the violations; 5. batteries at the load
    centres; 6. substations for the SCADA layout.
 7. **Feasibility**: the greedy search (:class:`~gridresponder.agents.baselines.GreedyPolicy`,
@@ -41,6 +42,7 @@ import pandapower as pp
 from gridresponder.agents.evaluate import run_day
 from gridresponder.agents.yardsticks import make_yardstick
 from gridresponder.casegen import placement as pl
+from gridresponder.casegen import scada_layout
 from gridresponder.cases.augment import base_network
 from gridresponder.cases.calendar import days_of, spread_days
 from gridresponder.cases.registry import case_from_spec
@@ -65,6 +67,8 @@ class GenerateConfig:
             the band (:func:`~gridresponder.casegen.placement.opf_insets`), and the deficits
             to cover are measured to ``vm_min + margin``.
         n_capacitors: most capacitors of the first round (default ``max(4, n_bus // 12)``).
+        n_reactors: most shunt reactors (default 0: none; a reactor is no device of the
+            paper's, for grids whose unloaded buses run high at night).
         n_oltcs: OLTCs (default ``max(3, n_bus // 25)``, at most one per transformer pair).
         n_batteries: batteries (default ``max(2, n_bus // 50)``).
         battery_share: the batteries' power together, a fraction of the peak system load.
@@ -85,6 +89,7 @@ class GenerateConfig:
     retire_uncommitted: bool = True
     margin_pu: float = 0.01
     n_capacitors: int | None = None
+    n_reactors: int = 0
     n_oltcs: int | None = None
     n_batteries: int | None = None
     battery_share: float = 0.03
@@ -109,7 +114,7 @@ class GenerateConfig:
             (self.max_rounds >= 1, "max_rounds must be >= 1"),
             (self.accept_violations_per_day >= 0, "accept_violations_per_day must be >= 0"),
         ]
-        counts = (self.n_capacitors, self.n_oltcs, self.n_batteries)
+        counts = (self.n_capacitors, self.n_reactors, self.n_oltcs, self.n_batteries)
         bad.append((all(n is None or n >= 0 for n in counts), "device counts must be >= 0"))
         for ok, msg in bad:
             if not ok:
@@ -122,6 +127,7 @@ class Round:
 
     Attributes:
         n_capacitors: capacitors placed (of the round's most).
+        n_reactors: shunt reactors placed.
         margin_pu: the round's margin.
         greedy_violations_per_day: the greedy search's bus-hours outside the band a day.
         no_control_violations_per_day: the same check days with no control.
@@ -133,6 +139,7 @@ class Round:
     greedy_violations_per_day: float
     no_control_violations_per_day: float
     seconds: float
+    n_reactors: int = 0
 
 
 @dataclass(frozen=True, slots=True)
@@ -239,19 +246,26 @@ def generate_case(
             caps = pl.place_capacitors(
                 cands, sens, nc.deficit_pu, case.bus_numbers, n_caps, q_max_mvar=cfg.q_max_mvar
             )
-        subs = pl.substations(case, cfg.substation_buses)
+        reactors = pl.reactor_cover(
+            bare, case, nc, margin, cfg.n_reactors, q_max_mvar=cfg.q_max_mvar,
+            probe_mvar=cfg.probe_mvar, scenario=normal,
+        )  # fmt: skip
+        subs = scada_layout.substations(case, cfg.substation_buses)
         spec = replace(
             bare,
-            capacitors=caps,
+            capacitors=caps + reactors,
             oltcs=pl.place_oltcs(case, nc, n_oltc),
             batteries=pl.place_batteries(case, n_bat, cfg.battery_share),
             substations=subs,
-            wan_uplinks=pl.wan_uplinks(case, subs),
+            wan_uplinks=scada_layout.wan_uplinks(case, subs),
         )
         greedy, noop = _greedy_check(spec, check)
-        rounds.append(Round(len(caps), margin, greedy, noop, time.perf_counter() - t0))
+        rounds.append(
+            Round(len(caps), margin, greedy, noop, time.perf_counter() - t0, len(reactors))
+        )
         t0 = time.perf_counter()
-        say(f"round {k + 1}: {len(caps)} capacitors; greedy {greedy:.2f} vs no control "
+        shunts = _shunts(len(caps), len(reactors))
+        say(f"round {k + 1}: {shunts}; greedy {greedy:.2f} vs no control "
             f"{noop:.1f} violation bus-hours a day on {len(check)} training days")  # fmt: skip
         if greedy <= cfg.accept_violations_per_day:
             break
@@ -289,9 +303,17 @@ def _opf_outcome(opf: pl.OpfSetpoints, margin_pu: float) -> str:
     return f"converged{held}, cost {opf.cost:.1f}"
 
 
+def _shunts(n_capacitors: int, n_reactors: int) -> str:
+    """``N capacitors``, and ``, M reactor(s)`` where there are any."""
+    reactors = f", {n_reactors} reactor" + "s" * (n_reactors != 1) if n_reactors else ""
+    return f"{n_capacitors} capacitors{reactors}"
+
+
 def _description(spec: CaseSpec, n_bus: int) -> str:
+    n_reac = sum(c.q_mvar < 0 for c in spec.capacitors)
+    shunts = _shunts(len(spec.capacitors) - n_reac, n_reac)
     return (
-        f"pandapower {spec.base} ({n_bus} buses) with {len(spec.capacitors)} capacitors, "
+        f"pandapower {spec.base} ({n_bus} buses) with {shunts}, "
         f"{len(spec.oltcs)} OLTCs and {len(spec.batteries)} batteries placed by "
         "`gridresponder cases generate` (the procedure in gridresponder.casegen)."
     )
@@ -320,10 +342,10 @@ def _provenance(
     ]
     for k, r in enumerate(rounds):
         lines.append(
-            f"Round {k + 1}: {r.n_capacitors} capacitors, margin {r.margin_pu:.3f} pu; greedy "
-            f"search {r.greedy_violations_per_day:.2f} vs no control "
-            f"{r.no_control_violations_per_day:.2f} violation bus-hours a day on training "
-            f"days {list(check)}."
+            f"Round {k + 1}: {_shunts(r.n_capacitors, r.n_reactors)}, "
+            f"margin {r.margin_pu:.3f} pu; greedy search {r.greedy_violations_per_day:.2f} "
+            f"vs no control {r.no_control_violations_per_day:.2f} violation bus-hours a day "
+            f"on training days {list(check)}."
         )
     lines.append(
         "Accepted: the greedy search leaves at most "

@@ -15,21 +15,20 @@ the RTS-79 profile of :mod:`gridresponder.cases.profiles`), never a guess:
    column of dV/dQ per candidate (each solved alone). Greedy cover: each round takes the candidate
    whose capacitor removes the most remaining deficit (linear in its sensitivities), sized to its
    own area's largest deficit (5 MVAr steps), until no deficit is left or the count is reached.
+   3b. **Reactors** (:func:`place_reactors`, only when asked for: ``n_reactors``): the same
+   cover of the excess above ``vm_max - margin``, at the hour with the highest voltage, with
+   a probe reactor at every bus with an excess that no generator regulates.
 4. **OLTCs** (:func:`place_oltcs`): on existing transformers, ranked by the no-control
    deviation of their LV bus over the day (then by rating).
 5. **Batteries** (:func:`place_batteries`): at the largest loads (load centres), each sized to
    ``battery_share`` of the peak system load shared among them, 4 h of energy.
-6. **Substations** (:func:`substations`): the buses a transformer joins are one site; sites
-   are gathered, in bus order, breadth-first over lines, into substations of at most
-   ``substation_buses`` buses.
+6. **Substations** and the WAN: :mod:`gridresponder.casegen.scada_layout`.
 """
 
 from __future__ import annotations
 
 import math
 import warnings
-from collections import deque
-from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -167,6 +166,7 @@ class NoControl:
         deficit_pu: (n_bus,) worst shortfall below ``vm_min + margin`` (0 where none), p.u.
         excess_pu: (n_bus,) worst excess above ``vm_max - margin``, p.u.
         worst: ``(day, hour)`` with the lowest voltage.
+        highest: ``(day, hour)`` with the highest voltage.
         diverged: hours whose power flow did not converge.
     """
 
@@ -176,6 +176,7 @@ class NoControl:
     deficit_pu: npt.NDArray[np.float64]
     excess_pu: npt.NDArray[np.float64]
     worst: tuple[int, int]
+    highest: tuple[int, int]
     diverged: int
 
     @property
@@ -202,6 +203,7 @@ def no_control(
     deficit = np.zeros(n)
     excess = np.zeros(n)
     worst, worst_vm, diverged = (days[0], 0), math.inf, 0
+    highest, highest_vm = (days[0], 0), -math.inf
     for day in days:
         prof = day_profile(case.spec.profile, day, len(case.net.load), None)
         cond = DayConditions(case, prof, resolve(scenario, case))
@@ -217,8 +219,17 @@ def no_control(
             excess = np.maximum(excess, vm - (band.vm_max_pu - margin_pu))
             if float(vm.min()) < worst_vm:
                 worst, worst_vm = (day, h), float(vm.min())
+            if float(vm.max()) > highest_vm:
+                highest, highest_vm = (day, h), float(vm.max())
     return NoControl(
-        days, under, over, np.maximum(deficit, 0.0), np.maximum(excess, 0.0), worst, diverged
+        days,
+        under,
+        over,
+        np.maximum(deficit, 0.0),
+        np.maximum(excess, 0.0),
+        worst,
+        highest,
+        diverged,
     )
 
 
@@ -235,10 +246,11 @@ def regulated_buses(case: Case) -> frozenset[int]:
 def dv_dq(
     spec: CaseSpec, candidates: tuple[int, ...], setpoints: Setpoints, probe_mvar: float
 ) -> npt.NDArray[np.float64]:
-    """(n_cand, n_bus) dV/dQ by finite differences, p.u. per MVAr (step 3).
+    """(n_cand, n_bus) dV/dQ by finite differences, p.u. per MVAr (steps 3 and 3b).
 
     One probe capacitor of ``probe_mvar`` per candidate bus, switched on alone at
-    ``setpoints``' hour (an absent column, all zeros, where that solve diverges).
+    ``setpoints``' hour (an absent column, all zeros, where that solve diverges). A negative
+    ``probe_mvar`` probes with reactors: the rows are then the drop per MVAr absorbed.
     """
     probes = tuple(CapacitorSpec(f"probe {b}", b, probe_mvar) for b in candidates)
     case = case_from_spec(replace(spec, capacitors=probes, oltcs=(), batteries=()))
@@ -274,9 +286,43 @@ def place_capacitors(
     buses it moves by at least half as much as its own bus), rounded up to ``step_mvar`` and
     capped at ``q_max_mvar``, and takes the one that covers the most remaining deficit.
     """
-    left = deficit_pu.astype(np.float64).copy()
+    cover = _cover(candidates, sens, deficit_pu, bus_numbers, n_max, q_max_mvar, step_mvar)
+    return tuple(CapacitorSpec(f"Capacitor {b}", b, q) for b, q in cover)
+
+
+def place_reactors(
+    candidates: tuple[int, ...],
+    drop: npt.NDArray[np.float64],
+    excess_pu: npt.NDArray[np.float64],
+    bus_numbers: npt.NDArray[np.int64],
+    n_max: int,
+    *,
+    q_max_mvar: float,
+    step_mvar: float = 5.0,
+) -> tuple[CapacitorSpec, ...]:
+    """The same cover of the excess above the band (step 3b): at most ``n_max`` reactors.
+
+    ``drop`` is (n_cand, n_bus), the voltage drop per MVAr absorbed at each candidate (p.u.,
+    :func:`dv_dq` with a negative probe); the reactors come back as switched shunts of
+    negative ``q_mvar``.
+    """
+    cover = _cover(candidates, drop, excess_pu, bus_numbers, n_max, q_max_mvar, step_mvar)
+    return tuple(CapacitorSpec(f"Reactor {b}", b, -q) for b, q in cover)
+
+
+def _cover(
+    candidates: tuple[int, ...],
+    sens: npt.NDArray[np.float64],
+    need_pu: npt.NDArray[np.float64],
+    bus_numbers: npt.NDArray[np.int64],
+    n_max: int,
+    q_max_mvar: float,
+    step_mvar: float,
+) -> list[tuple[int, float]]:
+    """``(bus, MVAr)`` of the greedy cover of ``need_pu`` (n_bus,) by ``sens``, by bus."""
+    left = need_pu.astype(np.float64).copy()
     free = list(range(len(candidates)))
-    out: list[CapacitorSpec] = []
+    out: list[tuple[int, float]] = []
     pos = {int(b): k for k, b in enumerate(bus_numbers)}
     while len(out) < n_max and left.max() > 1e-6 and free:
         best, best_cover, best_q = -1, 0.0, 0.0
@@ -297,9 +343,49 @@ def place_capacitors(
             break
         left = np.maximum(left - np.maximum(sens[best], 0.0) * best_q, 0.0)
         free.remove(best)
-        b = candidates[best]
-        out.append(CapacitorSpec(f"Capacitor {b}", b, best_q))
-    return tuple(sorted(out, key=lambda c: c.bus))
+        out.append((candidates[best], best_q))
+    return sorted(out)
+
+
+def reactor_cover(
+    bare: CaseSpec,
+    case: Case,
+    nc: NoControl,
+    margin_pu: float,
+    n_max: int,
+    *,
+    q_max_mvar: float,
+    probe_mvar: float,
+    scenario: Scenario,
+) -> tuple[CapacitorSpec, ...]:
+    """Step 3b: at most ``n_max`` reactors over the no-control excess above the band itself.
+
+    Only the buses the no-control days take above the band are covered, and only to the band
+    (``nc.excess_pu`` less ``margin_pu``): an excess inside the margin is the taps' and the
+    capacitors' to correct (switched out at night). Candidates: those buses, where no generator
+    regulates; their drops per MVAr absorbed (:func:`dv_dq`, a reactor probe of ``probe_mvar``)
+    at the hour with the highest voltage. None when ``n_max`` is 0 or no bus is above the band.
+
+    Args:
+        bare: ``case``'s spec without devices.
+        case: the round's case (set-points applied, no devices).
+        nc: its no-control day, measured with ``margin_pu``.
+        margin_pu: the round's margin, p.u.
+        n_max: most reactors.
+        q_max_mvar: the largest reactor, MVAr.
+        probe_mvar: the probe's size, MVAr (> 0).
+        scenario: the scenario of the highest hour (``normal``).
+    """
+    over = np.maximum(nc.excess_pu - margin_pu, 0.0)
+    regulated = regulated_buses(case)
+    cands = tuple(
+        int(b) for k, b in enumerate(case.bus_numbers) if over[k] > 0 and int(b) not in regulated
+    )
+    if n_max == 0 or not cands:
+        return ()
+    sp = hour_setpoints(case, *nc.highest, scenario)
+    drop = dv_dq(bare, cands, sp, -probe_mvar)
+    return place_reactors(cands, drop, over, case.bus_numbers, n_max, q_max_mvar=q_max_mvar)
 
 
 def place_oltcs(case: Case, nc: NoControl, n_max: int) -> tuple[OltcSpec, ...]:
@@ -335,146 +421,3 @@ def place_batteries(case: Case, n: int, share: float) -> tuple[BatterySpec, ...]
         BatterySpec(f"Battery {int(b) + 1}", int(b) + 1, p_mw, 4.0 * p_mw)
         for b in sorted(int(x) for x in by_bus.index[:n])
     )
-
-
-def substations(case: Case, max_buses: int) -> tuple[tuple[str, tuple[int, ...]], ...]:
-    """Buses grouped into substations of at most ``max_buses`` (step 6), named S1, S2, ..."""
-    if max_buses < 1:
-        raise InputError(f"substation_buses must be >= 1, got {max_buses}")
-    net = case.net
-    n = case.n_bus
-    site = list(range(n))  # union-find over transformer ends
-
-    def root(b: int) -> int:
-        while site[b] != b:
-            site[b] = site[site[b]]
-            b = site[b]
-        return b
-
-    for hv, lv in zip(net.trafo.hv_bus, net.trafo.lv_bus, strict=True):
-        site[root(int(hv))] = root(int(lv))
-    members: dict[int, list[int]] = {}
-    for b in range(n):
-        members.setdefault(root(b), []).append(b)
-    adj: dict[int, set[int]] = {r: set() for r in members}
-    for f, t in zip(net.line.from_bus, net.line.to_bus, strict=True):
-        a, b = root(int(f)), root(int(t))
-        if a != b:
-            adj[a].add(b)
-            adj[b].add(a)
-    done: set[int] = set()
-    groups: list[list[int]] = []
-    for start in sorted(members, key=lambda r: min(members[r])):
-        if start in done:
-            continue
-        group: list[int] = []
-        queue = deque([start])
-        while queue:
-            r = queue.popleft()
-            if r in done:
-                continue
-            if group and len(group) + len(members[r]) > max_buses:
-                continue
-            done.add(r)
-            group += members[r]
-            queue.extend(sorted(adj[r] - done, key=lambda x: min(members[x])))
-        groups.append(sorted(group))
-    return tuple(
-        (f"S{k + 1}", tuple(b + 1 for b in g))
-        for k, g in enumerate(_merge_small(groups, adj, root, max_buses))
-    )
-
-
-def wan_uplinks(
-    case: Case, subs: tuple[tuple[str, tuple[int, ...]], ...]
-) -> tuple[tuple[str, str], ...]:
-    """The SCADA WAN as a tree over the grid (step 6): ``(substation, its uplink)`` pairs.
-
-    The control centre's WAN router links to the substation of the slack bus (the first
-    substation when no substation holds it); every other substation links to the substation
-    it is first reached from in a breadth-first walk over the lines and transformers between
-    substations (neighbours in name order), so a message to a substation crosses one WAN hop per
-    substation on the way, as a utility's ring or tree of substation links carries it. Buses
-    in no substation join the substations they connect (through any run of such buses). A
-    substation the walk does not reach (an island) links to the control centre.
-    """
-    if not subs:
-        return ()
-    net = case.net
-    of_bus = {b: s for s, buses in subs for b in buses}
-    order = {s: k for k, (s, _) in enumerate(subs)}
-    pos = net.bus.index
-    # union-find: a bus in no substation is merged with every bus it connects to, so the
-    # substations such a run of buses touches end up in one set with it
-    group = list(range(case.n_bus + 1))  # by bus number
-
-    def find(b: int) -> int:
-        while group[b] != b:
-            group[b] = group[group[b]]
-            b = group[b]
-        return b
-
-    edges: list[tuple[int, int]] = []
-    for table, f, t in (("line", "from_bus", "to_bus"), ("trafo", "hv_bus", "lv_bus")):
-        on = net[table].in_service.to_numpy(dtype=bool)
-        for a, b in zip(net[table][f][on], net[table][t][on], strict=True):
-            ba, bb = pos.get_loc(a) + 1, pos.get_loc(b) + 1
-            edges.append((ba, bb))
-            if ba not in of_bus or bb not in of_bus:
-                group[find(ba)] = find(bb)
-    adj: dict[str, set[str]] = {s: set() for s, _ in subs}
-    touching: dict[int, set[str]] = {}  # a run of buses in no substation → what it touches
-    for ba, bb in edges:
-        sa, sb = of_bus.get(ba), of_bus.get(bb)
-        if sa is not None and sb is not None:
-            if sa != sb:
-                adj[sa].add(sb)
-                adj[sb].add(sa)
-        elif sa is not None:
-            touching.setdefault(find(bb), set()).add(sa)
-        elif sb is not None:
-            touching.setdefault(find(ba), set()).add(sb)
-    for ss in touching.values():
-        for s in ss:
-            adj[s] |= ss - {s}
-    slack = [of_bus.get(pos.get_loc(b) + 1) for b in net.ext_grid.bus[net.ext_grid.in_service]]
-    root = next((s for s in slack if s is not None), subs[0][0])
-    parent: dict[str, str] = {}
-    seen, queue = {root}, deque([root])
-    while queue:
-        s = queue.popleft()
-        for nb in sorted(adj[s] - seen, key=order.__getitem__):
-            seen.add(nb)
-            parent[nb] = s
-            queue.append(nb)
-    return tuple((s, parent[s]) for s, _ in subs if s in parent)
-
-
-def _merge_small(
-    groups: list[list[int]],
-    adj: dict[int, set[int]],
-    root: Callable[[int], int],
-    max_buses: int,
-) -> list[list[int]]:
-    """Fold every group under half of ``max_buses`` into its smallest neighbouring group.
-
-    The breadth-first pass leaves a site alone when its neighbours filled up first; an RTU for a
-    single bus beside a full one is not how substations are built. A merged group may reach
-    1.5 × ``max_buses``.
-    """
-    of = {root(b): k for k, g in enumerate(groups) for b in g}
-    alive = [list(g) for g in groups]
-    for k in sorted(range(len(alive)), key=lambda k: len(alive[k])):
-        g = alive[k]
-        if not g or len(g) * 2 >= max_buses:
-            continue
-        near = {of[n] for b in g for n in adj[root(b)]} - {k}
-        near = {j for j in near if alive[j] and len(alive[j]) + len(g) <= 1.5 * max_buses}
-        if not near:
-            continue
-        j = min(near, key=lambda j: (len(alive[j]), j))
-        alive[j] = sorted(alive[j] + g)
-        for b in g:
-            of[root(b)] = j
-        alive[k] = []
-    return [g for g in alive if g]

@@ -3,7 +3,8 @@
 Modelling choices (written down once, here):
 
 * **Capacitor** → a pandapower ``shunt`` with ``q_mvar = -rating`` (pandapower counts shunt Q
-  as consumption), ``step = 1``; "off" is ``in_service = False``.
+  as consumption), ``step = 1``; "off" is ``in_service = False``. A negative rating is a shunt
+  reactor: the same switched shunt, absorbing.
 * **OLTC** → the transformer's tap changer on the HV side, ``tap_step_percent = step`` and
   positions ``-(n // 2) … n // 2``. The case's own ratio is folded into ``vn_hv_kv`` so that
   position 0 is exactly the original operating ratio (ieee24: 1.03 / 1.02).
@@ -36,7 +37,10 @@ from gridresponder.errors import InputError
 
 @dataclass(frozen=True, slots=True)
 class Capacitor:
-    """A placed capacitor: ``shunt_index`` is its row in ``net.shunt``."""
+    """A placed switched shunt: ``shunt_index`` is its row in ``net.shunt``.
+
+    ``q_mvar``: injected when on at 1 p.u., MVAr (> 0 a capacitor, < 0 a reactor).
+    """
 
     name: str
     bus: int

@@ -11,7 +11,8 @@ Example::
     [[capacitor]]
     name = "Capacitor 1"
     bus = 9
-    q_mvar = 10.0                         # rating when switched on, MVAr (capacitive)
+    q_mvar = 10.0                         # rating when switched on, MVAr (> 0 capacitive,
+                                          # < 0 a shunt reactor)
     [[oltc]]
     name = "OLTC 4-7"
     hv_bus = 4
@@ -37,7 +38,12 @@ from gridresponder.errors import InputError
 
 @dataclass(frozen=True, slots=True)
 class CapacitorSpec:
-    """A switchable shunt capacitor (on/off)."""
+    """A switched shunt (on/off): a capacitor bank, or a shunt reactor when ``q_mvar < 0``.
+
+    ``q_mvar`` is the reactive power it injects when switched on at 1 p.u., MVAr: positive for
+    a capacitor, negative for a reactor (which absorbs). Both are switched alike (a CROB), so
+    the rest of the project treats them as one device kind, "capacitor".
+    """
 
     name: str
     bus: int
@@ -426,8 +432,8 @@ def validate_spec(spec: CaseSpec) -> None:
             msg = f"{o.name}: step_percent must be in (0, 10), got {o.step_percent}"
             raise InputError(msg)
     for c in spec.capacitors:
-        if c.q_mvar <= 0:
-            msg = f"{c.name}: q_mvar must be > 0 (capacitive rating), got {c.q_mvar}"
+        if c.q_mvar == 0:
+            msg = f"{c.name}: q_mvar must be non-zero (> 0 capacitor, < 0 reactor), got 0"
             raise InputError(msg)
     for b in spec.batteries:
         if b.p_max_mw <= 0 or b.e_max_mwh <= 0 or b.q_max_mvar < 0:

@@ -21,8 +21,14 @@ def cases_generate(
     load_min: Annotated[float, typer.Option(help="profile trough multiplier")] = 0.6,
     load_max: Annotated[float, typer.Option(help="profile peak multiplier")] = 1.3,
     n_capacitors: Annotated[int | None, typer.Option(help="capacitors, first round")] = None,
+    n_reactors: Annotated[
+        int, typer.Option(help="shunt reactors at most, over the excess at light load")
+    ] = 0,
     n_oltcs: Annotated[int | None, typer.Option(help="OLTCs")] = None,
     n_batteries: Annotated[int | None, typer.Option(help="batteries")] = None,
+    tune_days: Annotated[int, typer.Option(help="training days the placement is measured on")] = 8,
+    check_days: Annotated[int, typer.Option(help="other training days of the check")] = 3,
+    max_rounds: Annotated[int, typer.Option(help="placement rounds at most")] = 3,
     vm_min_pu: Annotated[float, typer.Option(help="band, low")] = 0.95,
     vm_max_pu: Annotated[float, typer.Option(help="band, high")] = 1.05,
     scenarios_out: Annotated[
@@ -34,9 +40,10 @@ def cases_generate(
 
     Steps (``gridresponder.casegen``): retire the units dispatched at 0 MW, generator voltages
     from the light-load OPF, the no-control day on training days, capacitors by a dV/dQ cover
-    of the worst deficits, OLTCs nearest the violations, batteries at the load centres,
-    substations; then the greedy search on other training days must leave the band (almost)
-    clean. The evidence goes into the spec's provenance. Exit 1 when no round is accepted
+    of the worst deficits (with --n-reactors, reactors by the same cover of the excess), OLTCs
+    nearest the violations, batteries at the load centres, substations; then the greedy search
+    on other training days must leave the band (almost) clean. The evidence goes into the
+    spec's provenance. Exit 1 when no round is accepted
     (the spec is written all the same, marked NOT accepted).
     """
     if out.suffix.lower() != ".toml":
@@ -50,10 +57,13 @@ def cases_generate(
         raise InputError(f"--vm-min-pu {vm_min_pu} must be below --vm-max-pu {vm_max_pu}")
     if not load_min <= load_max:
         raise InputError(f"--load-min {load_min} must not exceed --load-max {load_max}")
-    for option, n in (("--n-capacitors", n_capacitors), ("--n-oltcs", n_oltcs),
-                      ("--n-batteries", n_batteries)):  # fmt: skip
+    for option, n in (("--n-capacitors", n_capacitors), ("--n-reactors", n_reactors),
+                      ("--n-oltcs", n_oltcs), ("--n-batteries", n_batteries)):  # fmt: skip
         if n is not None:
             checks.count(option, n, minimum=0)
+    checks.count("--tune-days", tune_days, minimum=1)
+    checks.count("--check-days", check_days, minimum=1)
+    checks.count("--max-rounds", max_rounds, minimum=1)
     if scenarios_out is not None:
         checks.output_dir("--scenarios-out", scenarios_out)
     from gridresponder.casegen.generate import GenerateConfig, generate_case
@@ -70,8 +80,12 @@ def cases_generate(
         load_min=load_min,
         load_max=load_max,
         n_capacitors=n_capacitors,
+        n_reactors=n_reactors,
         n_oltcs=n_oltcs,
         n_batteries=n_batteries,
+        tune_days=tune_days,
+        check_days=check_days,
+        max_rounds=max_rounds,
     )
     cfg.validate()
     base_network(net)  # an unknown network fails here, before the long work
@@ -89,7 +103,8 @@ def cases_generate(
     summary = {
         "case": g.spec.name,
         "accepted": g.accepted,
-        "capacitors": len(g.spec.capacitors),
+        "capacitors": sum(c.q_mvar > 0 for c in g.spec.capacitors),
+        "reactors": sum(c.q_mvar < 0 for c in g.spec.capacitors),
         "oltcs": len(g.spec.oltcs),
         "batteries": len(g.spec.batteries),
         "substations": len(g.spec.substations),
@@ -107,7 +122,9 @@ def cases_generate(
     else:
         last = g.rounds[-1]
         console.print(
-            f"{g.spec.name}: {summary['capacitors']} capacitors, {summary['oltcs']} OLTCs, "
+            f"{g.spec.name}: {summary['capacitors']} capacitors, "
+            + (f"{summary['reactors']} reactors, " if summary["reactors"] else "")
+            + f"{summary['oltcs']} OLTCs, "
             f"{summary['batteries']} batteries, {summary['substations']} substations; greedy "
             f"{last.greedy_violations_per_day:.2f} vs no control "
             f"{last.no_control_violations_per_day:.1f} violation bus-hours a day: "
