@@ -58,7 +58,7 @@ KINDS: dict[str, tuple[object, ...]] = {
 def table() -> pd.DataFrame:
     scen = [Scenario(k, k, tuple(ev)) for k, ev in KINDS.items()]  # type: ignore[arg-type]
     cfg = DatasetConfig(p_operator_command=0.0)
-    return generate_dataset(CASE, 0, seed=4, config=cfg, scenarios=scen)
+    return generate_dataset(CASE, 0, seed=4, config=cfg, scenarios=scen, workers=2)
 
 
 def _day(df: pd.DataFrame, kind: str) -> pd.DataFrame:
