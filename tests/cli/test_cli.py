@@ -260,3 +260,22 @@ def test_dnp3_cli_server_subprocess_poll_and_sigterm():
         proc.send_signal(signal.SIGTERM)
         rc = proc.wait(15)
     assert rc == 0
+
+
+def test_run_takes_a_spec_file_as_its_case(tmp_path):
+    # `--case FILE.toml` is accepted wherever a case name is: the engine's run too (it had
+    # passed the spec's name on, and failed as an unknown case)
+    from pathlib import Path
+
+    import gridresponder
+
+    spec = tmp_path / "my-wscc9.toml"
+    shipped = Path(gridresponder.__file__).parent / "cases" / "data" / "wscc9.toml"
+    spec.write_text(shipped.read_text())
+    p = run("run", "--case", str(spec), "--scenario", "normal", "--auto-apply", "--day", "49",
+            f"--db={tmp_path / 's.sqlite'}", f"--report={tmp_path / 'r'}", "--json")  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    d = json.loads(p.stdout)
+    assert d["case"] == "wscc9" and d["policy_used"] == {"greedy": 24}
+    p = run("run", "--case", str(spec), "--policy", "agent", f"--db={tmp_path / 'a.sqlite'}")
+    assert p.returncode == 2 and "no trained policy is shipped" in p.stderr

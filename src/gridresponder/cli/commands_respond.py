@@ -183,7 +183,7 @@ def run(
     summaries = []
     configs = [
         RunConfig(
-            case=c.name,
+            case=case,  # as given: a shipped name or a spec file's path
             scenario=scenario,
             day=d,
             seed=seed,

@@ -67,7 +67,7 @@ def engine_policy_path(case_name: str, policy: str, model: str = "") -> Path | N
     """The trained policy file ``policy`` means for the case (None: the planner alone).
 
     Args:
-        case_name: the case.
+        case_name: the case: a shipped name or a spec file's path.
         policy: one of :data:`ENGINE_POLICIES`.
         model: a model ``.zip`` or run folder to use instead of the case's shipped policy
             ("": the shipped one).
@@ -88,7 +88,8 @@ def engine_policy_path(case_name: str, policy: str, model: str = "") -> Path | N
         if not given.is_file():
             raise InputError(f"model file not found: {given}")
         return given
-    path = case_policy_path(case_name)
+    # a spec file (``--case FILE.toml``) ships no policy
+    path = None if case_name.endswith(".toml") else case_policy_path(case_name)
     if path is None and policy in ("pretrained", "agent"):
         msg = (f"no trained policy is shipped for case {case_name}: give --model, or use "
                "--policy greedy or auto")  # fmt: skip
