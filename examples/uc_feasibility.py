@@ -421,7 +421,8 @@ class Opf:
             net.shunt.at[c.shunt_index, "in_service"] = False
             pp.create_sgen(net, c.bus - 1, p_mw=0.0, q_mvar=0.0, name=f"cap:{c.name}",
                            controllable=True, min_p_mw=0.0, max_p_mw=0.0,
-                           min_q_mvar=0.0, max_q_mvar=c.q_mvar * qmax)  # fmt: skip
+                           min_q_mvar=min(0.0, c.q_mvar * qmax),
+                           max_q_mvar=max(0.0, c.q_mvar * qmax))  # fmt: skip
         for b in case.batteries:
             net.storage.at[b.storage_index, "in_service"] = False
             pp.create_sgen(net, b.bus - 1, p_mw=0.0, q_mvar=0.0, name=f"bat:{b.name}",

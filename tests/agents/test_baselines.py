@@ -76,14 +76,13 @@ def test_baseline_cli_json_and_bad_input():
     assert isinstance(r.exception, InputError)
 
 
-@pytest.mark.parametrize(
-    ("vm_pu", "cap_on", "reactor_on"), [(1.045, False, True), (0.955, True, False)]
-)
+@pytest.mark.parametrize("start_on", [False, True])
+@pytest.mark.parametrize(("vm_pu", "cap_on", "reactor_on"), [(1.045, 0, 1), (0.955, 1, 0)])
 def test_the_rule_switches_a_reactor_the_other_way_round_from_a_capacitor(
-    vm_pu, cap_on, reactor_on
+    vm_pu, cap_on, reactor_on, start_on
 ):
-    # a capacitor and a reactor at one bus: near the top of the band the capacitor goes out
-    # and the reactor in; near the bottom the other way round
+    # a capacitor and a reactor at one bus, both off or both on: near the top of the band the
+    # capacitor goes (or stays) out and the reactor in; near the bottom the other way round
     from dataclasses import replace
 
     from gridresponder.cases import load_case
@@ -95,7 +94,11 @@ def test_the_rule_switches_a_reactor_the_other_way_round_from_a_capacitor(
     case = case_from_spec(replace(base, capacitors=shunts))
     env = VoltVarEnv(case, "normal")
     obs, _ = env.reset(seed=0, options={"day": 4})
+    if start_on:
+        d = env.device_state()
+        obs, *_ = env.step(env.discrete_layout.encode([1, 1], d.tap_pos, d.battery_frac))
+    assert list(env.device_state().cap_on) == [start_on, start_on]
     k = list(case.bus_numbers).index(5)
     obs[env.obs_layout.slices()["vm_pu"]][k] = vm_pu
     a = env.discrete_layout.decode(RulePolicy(cap_margin_pu=0.01).act(obs, env))
-    assert list(a.cap_on) == [cap_on, reactor_on]
+    assert [int(x) for x in a.cap_on] == [cap_on, reactor_on]

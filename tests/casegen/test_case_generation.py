@@ -105,3 +105,33 @@ def test_later_rounds_keep_an_opf_that_could_not_hold_the_margin(
     assert margins == [0.01, 0.015][:opf_runs]
     assert ("(round 1's, kept)" in g.spec.provenance) == (opf_runs == 1)
     assert dict(g.spec.vm_setpoints) == dict(g.opf.vm_setpoints)
+
+
+def test_reactors_go_through_the_whole_procedure(monkeypatch) -> None:
+    # case14 with every generator at 1.065 pu (the OPF's set-points raised): the light hours
+    # take its load buses above the band, and step 3b places reactors there
+    from dataclasses import replace
+
+    from gridresponder.casegen import placement as pl
+
+    real = pl.opf_setpoints
+
+    def raised(spec, margin_pu):
+        opf = real(spec, margin_pu)
+        return replace(opf, vm_setpoints=tuple((b, 1.065) for b, _ in opf.vm_setpoints))
+
+    monkeypatch.setattr(pl, "opf_setpoints", raised)
+    cfg = GenerateConfig(load_min=0.4, load_max=0.8, tune_days=1, check_days=1, max_rounds=1,
+                         n_reactors=2)  # fmt: skip
+    g = generate_case("case14", cfg)
+    reactors = [c for c in g.spec.capacitors if c.q_mvar < 0]
+    assert reactors and g.rounds[0].n_reactors == len(reactors) <= 2
+    assert all(c.name == f"Reactor {c.bus}" for c in reactors)
+    n_caps = len(g.spec.capacitors) - len(reactors)
+    noun = "reactor" if len(reactors) == 1 else "reactors"
+    assert f"with {n_caps} capacitors, {len(reactors)} {noun}," in g.spec.description
+    assert f"Round 1: {n_caps} capacitors, {len(reactors)} {noun}, margin" in g.spec.provenance
+    assert "highest voltage off the generators at day" in g.spec.provenance
+    case = case_from_spec(g.spec)  # a valid case: the reactors absorb (pandapower: q > 0)
+    absorbing = case.net.shunt.q_mvar[[c.shunt_index for c in case.capacitors if c.q_mvar < 0]]
+    assert (absorbing > 0).all()

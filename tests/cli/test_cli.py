@@ -271,11 +271,14 @@ def test_run_takes_a_spec_file_as_its_case(tmp_path):
 
     spec = tmp_path / "my-wscc9.toml"
     shipped = Path(gridresponder.__file__).parent / "cases" / "data" / "wscc9.toml"
-    spec.write_text(shipped.read_text())
+    text = shipped.read_text()
+    assert text.startswith('name = "wscc9"\n')
+    spec.write_text(text.replace('name = "wscc9"', 'name = "my-wscc9"', 1))
     p = run("run", "--case", str(spec), "--scenario", "normal", "--auto-apply", "--day", "49",
             f"--db={tmp_path / 's.sqlite'}", f"--report={tmp_path / 'r'}", "--json")  # fmt: skip
     assert p.returncode == 0, p.stderr
     d = json.loads(p.stdout)
-    assert d["case"] == "wscc9" and d["policy_used"] == {"greedy": 24}
-    p = run("run", "--case", str(spec), "--policy", "agent", f"--db={tmp_path / 'a.sqlite'}")
+    assert d["case"] == "my-wscc9" and d["policy_used"] == {"greedy": 24}
+    p = run("run", "--case", str(spec), "--scenario", "normal", "--policy", "agent",
+            f"--db={tmp_path / 'a.sqlite'}")  # fmt: skip
     assert p.returncode == 2 and "no trained policy is shipped" in p.stderr

@@ -152,3 +152,25 @@ def test_a_model_of_ones_own_is_checked_before_any_run(tmp_path):
     with pytest.raises(InputError, match="acts on case ieee24's devices"):
         check_engine_policy(wscc9, "agent", str(shipped))
     check_engine_policy(load_case("ieee24"), "agent", str(shipped))  # fits: no error
+
+
+def test_a_spec_file_named_like_a_shipped_case_uses_none_of_its_policies(tmp_path):
+    # wscc9's spec with a reactor added, still named "wscc9": wscc9's shipped policy acts on
+    # other devices, and a spec file ships none, so `auto` plans with the search alone
+    from pathlib import Path
+
+    import gridresponder
+    from gridresponder.respond.policy_step import check_engine_policy, engine_policy_path
+
+    shipped = Path(gridresponder.__file__).parent / "cases" / "data" / "wscc9.toml"
+    path = tmp_path / "wscc9-reactor.toml"
+    reactor = '\n[[capacitor]]\nname = "Reactor 5"\nbus = 5\nq_mvar = -10.0\n'
+    path.write_text(shipped.read_text() + reactor)
+    case = load_case(str(path))
+    assert case.name == "wscc9" and [c.q_mvar for c in case.capacitors][-1] == -10.0
+    assert engine_policy_path(str(path), "auto") is None
+    check_engine_policy(case, "auto", given=str(path))  # passes
+    with pytest.raises(InputError, match="no trained policy"):
+        check_engine_policy(case, "agent", given=str(path))
+    with pytest.raises(InputError, match="acts on case"):  # looked up by name: the wrong one
+        check_engine_policy(case, "auto")

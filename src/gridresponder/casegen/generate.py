@@ -338,6 +338,11 @@ def _provenance(
         f"Step 2: no control on training days {list(nc.days)}: "
         f"{nc.violations_per_day:.2f} violation bus-hours a day, worst deficit "
         f"{float(nc.deficit_pu.max()):.3f} pu at day {nc.worst[0]} hour {nc.worst[1]}"
+        + (  # the reactors' hour, only where there are reactors (older specs stay as they were)
+            f", highest voltage off the generators at day {nc.highest[0]} hour {nc.highest[1]}"
+            if rounds and rounds[-1].n_reactors
+            else ""
+        )
         + (f"; {nc.diverged} hours did not converge." if nc.diverged else "."),
     ]
     for k, r in enumerate(rounds):

@@ -166,7 +166,7 @@ class NoControl:
         deficit_pu: (n_bus,) worst shortfall below ``vm_min + margin`` (0 where none), p.u.
         excess_pu: (n_bus,) worst excess above ``vm_max - margin``, p.u.
         worst: ``(day, hour)`` with the lowest voltage.
-        highest: ``(day, hour)`` with the highest voltage.
+        highest: ``(day, hour)`` with the highest voltage at a bus no generator regulates.
         diverged: hours whose power flow did not converge.
     """
 
@@ -204,6 +204,8 @@ def no_control(
     excess = np.zeros(n)
     worst, worst_vm, diverged = (days[0], 0), math.inf, 0
     highest, highest_vm = (days[0], 0), -math.inf
+    regulated = regulated_buses(case)
+    free = np.array([int(b) not in regulated for b in case.bus_numbers])
     for day in days:
         prof = day_profile(case.spec.profile, day, len(case.net.load), None)
         cond = DayConditions(case, prof, resolve(scenario, case))
@@ -219,8 +221,9 @@ def no_control(
             excess = np.maximum(excess, vm - (band.vm_max_pu - margin_pu))
             if float(vm.min()) < worst_vm:
                 worst, worst_vm = (day, h), float(vm.min())
-            if float(vm.max()) > highest_vm:
-                highest, highest_vm = (day, h), float(vm.max())
+            top = float(vm[free].max()) if free.any() else -math.inf
+            if top > highest_vm:  # where a reactor could act: no generator holds the bus
+                highest, highest_vm = (day, h), top
     return NoControl(
         days,
         under,
@@ -258,7 +261,7 @@ def dv_dq(
     sp = setpoints.with_(cap_on=np.zeros(len(probes), dtype=bool))
     base = flow.solve(sp)
     if not base.converged:
-        msg = f"{spec.name}: the worst no-control hour diverges: no sensitivities to place by"
+        msg = f"{spec.name}: the probed no-control hour diverges: no sensitivities to place by"
         raise InputError(msg)
     out = np.zeros((len(candidates), case.n_bus))
     for k in range(len(candidates)):

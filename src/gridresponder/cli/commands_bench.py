@@ -260,7 +260,7 @@ def bench_respond(
 
     c = load_case(case)
     resolve(get_scenario(c.name, scenario), c)
-    check_engine_policy(c, policy, model)
+    check_engine_policy(c, policy, model, given=case)
     first_day = TEST_DAYS[0] if day is None else day
     res = run(case, scenario, day=first_day, seed=seed, live=live, policy=policy, use_rid=rid,
               model=model)  # fmt: skip

@@ -123,7 +123,11 @@ def cases_generate(
         last = g.rounds[-1]
         console.print(
             f"{g.spec.name}: {summary['capacitors']} capacitors, "
-            + (f"{summary['reactors']} reactor(s), " if summary["reactors"] else "")
+            + (
+                f"{summary['reactors']} reactor{'s' * (summary['reactors'] != 1)}, "
+                if summary["reactors"]
+                else ""
+            )  # fmt: skip
             + f"{summary['oltcs']} OLTCs, "
             f"{summary['batteries']} batteries, {summary['substations']} substations; greedy "
             f"{last.greedy_violations_per_day:.2f} vs no control "

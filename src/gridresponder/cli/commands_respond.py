@@ -134,7 +134,7 @@ def run(
 
     c = load_case(case)
     resolve(get_scenario(c.name, scenario), c)  # a bad scenario fails here, before any work
-    check_engine_policy(c, policy, model)
+    check_engine_policy(c, policy, model, given=case)
     if live:
         checks.port_block("--live-port", live_port, outstation_count(c))
     if days_split is not None:

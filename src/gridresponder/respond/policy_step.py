@@ -97,16 +97,18 @@ def engine_policy_path(case_name: str, policy: str, model: str = "") -> Path | N
     return path
 
 
-def check_engine_policy(case: Case, policy: str, model: str = "") -> None:
+def check_engine_policy(case: Case, policy: str, model: str = "", *, given: str = "") -> None:
     """Fail now if ``policy`` and ``model`` cannot drive the engine on ``case``.
 
     Loads the policy (about a second) and checks it acts on ``case``'s devices and buses.
+    ``given`` is the case as the user named it (a spec file's path; "": ``case.name``), as
+    the engine will look its policy up.
 
     Raises:
         InputError: as :func:`engine_policy_path`, or a model for another case or an
             unreadable one.
     """
-    path = engine_policy_path(case.name, policy, model)
+    path = engine_policy_path(given or case.name, policy, model)
     if path is not None:
         load_policy(path).obs_layout(case)
 

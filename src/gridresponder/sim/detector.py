@@ -77,7 +77,7 @@ def fit_case_detector(
     """Train the engine's detector for a case on training days only (cached per arguments).
 
     Args:
-        case_name: a case name (``load_case``).
+        case_name: a case name or a spec file path (``load_case``).
         seed: the one seed of the dataset and of the fit.
         days: scenario-days of the training dataset (24 rows each; about 3 s each, most of
             it the state estimator).

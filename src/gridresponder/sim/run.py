@@ -151,6 +151,8 @@ def run_identity(cfg: RunConfig, scenario: Scenario) -> RunIdentity:
     settings.pop("seed")
     settings.pop("base_port")
     settings.pop("model")  # the file's SHA-256 below says which policy, wherever it lies
+    if cfg.case.endswith(".toml"):  # a spec file: what it says, not only where it lies
+        settings["case_sha256"] = hashlib.sha256(Path(cfg.case).read_bytes()).hexdigest()
     # a bad policy or model fails here, before any run
     path = engine_policy_path(cfg.case, cfg.policy, cfg.model)
     settings["policy_sha256"] = (
@@ -252,7 +254,7 @@ def run_day(
     if cfg.use_detector:
         from gridresponder.sim.detector import fit_case_detector
 
-        detector = fit_case_detector(case.name, seed=cfg.seed)
+        detector = fit_case_detector(cfg.case, seed=cfg.seed)
     plant = Plant(case, scenario, day=cfg.day, seed=cfg.seed)
     live = None
     base: MasterWire
@@ -263,7 +265,8 @@ def run_day(
         base = live.master_wire()
     else:
         base = plant.wire()
-    run_id = store.start_run(case.name, scenario.name, identity) if resume is None else resume
+    # the case as given (a spec file's path): what the HMI loads its layout from
+    run_id = store.start_run(cfg.case, scenario.name, identity) if resume is None else resume
     path = journal_path(store.path, run_id)
     journal = FieldJournal(path)  # locked: one process per run
     try:
