@@ -207,6 +207,10 @@ KIND_OF: dict[str, str] = {
     "--n-capacitors": "nonneg_int",
     "--n-oltcs": "nonneg_int",
     "--n-batteries": "nonneg_int",
+    "--n-reactors": "nonneg_int",
+    "--tune-days": "count",
+    "--check-days": "count",
+    "--max-rounds": "count",
     # floats
     "--load-scale": "positive",
     "--decision-timeout": "seconds",
@@ -527,7 +531,7 @@ _WSCC9 = (Path(gridresponder.cases.__file__).parent / "data" / "wscc9.toml").rea
 
 # field -> (line of wscc9.toml to change, its replacement with {} for the value, bad values)
 _SPEC_FIELDS: dict[str, tuple[str, str, st.SearchStrategy[float]]] = {
-    "q_mvar": ("q_mvar = 4.0", "q_mvar = {}", _NOT_POSITIVE),
+    "q_mvar": ("q_mvar = 4.0", "q_mvar = {}", st.sampled_from([0.0, -0.0])),  # < 0: a reactor
     "p_max_mw": ("p_max_mw = 85.0", "p_max_mw = {}", _NOT_POSITIVE),
     "e_max_mwh": ("e_max_mwh = 340.0", "e_max_mwh = {}", _NOT_POSITIVE),
     "q_max_mvar": ("q_max_mvar = 40.0", "q_max_mvar = {}", _NEGATIVE),
