@@ -77,3 +77,27 @@ def test_uc2_needs_battery_22_reactive_power() -> None:
     # with Q = 0 (all VoltVarEnv commands) bus 22 rises above the band, as in ieee24
     vm = _uc2_hour_net([0.0, 0.0, 0.0, 0.0]).res_bus.vm_pu.to_numpy()
     assert vm[21] > 1.055
+
+
+def test_a_switched_reactor_at_bus_22_lets_the_search_hold_uc2() -> None:
+    # what battery Q does above, a 30 MVAr shunt reactor (a capacitor of negative rating) does
+    # as a switched device the env can command: under UC2 on the annual peak the greedy search
+    # then keeps every bus within 0.001 pu of the band, where without it bus 22 stays ~0.01 pu
+    # above (what it leaves with the reactor are bus-hours at the band's edge)
+    from gridresponder.agents.baselines import GreedyPolicy
+    from gridresponder.agents.evaluate import run_day
+    from gridresponder.cases.registry import case_from_spec
+    from gridresponder.cases.spec import CapacitorSpec
+    from gridresponder.env.voltvar import VoltVarEnv
+
+    sized = load_case("ieee24-sized")
+    reactor = CapacitorSpec("Reactor 22", 22, -30.0)
+    with_reactor = case_from_spec(
+        dataclasses.replace(sized.spec, capacitors=(*sized.spec.capacitors, reactor))
+    )
+    got = {}
+    for name, case in (("sized", sized), ("reactor", with_reactor)):
+        env = VoltVarEnv(case, get_scenario("ieee24-sized", "uc2"), comms="ideal")
+        got[name] = run_day(env, GreedyPolicy(), DAY, seed=0)["max_dev_pu"]  # |vm - 1|
+    edge = sized.spec.vm_max_pu - 1.0  # the band is 1 +- 0.05 pu
+    assert got["sized"] > edge + 0.01 and got["reactor"] < edge + 0.001, got
