@@ -264,7 +264,7 @@ def generate_case(
             Round(len(caps), margin, greedy, noop, time.perf_counter() - t0, len(reactors))
         )
         t0 = time.perf_counter()
-        shunts = _shunts(len(caps), len(reactors))
+        shunts = shunts_phrase(len(caps), len(reactors))
         say(f"round {k + 1}: {shunts}; greedy {greedy:.2f} vs no control "
             f"{noop:.1f} violation bus-hours a day on {len(check)} training days")  # fmt: skip
         if greedy <= cfg.accept_violations_per_day:
@@ -303,7 +303,7 @@ def _opf_outcome(opf: pl.OpfSetpoints, margin_pu: float) -> str:
     return f"converged{held}, cost {opf.cost:.1f}"
 
 
-def _shunts(n_capacitors: int, n_reactors: int) -> str:
+def shunts_phrase(n_capacitors: int, n_reactors: int) -> str:
     """``N capacitors``, and ``, M reactor(s)`` where there are any."""
     reactors = f", {n_reactors} reactor" + "s" * (n_reactors != 1) if n_reactors else ""
     return f"{n_capacitors} capacitors{reactors}"
@@ -311,7 +311,7 @@ def _shunts(n_capacitors: int, n_reactors: int) -> str:
 
 def _description(spec: CaseSpec, n_bus: int) -> str:
     n_reac = sum(c.q_mvar < 0 for c in spec.capacitors)
-    shunts = _shunts(len(spec.capacitors) - n_reac, n_reac)
+    shunts = shunts_phrase(len(spec.capacitors) - n_reac, n_reac)
     return (
         f"pandapower {spec.base} ({n_bus} buses) with {shunts}, "
         f"{len(spec.oltcs)} OLTCs and {len(spec.batteries)} batteries placed by "
@@ -347,7 +347,7 @@ def _provenance(
     ]
     for k, r in enumerate(rounds):
         lines.append(
-            f"Round {k + 1}: {_shunts(r.n_capacitors, r.n_reactors)}, "
+            f"Round {k + 1}: {shunts_phrase(r.n_capacitors, r.n_reactors)}, "
             f"margin {r.margin_pu:.3f} pu; greedy search {r.greedy_violations_per_day:.2f} "
             f"vs no control {r.no_control_violations_per_day:.2f} violation bus-hours a day "
             f"on training days {list(check)}."

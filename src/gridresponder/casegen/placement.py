@@ -15,9 +15,10 @@ the RTS-79 profile of :mod:`gridresponder.cases.profiles`), never a guess:
    column of dV/dQ per candidate (each solved alone). Greedy cover: each round takes the candidate
    whose capacitor removes the most remaining deficit (linear in its sensitivities), sized to its
    own area's largest deficit (5 MVAr steps), until no deficit is left or the count is reached.
-   3b. **Reactors** (:func:`place_reactors`, only when asked for: ``n_reactors``): the same
-   cover of the excess above ``vm_max - margin``, at the hour with the highest voltage, with
-   a probe reactor at every bus with an excess that no generator regulates.
+   3b. **Reactors** (:func:`reactor_cover`, only when asked for: ``n_reactors``): the same
+   cover of the no-control excess above the band itself, at the hour with the highest voltage
+   off the generators, with a probe reactor at every bus above the band that no generator
+   regulates.
 4. **OLTCs** (:func:`place_oltcs`): on existing transformers, ranked by the no-control
    deviation of their LV bus over the day (then by rating).
 5. **Batteries** (:func:`place_batteries`): at the largest loads (load centres), each sized to

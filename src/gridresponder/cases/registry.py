@@ -106,13 +106,18 @@ def _load_cached(name: str) -> Case:
     return case_from_spec(spec)
 
 
+def is_spec_file(name: str) -> bool:
+    """Whether a ``--case`` value names a spec file (a path ending in ``.toml``), not a case."""
+    return name.endswith(".toml")
+
+
 def load_case(name: str) -> Case:
     """The named shipped case, or a spec file path ending in ``.toml``.
 
     Raises:
         InputError: unknown case name or invalid spec.
     """
-    if name.endswith(".toml"):
+    if is_spec_file(name):
         return case_from_spec(load_spec(Path(name)))
     if name not in case_names():
         msg = f"unknown case '{name}' (known: {', '.join(case_names())})"

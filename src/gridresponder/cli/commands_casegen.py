@@ -66,7 +66,7 @@ def cases_generate(
     checks.count("--max-rounds", max_rounds, minimum=1)
     if scenarios_out is not None:
         checks.output_dir("--scenarios-out", scenarios_out)
-    from gridresponder.casegen.generate import GenerateConfig, generate_case
+    from gridresponder.casegen.generate import GenerateConfig, generate_case, shunts_phrase
     from gridresponder.casegen.scenarios import critical_dos, worst_outages
     from gridresponder.cases.augment import base_network
     from gridresponder.cases.registry import case_from_spec
@@ -100,11 +100,13 @@ def cases_generate(
             path = scenarios_out / f"{s.name}.toml"
             path.write_text(scenario_to_toml(s, (g.spec.name,)), encoding="utf-8")
             written.append(str(path))
+    n_reactors = sum(c.q_mvar < 0 for c in g.spec.capacitors)
+    n_capacitors = len(g.spec.capacitors) - n_reactors
     summary = {
         "case": g.spec.name,
         "accepted": g.accepted,
-        "capacitors": sum(c.q_mvar > 0 for c in g.spec.capacitors),
-        "reactors": sum(c.q_mvar < 0 for c in g.spec.capacitors),
+        "capacitors": n_capacitors,
+        "reactors": n_reactors,
         "oltcs": len(g.spec.oltcs),
         "batteries": len(g.spec.batteries),
         "substations": len(g.spec.substations),
@@ -122,13 +124,8 @@ def cases_generate(
     else:
         last = g.rounds[-1]
         console.print(
-            f"{g.spec.name}: {summary['capacitors']} capacitors, "
-            + (
-                f"{summary['reactors']} reactor{'s' * (summary['reactors'] != 1)}, "
-                if summary["reactors"]
-                else ""
-            )  # fmt: skip
-            + f"{summary['oltcs']} OLTCs, "
+            f"{g.spec.name}: {shunts_phrase(n_capacitors, n_reactors)}, "
+            f"{summary['oltcs']} OLTCs, "
             f"{summary['batteries']} batteries, {summary['substations']} substations; greedy "
             f"{last.greedy_violations_per_day:.2f} vs no control "
             f"{last.no_control_violations_per_day:.1f} violation bus-hours a day: "

@@ -44,6 +44,7 @@ import numpy.typing as npt
 
 from gridresponder.cases import Case
 from gridresponder.cases.observation import ObservationLayout
+from gridresponder.cases.registry import is_spec_file
 from gridresponder.cyber.channel import DosChannel
 from gridresponder.errors import InputError
 from gridresponder.policy import LoadedPolicy, load_policy
@@ -88,8 +89,7 @@ def engine_policy_path(case_name: str, policy: str, model: str = "") -> Path | N
         if not given.is_file():
             raise InputError(f"model file not found: {given}")
         return given
-    # a spec file (``--case FILE.toml``) ships no policy
-    path = None if case_name.endswith(".toml") else case_policy_path(case_name)
+    path = None if is_spec_file(case_name) else case_policy_path(case_name)  # a file ships none
     if path is None and policy in ("pretrained", "agent"):
         msg = (f"no trained policy is shipped for case {case_name}: give --model, or use "
                "--policy greedy or auto")  # fmt: skip

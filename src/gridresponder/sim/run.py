@@ -33,6 +33,7 @@ import numpy.typing as npt
 
 from gridresponder.cases import Case, load_case
 from gridresponder.cases.calendar import HOURS, TEST_DAYS, split_of
+from gridresponder.cases.registry import is_spec_file
 from gridresponder.cases.scenarios import Scenario, get_scenario, resolve
 from gridresponder.env.transition import day_return
 from gridresponder.errors import InputError
@@ -151,7 +152,7 @@ def run_identity(cfg: RunConfig, scenario: Scenario) -> RunIdentity:
     settings.pop("seed")
     settings.pop("base_port")
     settings.pop("model")  # the file's SHA-256 below says which policy, wherever it lies
-    if cfg.case.endswith(".toml"):  # a spec file: what it says, not only where it lies
+    if is_spec_file(cfg.case):  # what the file says, not only where it lies
         settings["case_sha256"] = hashlib.sha256(Path(cfg.case).read_bytes()).hexdigest()
     # a bad policy or model fails here, before any run
     path = engine_policy_path(cfg.case, cfg.policy, cfg.model)
