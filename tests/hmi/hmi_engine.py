@@ -2,7 +2,8 @@
 
 :func:`engine_day` runs ``sim.run.run_day`` (simulated network, the case's policy) in a thread,
 with an operator that approves the plans of the hours before ``approve_before`` as soon as they
-come (the engine waits up to ``decision_timeout_s`` for each), stopping after ``stop_after``.
+come (the engine waits up to ``decision_timeout_s`` for each), stopping after ``stop_after``
+hours or once the caller sets ``stop``.
 """
 
 from __future__ import annotations
@@ -39,9 +40,10 @@ def engine_day(
     stop_after: int | None = None,
     approve_before: int = 0,
     decision_timeout_s: float = 0.0,
+    stop: threading.Event | None = None,
 ) -> None:
     """Run the engine on ``case`` / ``scenario`` into the store at ``db`` (see the module doc)."""
-    stop = threading.Event()
+    stop = stop or threading.Event()
     done = threading.Event()
     errors: list[BaseException] = []
 

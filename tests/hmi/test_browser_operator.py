@@ -212,10 +212,11 @@ def test_keyboard_only_decisions_with_live_updates(tmp_path: Path, browser: Any)
     db = tmp_path / "live.sqlite"
     store = EventStore.open(db)
     store.add_user(USER, PASSWORD)
+    stop = threading.Event()  # set once the checks are done: no waiting out the decision windows
     worker = threading.Thread(
         target=engine_day,
         args=(db, "wscc9", "dos-battery1"),
-        kwargs={"stop_after": 8, "decision_timeout_s": 15.0},
+        kwargs={"stop_after": 8, "decision_timeout_s": 15.0, "stop": stop},
         daemon=True,
     )
     app = create_app(db, sse_poll_s=0.05, sse_heartbeat_s=1.0, sse_max_s=60.0)
@@ -237,21 +238,23 @@ def test_keyboard_only_decisions_with_live_updates(tmp_path: Path, browser: Any)
         assert all(c.delivered for c in sent)
         assert store.plan(first.id).operator == USER
         nxt = _wait_plan(store, {first.id})
-        if nxt is not None:  # reject the next one by keyboard, with a reason
-            expect(page.locator(f"#current-plan #plan-{nxt.id}")).to_be_visible()
-            _tab_to(page, f"#reason-{nxt.id}")
-            page.keyboard.type("crew on site")
-            _tab_to(page, f"#decide-{nxt.id} button.reject")
-            page.keyboard.press("Space")
-            expect(page.locator(f"#plan-history #plan-{nxt.id} [data-status]").first).to_have_text(
-                "rejected"
-            )
-            assert store.plan(nxt.id).reason == "crew on site"
+        assert nxt is not None, "no second plan in time"  # rejected by keyboard, with a reason
+        expect(page.locator(f"#current-plan #plan-{nxt.id}")).to_be_visible()
+        _tab_to(page, f"#reason-{nxt.id}")
+        page.keyboard.type("crew on site")
+        _tab_to(page, f"#decide-{nxt.id} button.reject")
+        page.keyboard.press("Space")
+        expect(page.locator(f"#plan-history #plan-{nxt.id} [data-status]").first).to_have_text(
+            "rejected"
+        )
+        assert store.plan(nxt.id).reason == "crew on site"
         # the diagram follows the engine hour by hour without a reload
         page.goto(base + "/grid")
         fig = page.locator("#fig-oneline")
         before = int(fig.get_attribute("data-hour") or 0)
         expect(fig).not_to_have_attribute("data-hour", str(before), timeout=60_000)
         assert re.fullmatch(r"\d+", fig.get_attribute("data-hour") or "")
+    stop.set()
     worker.join(120)
+    assert not worker.is_alive()
     store.close()
