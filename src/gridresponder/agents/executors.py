@@ -28,6 +28,7 @@ from typing import Any, Protocol
 
 from gridresponder.errors import InputError
 from gridresponder.grid.distributed import require_ray
+from gridresponder.threads import limit_blas_threads
 
 logger = logging.getLogger(__name__)
 
@@ -93,7 +94,9 @@ class LocalExecutor:
 
     def _new_pool(self) -> ProcessPoolExecutor:
         ctx = multiprocessing.get_context("spawn")
-        return ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx)
+        return ProcessPoolExecutor(
+            max_workers=self.workers, mp_context=ctx, initializer=limit_blas_threads
+        )
 
     def __enter__(self) -> LocalExecutor:
         """Start the pool (the worker processes spawn lazily, on the first jobs)."""

@@ -59,6 +59,7 @@ from gridresponder.respond.estimation import StateEstimator
 from gridresponder.respond.evidence import EvidenceBuilder, expected_settings, hour_records
 from gridresponder.respond.model import GridModel
 from gridresponder.respond.reading import GridReading, TelemetryReader
+from gridresponder.threads import limit_blas_threads, one_blas_thread
 
 logger = logging.getLogger(__name__)
 
@@ -321,12 +322,14 @@ def generate_dataset(
     parts: list[pd.DataFrame] = []
     if workers == 1:
         centre = _ControlCentre(case)
-        for chunk in chunks:
-            parts += _run_days(case, chunk, seed, cfg, centre)
-            if progress is not None:
-                progress(len(parts), len(items))
+        with one_blas_thread():
+            for chunk in chunks:
+                parts += _run_days(case, chunk, seed, cfg, centre)
+                if progress is not None:
+                    progress(len(parts), len(items))
     else:
-        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+        ctx = get_context("spawn")
+        with ProcessPoolExecutor(workers, ctx, initializer=limit_blas_threads) as pool:
             futures = {pool.submit(_run_days, case, c, seed, cfg): k
                        for k, c in enumerate(chunks)}  # fmt: skip
             done: dict[int, list[pd.DataFrame]] = {}

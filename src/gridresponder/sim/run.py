@@ -67,6 +67,7 @@ from gridresponder.sim.score import (
     policy_counts,
     violations,
 )
+from gridresponder.threads import one_blas_thread
 
 logger = logging.getLogger(__name__)
 
@@ -244,6 +245,19 @@ def run_day(
             unfinished run of another identity (see :func:`_run_to_resume`).
         EngineStoppedError: ``stop`` was set before the day was over.
     """
+    with one_blas_thread():  # gridresponder.threads says why
+        return _run_day(cfg, store, report_dir, on_hour, stop, new_run, later)
+
+
+def _run_day(
+    cfg: RunConfig,
+    store: EventStore,
+    report_dir: Path | None,
+    on_hour: Callable[[HourRecord], None] | None,
+    stop: threading.Event | None,
+    new_run: bool,
+    later: Collection[RunIdentity],
+) -> DayResult:
     case = load_case(cfg.case)
     scenario = get_scenario(case.name, cfg.scenario)
     resolve(scenario, case)  # validate against the case before any long work
