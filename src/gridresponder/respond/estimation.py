@@ -36,13 +36,13 @@ import numpy.typing as npt
 import pandas as pd
 from pandapower.estimation.algorithm.base import WLSAlgorithm
 from pandapower.estimation.ppc_conversion import pp2eppci
-from scipy.linalg import cholesky, solve_triangular
 from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.stats import chi2 as chi2_dist
 
 from gridresponder.cases import Case
 from gridresponder.errors import InputError
+from gridresponder.respond.hat_diagonal import hat_diagonal
 
 logger = logging.getLogger(__name__)
 
@@ -405,17 +405,10 @@ class StateEstimator:
         base_mva = float(e["baseMVA"])
         r = z - np.asarray(solver.hx, dtype=float).ravel()
         w = 1.0 / sigma**2
-        # diag(H G⁻¹ Hᵀ) = ‖L⁻¹ hᵢ‖² with G = Hᵀ W H = L Lᵀ: one Cholesky factor and one
-        # triangular solve (an LU solve per measurement column costs ten times as much)
-        h = csr_matrix(solver.H, dtype=float)
-        gain = (h.T @ h.multiply(w[:, None])).toarray()
         try:
-            low = cholesky(gain, lower=True)
+            omega = 1.0 / w - hat_diagonal(csr_matrix(solver.H, dtype=float), w)
         except np.linalg.LinAlgError:  # not positive definite: no statistics
             return None
-        y = solve_triangular(low, h.T.toarray(), lower=True, check_finite=False)
-        proj = np.einsum("ij,ij->j", y, y)
-        omega = 1.0 / w - proj
         ok = omega > 1e-9 / w
         rn = np.where(ok, np.abs(r) / np.sqrt(np.where(ok, omega, 1.0)), 0.0)
         dof = len(z) - n_state
