@@ -43,7 +43,7 @@ def engine_day(
     stop: threading.Event | None = None,
 ) -> None:
     """Run the engine on ``case`` / ``scenario`` into the store at ``db`` (see the module doc)."""
-    stop = stop or threading.Event()
+    stop = threading.Event() if stop is None else stop
     done = threading.Event()
     errors: list[BaseException] = []
 

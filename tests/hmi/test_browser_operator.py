@@ -213,48 +213,56 @@ def test_keyboard_only_decisions_with_live_updates(tmp_path: Path, browser: Any)
     store = EventStore.open(db)
     store.add_user(USER, PASSWORD)
     stop = threading.Event()  # set once the checks are done: no waiting out the decision windows
-    worker = threading.Thread(
-        target=engine_day,
-        args=(db, "wscc9", "dos-battery1"),
-        kwargs={"stop_after": 8, "decision_timeout_s": 15.0, "stop": stop},
-        daemon=True,
-    )
+    errors: list[BaseException] = []
+
+    def engine() -> None:
+        try:
+            engine_day(db, "wscc9", "dos-battery1", stop_after=8, decision_timeout_s=15.0,
+                       stop=stop)  # fmt: skip
+        except BaseException as exc:  # noqa: BLE001 - re-raised in the test's thread
+            errors.append(exc)
+
+    worker = threading.Thread(target=engine, daemon=True)
     app = create_app(db, sse_poll_s=0.05, sse_heartbeat_s=1.0, sse_max_s=60.0)
     with serve(app) as base, logged_in(browser, base) as page:
-        page.goto(base + "/recommendations")
-        worker.start()
-        first = _wait_plan(store, set())
-        assert first is not None, "no plan in time"
-        card = page.locator(f"#current-plan #plan-{first.id}")
-        expect(card).to_be_visible()  # arrived over the event stream: no reload
-        _tab_to(page, f"#decide-{first.id} button.approve")
-        outline = page.evaluate("getComputedStyle(document.activeElement).outlineStyle")
-        assert outline != "none"  # visible focus
-        page.keyboard.press("Enter")
-        done = page.locator(f"#plan-history #plan-{first.id}")
-        expect(done.locator("[data-status]").first).to_have_text("applied")
-        sent = store.commands(run_id=first.run_id)
-        assert {c.rec_id for c in sent} == {r.id for r in store.plan_recommendations(first.id)}
-        assert all(c.delivered for c in sent)
-        assert store.plan(first.id).operator == USER
-        nxt = _wait_plan(store, {first.id})
-        assert nxt is not None, "no second plan in time"  # rejected by keyboard, with a reason
-        expect(page.locator(f"#current-plan #plan-{nxt.id}")).to_be_visible()
-        _tab_to(page, f"#reason-{nxt.id}")
-        page.keyboard.type("crew on site")
-        _tab_to(page, f"#decide-{nxt.id} button.reject")
-        page.keyboard.press("Space")
-        expect(page.locator(f"#plan-history #plan-{nxt.id} [data-status]").first).to_have_text(
-            "rejected"
-        )
-        assert store.plan(nxt.id).reason == "crew on site"
-        # the diagram follows the engine hour by hour without a reload
-        page.goto(base + "/grid")
-        fig = page.locator("#fig-oneline")
-        before = int(fig.get_attribute("data-hour") or 0)
-        expect(fig).not_to_have_attribute("data-hour", str(before), timeout=60_000)
-        assert re.fullmatch(r"\d+", fig.get_attribute("data-hour") or "")
-    stop.set()
+        try:
+            page.goto(base + "/recommendations")
+            worker.start()
+            first = _wait_plan(store, set())
+            assert first is not None, "no plan in time"
+            card = page.locator(f"#current-plan #plan-{first.id}")
+            expect(card).to_be_visible()  # arrived over the event stream: no reload
+            _tab_to(page, f"#decide-{first.id} button.approve")
+            outline = page.evaluate("getComputedStyle(document.activeElement).outlineStyle")
+            assert outline != "none"  # visible focus
+            page.keyboard.press("Enter")
+            done = page.locator(f"#plan-history #plan-{first.id}")
+            expect(done.locator("[data-status]").first).to_have_text("applied")
+            sent = store.commands(run_id=first.run_id)
+            assert {c.rec_id for c in sent} == {r.id for r in store.plan_recommendations(first.id)}
+            assert all(c.delivered for c in sent)
+            assert store.plan(first.id).operator == USER
+            nxt = _wait_plan(store, {first.id})
+            assert nxt is not None, "no second plan in time"  # rejected by keyboard, with a reason
+            expect(page.locator(f"#current-plan #plan-{nxt.id}")).to_be_visible()
+            _tab_to(page, f"#reason-{nxt.id}")
+            page.keyboard.type("crew on site")
+            _tab_to(page, f"#decide-{nxt.id} button.reject")
+            page.keyboard.press("Space")
+            expect(page.locator(f"#plan-history #plan-{nxt.id} [data-status]").first).to_have_text(
+                "rejected"
+            )
+            assert store.plan(nxt.id).reason == "crew on site"
+            # the diagram follows the engine hour by hour without a reload
+            page.goto(base + "/grid")
+            fig = page.locator("#fig-oneline")
+            before = int(fig.get_attribute("data-hour") or 0)
+            expect(fig).not_to_have_attribute("data-hour", str(before), timeout=60_000)
+            assert re.fullmatch(r"\d+", fig.get_attribute("data-hour") or "")
+        finally:
+            stop.set()
     worker.join(120)
     assert not worker.is_alive()
+    if errors:
+        raise errors[0]
     store.close()

@@ -290,3 +290,25 @@ def test_timing_ieee24(caplog: pytest.LogCaptureFixture) -> None:
     dt = time.perf_counter() - t0
     assert est.converged
     logging.getLogger(__name__).info("ieee24 estimate: %.1f ms", 1e3 * dt)
+
+
+def test_the_sparse_residual_statistics_give_the_dense_ones(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """ieee24 (47 states) through the sparse path of respond.hat_diagonal, forced, against the
+    dense one: the same normalized residuals and the same bad-data verdict."""
+    from gridresponder.respond import hat_diagonal
+
+    case = load_case("ieee24")
+    s = settings_of(case)
+    meas = telemetry(plant_truth(case, s, load_scale=0.9), np.random.default_rng(7))
+    bad = next(i for i, m in enumerate(meas) if m.kind == "v" and m.element == 9)
+    m = meas[bad]
+    meas[bad] = Measurement(  # a falsified reading
+        m.kind, m.element_type, m.element, m.side, m.value + 0.05, m.std_dev, m.label
+    )
+    dense = StateEstimator(case).estimate(meas, s)
+    monkeypatch.setattr(hat_diagonal, "SPARSE_ABOVE_STATES", 0)
+    sparse = StateEstimator(case).estimate(meas, s)
+    assert dense.flagged == sparse.flagged and len(dense.flagged) == 1
+    np.testing.assert_allclose(sparse.normalized_residuals, dense.normalized_residuals, rtol=1e-7)

@@ -28,7 +28,7 @@ from typing import Any, Protocol
 
 from gridresponder.errors import InputError
 from gridresponder.grid.distributed import require_ray
-from gridresponder.threads import limit_blas_threads
+from gridresponder.threads import limit_threads
 
 logger = logging.getLogger(__name__)
 
@@ -95,7 +95,7 @@ class LocalExecutor:
     def _new_pool(self) -> ProcessPoolExecutor:
         ctx = multiprocessing.get_context("spawn")
         return ProcessPoolExecutor(
-            max_workers=self.workers, mp_context=ctx, initializer=limit_blas_threads
+            max_workers=self.workers, mp_context=ctx, initializer=limit_threads
         )
 
     def __enter__(self) -> LocalExecutor:

@@ -8,7 +8,7 @@ import sys
 import typer
 
 from gridresponder.errors import GridResponderError
-from gridresponder.threads import limit_blas_threads
+from gridresponder.threads import limit_threads
 
 app = typer.Typer(
     name="gridresponder",
@@ -60,7 +60,7 @@ def _register() -> None:
 def main() -> None:
     """Entry point: run the app; bad input is one line on stderr and exit code 2."""
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
-    limit_blas_threads()  # gridresponder.threads says why
+    limit_threads(torch=False)  # gridresponder.threads says why
     _register()
     try:
         code = app(standalone_mode=False)

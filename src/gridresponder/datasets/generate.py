@@ -39,6 +39,7 @@ import math
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
+from functools import partial
 from multiprocessing import get_context
 
 import numpy as np
@@ -59,7 +60,7 @@ from gridresponder.respond.estimation import StateEstimator
 from gridresponder.respond.evidence import EvidenceBuilder, expected_settings, hour_records
 from gridresponder.respond.model import GridModel
 from gridresponder.respond.reading import GridReading, TelemetryReader
-from gridresponder.threads import limit_blas_threads, one_blas_thread
+from gridresponder.threads import limit_threads
 
 logger = logging.getLogger(__name__)
 
@@ -321,15 +322,16 @@ def generate_dataset(
     chunks = [items[i : i + 4] for i in range(0, len(items), 4)]
     parts: list[pd.DataFrame] = []
     if workers == 1:
+        limit_threads(torch=False)  # gridresponder.threads says why
         centre = _ControlCentre(case)
-        with one_blas_thread():
-            for chunk in chunks:
-                parts += _run_days(case, chunk, seed, cfg, centre)
-                if progress is not None:
-                    progress(len(parts), len(items))
+        for chunk in chunks:
+            parts += _run_days(case, chunk, seed, cfg, centre)
+            if progress is not None:
+                progress(len(parts), len(items))
     else:
         ctx = get_context("spawn")
-        with ProcessPoolExecutor(workers, ctx, initializer=limit_blas_threads) as pool:
+        one = partial(limit_threads, torch=False)  # each worker's BLAS on one thread
+        with ProcessPoolExecutor(workers, ctx, initializer=one) as pool:
             futures = {pool.submit(_run_days, case, c, seed, cfg): k
                        for k, c in enumerate(chunks)}  # fmt: skip
             done: dict[int, list[pd.DataFrame]] = {}

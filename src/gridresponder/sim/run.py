@@ -67,7 +67,7 @@ from gridresponder.sim.score import (
     policy_counts,
     violations,
 )
-from gridresponder.threads import one_blas_thread
+from gridresponder.threads import limit_threads
 
 logger = logging.getLogger(__name__)
 
@@ -228,7 +228,8 @@ def run_day(
     """Run (or resume) and score one day (see the module docstring).
 
     A day that does not finish leaves its run ``aborted`` (``stop`` was set) or ``failed`` in
-    the store; a process that is killed leaves it ``running``, to be resumed.
+    the store; a process that is killed leaves it ``running``, to be resumed. The process's
+    BLAS and torch run on one thread from here on (:mod:`gridresponder.threads`).
 
     Args:
         cfg: the run.
@@ -245,19 +246,7 @@ def run_day(
             unfinished run of another identity (see :func:`_run_to_resume`).
         EngineStoppedError: ``stop`` was set before the day was over.
     """
-    with one_blas_thread():  # gridresponder.threads says why
-        return _run_day(cfg, store, report_dir, on_hour, stop, new_run, later)
-
-
-def _run_day(
-    cfg: RunConfig,
-    store: EventStore,
-    report_dir: Path | None,
-    on_hour: Callable[[HourRecord], None] | None,
-    stop: threading.Event | None,
-    new_run: bool,
-    later: Collection[RunIdentity],
-) -> DayResult:
+    limit_threads()  # the process's BLAS and torch on one thread: gridresponder.threads says why
     case = load_case(cfg.case)
     scenario = get_scenario(case.name, cfg.scenario)
     resolve(scenario, case)  # validate against the case before any long work
