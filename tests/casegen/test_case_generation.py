@@ -135,3 +135,26 @@ def test_reactors_go_through_the_whole_procedure(monkeypatch) -> None:
     case = case_from_spec(g.spec)  # a valid case: the reactors absorb (pandapower: q > 0)
     absorbing = case.net.shunt.q_mvar[[c.shunt_index for c in case.capacitors if c.q_mvar < 0]]
     assert (absorbing > 0).all()
+
+
+def test_without_a_passing_round_the_round_with_the_fewest_violations_is_kept(monkeypatch) -> None:
+    from dataclasses import replace
+
+    from gridresponder.casegen import generate as gen
+
+    checked = []
+    results = iter([(4.0, 9.0), (1.0, 9.0), (2.0, 9.0)])  # round 2 the best, none passing
+
+    def check(spec, days):
+        checked.append(spec)
+        return next(results)
+
+    monkeypatch.setattr(gen, "_greedy_check", check)
+    cfg = GenerateConfig(load_max=1.6, tune_days=1, check_days=1, max_rounds=3)
+    g = generate_case("case14", cfg)
+    assert [r.greedy_violations_per_day for r in g.rounds] == [4.0, 1.0, 2.0]
+    assert not g.accepted
+    assert checked[1] != checked[2]  # each round placed anew: keeping the last would show
+    assert replace(g.spec, description="", provenance="") == checked[1]
+    assert "Kept: round 2's devices, the fewest greedy violations." in g.spec.provenance
+    assert "NOT accepted" in g.spec.provenance

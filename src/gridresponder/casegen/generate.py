@@ -11,7 +11,9 @@ The procedure (each step in :mod:`gridresponder.casegen.placement`):
    where it does not converge inside the margin (:func:`.placement.opf_setpoints`).
 2. The no-control day on ``tune_days`` days spread over the **training** split.
 3. Capacitors by the dV/dQ greedy cover of the worst hour's deficits (3b, when asked for:
-   shunt reactors by the same cover of the highest hour's excess).
+   shunt reactors by the same cover of the highest hour's excess; 3c, with reactors left to
+   place: more where the greedy search, with the devices placed, still leaves a bus above the
+   band on the tune days, :mod:`gridresponder.casegen.residual`).
 4. OLTCs on the existing transformers nearest the violations; 5. batteries at the load
    centres; 6. substations for the SCADA layout.
 7. **Feasibility**: the greedy search (:class:`~gridresponder.agents.baselines.GreedyPolicy`,
@@ -20,9 +22,11 @@ The procedure (each step in :mod:`gridresponder.casegen.placement`):
    bus-hours a day places again with 50 % more capacitors and a wider margin (at most
    ``max_rounds`` rounds). The OPF re-runs at the wider margin only if the last one held its
    own margin; one that fell back, or did not converge, keeps its set-points (a local solver
-   started elsewhere only lands on another optimum of the same fallback). The spec is
-   accepted only if a round passes; either way every round's figures are written into the
-   spec's provenance, so the file carries its evidence.
+   started elsewhere only lands on another optimum of the same fallback). The spec is the
+   passing round's or, where none passes, the round with the fewest violations (the later of
+   equals; a wider margin can do worse). It is accepted only if a round passes. Either way
+   every round's figures are written into the spec's provenance, so the file carries its
+   evidence.
 
 Nothing here reads the validation or test days: the figures reported on those are measured on
 data this procedure never saw.
@@ -43,6 +47,7 @@ from gridresponder.agents.evaluate import run_day
 from gridresponder.agents.yardsticks import make_yardstick
 from gridresponder.casegen import placement as pl
 from gridresponder.casegen import scada_layout
+from gridresponder.casegen.residual import residual_reactors
 from gridresponder.cases.augment import base_network
 from gridresponder.cases.calendar import days_of, spread_days
 from gridresponder.cases.registry import case_from_spec
@@ -150,7 +155,7 @@ class Generated:
         spec: the case spec (provenance written).
         opf: step 1's result.
         retired_buses: step 0's buses.
-        no_control: step 2 on the tune days (the final round's set-points).
+        no_control: step 2 on the tune days (the kept round's set-points).
         rounds: step 7, in order.
         accepted: some round passed the check.
     """
@@ -219,6 +224,7 @@ def generate_case(
     normal = get_scenario(spec.name, "normal")
     margin = cfg.margin_pu
     rounds: list[Round] = []
+    kept: _Kept | None = None  # the round with the fewest greedy violations (ties: the later)
     t0 = time.perf_counter()
     opf, opf_round, opf_margin = pl.opf_setpoints(spec, margin), 1, margin
     for k in range(cfg.max_rounds):
@@ -232,8 +238,8 @@ def generate_case(
         )
         case = case_from_spec(bare)
         nc = pl.no_control(case, tune, normal, margin)
-        kept = "" if opf_round == k + 1 else f" (round {opf_round}'s set-points kept)"
-        say(f"round {k + 1}: OPF {_opf_outcome(opf, opf_margin)}{kept}, "
+        old_opf = "" if opf_round == k + 1 else f" (round {opf_round}'s set-points kept)"
+        say(f"round {k + 1}: OPF {_opf_outcome(opf, opf_margin)}{old_opf}, "
             f"no control {nc.violations_per_day:.1f} violation bus-hours a day, "
             f"{nc.diverged} hours diverged")  # fmt: skip
         reg = pl.regulated_buses(case)
@@ -259,11 +265,22 @@ def generate_case(
             substations=subs,
             wan_uplinks=scada_layout.wan_uplinks(case, subs),
         )
+        more = residual_reactors(  # step 3c, on the tune days
+            bare, spec, tune, cfg.n_reactors - len(reactors), q_max_mvar=cfg.q_max_mvar,
+            probe_mvar=cfg.probe_mvar, scenario=normal,
+        )  # fmt: skip
+        if more:
+            say(f"round {k + 1}: {len(more)} more reactors where the greedy search leaves a "
+                "bus above the band on the tune days")  # fmt: skip
+            reactors += more
+            spec = replace(spec, capacitors=caps + reactors)
         greedy, noop = _greedy_check(spec, check)
         rounds.append(
             Round(len(caps), margin, greedy, noop, time.perf_counter() - t0, len(reactors))
         )
         t0 = time.perf_counter()
+        if kept is None or greedy <= rounds[kept.index].greedy_violations_per_day:
+            kept = _Kept(k, spec, nc, opf, opf_round, opf_margin)
         shunts = shunts_phrase(len(caps), len(reactors))
         say(f"round {k + 1}: {shunts}; greedy {greedy:.2f} vs no control "
             f"{noop:.1f} violation bus-hours a day on {len(check)} training days")  # fmt: skip
@@ -271,18 +288,36 @@ def generate_case(
             break
         n_caps = math.ceil(n_caps * 1.5)
         margin = min(margin + 0.005, 0.045)
-    accepted = rounds[-1].greedy_violations_per_day <= cfg.accept_violations_per_day
+    assert kept is not None  # max_rounds >= 1
+    # a passing round ends the loop, so it is the kept one; without one, the best round
+    best = rounds[kept.index]
+    accepted = best.greedy_violations_per_day <= cfg.accept_violations_per_day
     step1 = (
-        f"Step 1: OPF at load x{opf.load_scale:g}: {_opf_outcome(opf, opf_margin)}"
-        + (f" (round {opf_round}'s, kept)" if opf_round != len(rounds) else "")
-        + f"; {len(opf.vm_setpoints)} generator set-points."
+        f"Step 1: OPF at load x{kept.opf.load_scale:g}: "
+        f"{_opf_outcome(kept.opf, kept.opf_margin)}"
+        + (f" (round {kept.opf_round}'s, kept)" if kept.opf_round != kept.index + 1 else "")
+        + f"; {len(kept.opf.vm_setpoints)} generator set-points."
     )
     final = replace(
-        spec,
-        description=_description(spec, n_bus),
-        provenance=_provenance(base, cfg, retired, step1, nc, tuple(rounds), check, accepted),
+        kept.spec,
+        description=_description(kept.spec, n_bus),
+        provenance=_provenance(
+            base, cfg, retired, step1, kept.nc, tuple(rounds), kept.index, check, accepted
+        ),
     )
-    return Generated(final, opf, retired, nc, tuple(rounds), accepted)
+    return Generated(final, kept.opf, retired, kept.nc, tuple(rounds), accepted)
+
+
+@dataclass(frozen=True, slots=True)
+class _Kept:
+    """A round's spec and what produced it: the one :func:`generate_case` returns."""
+
+    index: int
+    spec: CaseSpec
+    nc: pl.NoControl
+    opf: pl.OpfSetpoints
+    opf_round: int
+    opf_margin: float
 
 
 def _held(opf: pl.OpfSetpoints, margin_pu: float) -> bool:
@@ -326,6 +361,7 @@ def _provenance(
     step1: str,
     nc: pl.NoControl,
     rounds: tuple[Round, ...],
+    kept: int,
     check: tuple[int, ...],
     accepted: bool,
 ) -> str:
@@ -340,7 +376,7 @@ def _provenance(
         f"{float(nc.deficit_pu.max()):.3f} pu at day {nc.worst[0]} hour {nc.worst[1]}"
         + (  # the reactors' hour, only where there are reactors (older specs stay as they were)
             f", highest voltage off the generators at day {nc.highest[0]} hour {nc.highest[1]}"
-            if rounds and rounds[-1].n_reactors
+            if rounds[kept].n_reactors
             else ""
         )
         + (f"; {nc.diverged} hours did not converge." if nc.diverged else "."),
@@ -352,6 +388,8 @@ def _provenance(
             f"vs no control {r.no_control_violations_per_day:.2f} violation bus-hours a day "
             f"on training days {list(check)}."
         )
+    if kept != len(rounds) - 1:  # only where no round passed (older specs stay as they were)
+        lines.append(f"Kept: round {kept + 1}'s devices, the fewest greedy violations.")
     lines.append(
         "Accepted: the greedy search leaves at most "
         f"{cfg.accept_violations_per_day:g} bus-hours a day."
