@@ -54,7 +54,9 @@ def test_cli_writes_spec_and_scenarios(tmp_path: Path, case14: Generated) -> Non
     summary = json.loads(res.stdout)
     spec = parse_spec(tomllib.loads(out.read_text()), "c14")
     assert len(spec.capacitors) == summary["capacitors"] + summary["reactors"]
-    assert summary["reactors"] == 0  # case14's light-load OPF leaves no bus above the band
+    # case14's light-load OPF leaves no bus above the band, with no control (step 3b) or
+    # under the greedy search on the tune days (step 3c)
+    assert summary["reactors"] == 0 and summary["kept_round"] == 1
     assert len(summary["rounds"]) == 1 and summary["rounds"][0]["n_capacitors"] > 0
     assert case14.spec == spec  # the options are FAST's settings
     files = sorted((tmp_path / "scen").glob("*.toml"))
@@ -156,5 +158,39 @@ def test_without_a_passing_round_the_round_with_the_fewest_violations_is_kept(mo
     assert not g.accepted
     assert checked[1] != checked[2]  # each round placed anew: keeping the last would show
     assert replace(g.spec, description="", provenance="") == checked[1]
+    assert g.kept == 1 and dict(g.spec.vm_setpoints) == dict(g.opf.vm_setpoints)
     assert "Kept: round 2's devices, the fewest greedy violations." in g.spec.provenance
     assert "NOT accepted" in g.spec.provenance
+
+
+def test_of_equal_rounds_the_later_is_kept_and_needs_no_kept_line(monkeypatch) -> None:
+    from gridresponder.casegen import generate as gen
+
+    results = iter([(3.0, 9.0), (1.0, 9.0), (1.0, 9.0)])
+    monkeypatch.setattr(gen, "_greedy_check", lambda spec, days: next(results))
+    g = generate_case("case14", GenerateConfig(load_max=1.6, tune_days=1, check_days=1,
+                                               max_rounds=3))  # fmt: skip
+    assert g.kept == 2 and "Kept:" not in g.spec.provenance
+
+
+def test_step_3c_reactors_reach_the_spec_and_its_evidence(monkeypatch) -> None:
+    from gridresponder.casegen import generate as gen
+    from gridresponder.casegen.residual import ResidualReactors
+    from gridresponder.cases.spec import CapacitorSpec
+
+    r = CapacitorSpec("Reactor 13", 13, -5.0)
+    monkeypatch.setattr(gen, "residual_reactors",
+                        lambda *a, **k: ResidualReactors((r,), 0.0123, (0, 3)))  # fmt: skip
+    g = generate_case("case14", replace_cfg(FAST, n_reactors=1))
+    assert r in g.spec.capacitors and g.rounds[0].n_reactors == 1
+    assert g.rounds[0].step3c.reactors == (r,)
+    assert "1 reactor," in g.spec.description
+    assert ("1 by step 3c: the greedy search on the tune days left up to 0.0123 pu above the "
+            "band, at day 0 hour 3") in g.spec.provenance  # fmt: skip
+    assert "highest voltage off the generators" not in g.spec.provenance  # no 3b reactor
+
+
+def replace_cfg(cfg: GenerateConfig, **kw: object) -> GenerateConfig:
+    from dataclasses import replace
+
+    return replace(cfg, **kw)  # type: ignore[arg-type]

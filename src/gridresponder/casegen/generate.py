@@ -38,7 +38,7 @@ import logging
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pandapower as pp
@@ -47,7 +47,7 @@ from gridresponder.agents.evaluate import run_day
 from gridresponder.agents.yardsticks import make_yardstick
 from gridresponder.casegen import placement as pl
 from gridresponder.casegen import scada_layout
-from gridresponder.casegen.residual import residual_reactors
+from gridresponder.casegen.residual import ResidualReactors, residual_reactors
 from gridresponder.cases.augment import base_network
 from gridresponder.cases.calendar import days_of, spread_days
 from gridresponder.cases.registry import case_from_spec
@@ -137,6 +137,7 @@ class Round:
         greedy_violations_per_day: the greedy search's bus-hours outside the band a day.
         no_control_violations_per_day: the same check days with no control.
         seconds: the round's wall time.
+        step3c: step 3c's reactors (counted in ``n_reactors`` too) and their evidence.
     """
 
     n_capacitors: int
@@ -145,6 +146,7 @@ class Round:
     no_control_violations_per_day: float
     seconds: float
     n_reactors: int = 0
+    step3c: ResidualReactors = field(default_factory=ResidualReactors)
 
 
 @dataclass(frozen=True, slots=True)
@@ -153,11 +155,13 @@ class Generated:
 
     Attributes:
         spec: the case spec (provenance written).
-        opf: step 1's result.
+        opf: step 1's result (the kept round's).
         retired_buses: step 0's buses.
         no_control: step 2 on the tune days (the kept round's set-points).
         rounds: step 7, in order.
         accepted: some round passed the check.
+        kept: the index in ``rounds`` of the round ``spec`` is (the passing one, or the one
+            with the fewest violations).
     """
 
     spec: CaseSpec
@@ -166,6 +170,7 @@ class Generated:
     no_control: pl.NoControl
     rounds: tuple[Round, ...]
     accepted: bool
+    kept: int = 0
 
 
 def uncommitted_buses(net: pp.pandapowerNet) -> tuple[int, ...]:
@@ -269,14 +274,14 @@ def generate_case(
             bare, spec, tune, cfg.n_reactors - len(reactors), q_max_mvar=cfg.q_max_mvar,
             probe_mvar=cfg.probe_mvar, scenario=normal,
         )  # fmt: skip
-        if more:
-            say(f"round {k + 1}: {len(more)} more reactors where the greedy search leaves a "
-                "bus above the band on the tune days")  # fmt: skip
-            reactors += more
+        if more.reactors:
+            say(f"round {k + 1}: {len(more.reactors)} more reactors where the greedy search "
+                "leaves a bus above the band on the tune days")  # fmt: skip
+            reactors += more.reactors
             spec = replace(spec, capacitors=caps + reactors)
         greedy, noop = _greedy_check(spec, check)
         rounds.append(
-            Round(len(caps), margin, greedy, noop, time.perf_counter() - t0, len(reactors))
+            Round(len(caps), margin, greedy, noop, time.perf_counter() - t0, len(reactors), more)
         )
         t0 = time.perf_counter()
         if kept is None or greedy <= rounds[kept.index].greedy_violations_per_day:
@@ -305,7 +310,7 @@ def generate_case(
             base, cfg, retired, step1, kept.nc, tuple(rounds), kept.index, check, accepted
         ),
     )
-    return Generated(final, kept.opf, retired, kept.nc, tuple(rounds), accepted)
+    return Generated(final, kept.opf, retired, kept.nc, tuple(rounds), accepted, kept.index)
 
 
 @dataclass(frozen=True, slots=True)
@@ -374,17 +379,25 @@ def _provenance(
         f"Step 2: no control on training days {list(nc.days)}: "
         f"{nc.violations_per_day:.2f} violation bus-hours a day, worst deficit "
         f"{float(nc.deficit_pu.max()):.3f} pu at day {nc.worst[0]} hour {nc.worst[1]}"
-        + (  # the reactors' hour, only where there are reactors (older specs stay as they were)
+        + (  # step 3b's hour, only where it placed reactors (older specs stay as they were)
             f", highest voltage off the generators at day {nc.highest[0]} hour {nc.highest[1]}"
-            if rounds[kept].n_reactors
+            if rounds[kept].n_reactors > len(rounds[kept].step3c.reactors)
             else ""
         )
         + (f"; {nc.diverged} hours did not converge." if nc.diverged else "."),
     ]
     for k, r in enumerate(rounds):
+        s3c = r.step3c
         lines.append(
-            f"Round {k + 1}: {shunts_phrase(r.n_capacitors, r.n_reactors)}, "
-            f"margin {r.margin_pu:.3f} pu; greedy search {r.greedy_violations_per_day:.2f} "
+            f"Round {k + 1}: {shunts_phrase(r.n_capacitors, r.n_reactors)}"
+            + (  # step 3c's evidence, only where it placed reactors (older specs unchanged)
+                f" ({len(s3c.reactors)} by step 3c: the greedy search on the tune days left up "
+                f"to {s3c.excess_pu:.4f} pu above the band, at day {s3c.probed[0]} hour "
+                f"{s3c.probed[1]})"
+                if s3c.reactors
+                else ""
+            )
+            + f", margin {r.margin_pu:.3f} pu; greedy search {r.greedy_violations_per_day:.2f} "
             f"vs no control {r.no_control_violations_per_day:.2f} violation bus-hours a day "
             f"on training days {list(check)}."
         )

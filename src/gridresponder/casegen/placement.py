@@ -18,7 +18,8 @@ the RTS-79 profile of :mod:`gridresponder.cases.profiles`), never a guess:
    3b. **Reactors** (:func:`reactor_cover`, only when asked for: ``n_reactors``): the same
    cover of the no-control excess above the band itself, at the hour with the highest voltage
    off the generators, with a probe reactor at every bus above the band that no generator
-   regulates.
+   regulates. (3c, over what the greedy search leaves above the band, is
+   :mod:`gridresponder.casegen.residual`.)
 4. **OLTCs** (:func:`place_oltcs`): on existing transformers, ranked by the no-control
    deviation of their LV bus over the day (then by rating).
 5. **Batteries** (:func:`place_batteries`): at the largest loads (load centres), each sized to

@@ -13,6 +13,7 @@ on days no step placed by.
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,6 +26,9 @@ from gridresponder.cases.registry import case_from_spec
 from gridresponder.cases.scenarios import Scenario
 from gridresponder.cases.spec import CapacitorSpec, CaseSpec
 from gridresponder.env.voltvar import VoltVarEnv
+from gridresponder.errors import InputError
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True, slots=True)
@@ -33,14 +37,29 @@ class GreedyResidual:
 
     Attributes:
         days: the days searched.
-        excess_pu: (n_bus,) the largest excess above the band's top, p.u. (0 where none, and
-            at regulated buses).
-        highest: (day, hour) of the largest of them.
+        excess_pu: (n_bus,) each bus's largest excess above the band's top, p.u. (0 where
+            none, and at regulated buses).
+        when: (n_bus, 2) the (day, hour) of that largest excess ((-1, -1) where none).
     """
 
     days: tuple[int, ...]
     excess_pu: npt.NDArray[np.float64]
-    highest: tuple[int, int]
+    when: npt.NDArray[np.int64]
+
+
+@dataclass(frozen=True, slots=True)
+class ResidualReactors:
+    """Step 3c's result: the reactors and the evidence they were placed by.
+
+    Attributes:
+        reactors: the new reactors (empty when none were placed).
+        excess_pu: the largest excess among the buses they could go to, p.u.
+        probed: the (day, hour) of that excess, where dV/dQ was probed.
+    """
+
+    reactors: tuple[CapacitorSpec, ...] = ()
+    excess_pu: float = 0.0
+    probed: tuple[int, int] = (-1, -1)
 
 
 def greedy_residual(spec: CaseSpec, days: tuple[int, ...], scenario: Scenario) -> GreedyResidual:
@@ -50,23 +69,23 @@ def greedy_residual(spec: CaseSpec, days: tuple[int, ...], scenario: Scenario) -
     greedy = make_yardstick("greedy")
     regulated = pl.regulated_buses(case)
     free = np.array([int(b) not in regulated for b in case.bus_numbers])
-    top_pu = case.spec.band.vm_max_pu
+    band = case.spec.band
     excess = np.zeros(case.n_bus)
-    highest, highest_pu = (days[0], 0), 0.0
+    when = np.full((case.n_bus, 2), -1, dtype=np.int64)
     for day in days:
         obs, _ = env.reset(seed=day, options={"day": day})
         greedy.reset(env)
         for hour in range(HOURS):
             obs, _, term, trunc, _ = env.step(greedy.act(obs, env))
             vm = env.solved_vm_pu
-            if vm is not None:
-                over = np.where(free, vm - top_pu, 0.0)
-                excess = np.maximum(excess, over)
-                if float(over.max()) > highest_pu:
-                    highest, highest_pu = (day, hour), float(over.max())
+            if vm is not None:  # above the band as the env counts it (its tolerance)
+                over = np.where(free & band.above(vm), vm - band.vm_max_pu, 0.0)
+                higher = over > excess
+                excess[higher] = over[higher]
+                when[higher] = (day, hour)
             if term or trunc:
                 break
-    return GreedyResidual(days, excess, highest)
+    return GreedyResidual(days, excess, when)
 
 
 def residual_reactors(
@@ -78,8 +97,13 @@ def residual_reactors(
     q_max_mvar: float,
     probe_mvar: float,
     scenario: Scenario,
-) -> tuple[CapacitorSpec, ...]:
+) -> ResidualReactors:
     """Step 3c: at most ``n_max`` more reactors over what the greedy search leaves on ``days``.
+
+    The candidates are the buses without a generator or a reactor that the search leaves
+    above the band; their drops per MVAr absorbed are probed at the hour of the largest such
+    excess, with no devices (as step 3b's). Where that hour diverges without the devices,
+    nothing is placed (logged): the step only adds to a round, it never fails one.
 
     Args:
         bare: the round's spec without devices (set-points applied).
@@ -89,25 +113,23 @@ def residual_reactors(
         q_max_mvar: the largest reactor, MVAr.
         probe_mvar: the probe's size, MVAr (> 0).
         scenario: ``normal``.
-
-    Returns:
-        The new reactors, at buses that have none yet (empty when ``n_max`` is 0 or the
-        search leaves no unregulated bus above the band).
     """
     if n_max <= 0:
-        return ()
+        return ResidualReactors()
     res = greedy_residual(spec, days, scenario)
     case = case_from_spec(bare)
     have = {c.bus for c in spec.capacitors if c.q_mvar < 0}
-    cands = tuple(
-        int(b)
-        for k, b in enumerate(case.bus_numbers)
-        if res.excess_pu[k] > 0 and int(b) not in have
-    )
+    open_ = np.array([int(b) not in have for b in case.bus_numbers])
+    need = np.where(open_, res.excess_pu, 0.0)
+    cands = tuple(int(b) for k, b in enumerate(case.bus_numbers) if need[k] > 0)
     if not cands:
-        return ()
-    sp = pl.hour_setpoints(case, *res.highest, scenario)
-    drop = pl.dv_dq(bare, cands, sp, -probe_mvar)
-    return pl.place_reactors(
-        cands, drop, res.excess_pu, case.bus_numbers, n_max, q_max_mvar=q_max_mvar
-    )
+        return ResidualReactors()
+    top = int(np.argmax(need))
+    day, hour = (int(x) for x in res.when[top])
+    try:
+        drop = pl.dv_dq(bare, cands, pl.hour_setpoints(case, day, hour, scenario), -probe_mvar)
+    except InputError as exc:
+        log.warning("step 3c: %s; no reactors placed", exc)
+        return ResidualReactors()
+    reactors = pl.place_reactors(cands, drop, need, case.bus_numbers, n_max, q_max_mvar=q_max_mvar)
+    return ResidualReactors(reactors, float(need[top]), (day, hour))

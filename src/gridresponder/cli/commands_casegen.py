@@ -22,7 +22,11 @@ def cases_generate(
     load_max: Annotated[float, typer.Option(help="profile peak multiplier")] = 1.3,
     n_capacitors: Annotated[int | None, typer.Option(help="capacitors, first round")] = None,
     n_reactors: Annotated[
-        int, typer.Option(help="shunt reactors at most, over the excess at light load")
+        int,
+        typer.Option(
+            help="shunt reactors at most: over the no-control excess, then over what "
+            "the greedy search leaves above the band"
+        ),  # fmt: skip
     ] = 0,
     n_oltcs: Annotated[int | None, typer.Option(help="OLTCs")] = None,
     n_batteries: Annotated[int | None, typer.Option(help="batteries")] = None,
@@ -117,12 +121,13 @@ def cases_generate(
         "no_control_violations_per_day": g.no_control.violations_per_day,
         "no_control_diverged_hours": g.no_control.diverged,
         "rounds": [dataclasses.asdict(r) for r in g.rounds],
+        "kept_round": g.kept + 1,
         "written": written,
     }
     if json_out:
         print_json(summary)
     else:
-        last = g.rounds[-1]
+        last = g.rounds[g.kept]
         console.print(
             f"{g.spec.name}: {shunts_phrase(n_capacitors, n_reactors)}, "
             f"{summary['oltcs']} OLTCs, "
