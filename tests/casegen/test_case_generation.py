@@ -185,7 +185,7 @@ def test_step_3c_reactors_reach_the_spec_and_its_evidence(monkeypatch) -> None:
     assert r in g.spec.capacitors and g.rounds[0].n_reactors == 1
     assert g.rounds[0].step3c.reactors == (r,)
     assert "1 reactor," in g.spec.description
-    assert ("1 by step 3c: the greedy search on the tune days left up to 0.0123 pu above the "
+    assert ("1 by step 3c: the greedy search on the tune days left up to 0.01230 pu above the "
             "band, at day 0 hour 3") in g.spec.provenance  # fmt: skip
     assert "highest voltage off the generators" not in g.spec.provenance  # no 3b reactor
 

@@ -392,7 +392,7 @@ def _provenance(
             f"Round {k + 1}: {shunts_phrase(r.n_capacitors, r.n_reactors)}"
             + (  # step 3c's evidence, only where it placed reactors (older specs unchanged)
                 f" ({len(s3c.reactors)} by step 3c: the greedy search on the tune days left up "
-                f"to {s3c.excess_pu:.4f} pu above the band, at day {s3c.probed[0]} hour "
+                f"to {s3c.excess_pu:.5f} pu above the band, at day {s3c.probed[0]} hour "
                 f"{s3c.probed[1]})"
                 if s3c.reactors
                 else ""
