@@ -7,7 +7,7 @@ import numpy as np
 import pandapower as pp
 
 from gridresponder.cases import Case
-from gridresponder.respond.estimation import DeviceSettings
+from gridresponder.respond.estimate_types import DeviceSettings
 
 
 def plant_truth(

@@ -17,13 +17,13 @@ from respond_truth import plant_truth
 
 from gridresponder.cases import Case, load_case
 from gridresponder.errors import InputError
-from gridresponder.respond.estimation import (
+from gridresponder.respond.estimate_types import (
     DeviceSettings,
     ElementType,
     Measurement,
     StateEstimate,
-    StateEstimator,
 )
+from gridresponder.respond.estimation import StateEstimator
 
 SIGMA_V = 0.002  # pu
 SIGMA_VA = 0.1  # degrees

@@ -16,7 +16,7 @@ from gridresponder.cyber.master import TransactionRecord
 from gridresponder.cyber.points import FIRST_OUTSTATION_ADDRESS, MASTER_ADDRESS
 from gridresponder.cyber.traffic import TrafficSummary
 from gridresponder.errors import InputError
-from gridresponder.respond.estimation import DeviceSettings, StateEstimate
+from gridresponder.respond.estimate_types import DeviceSettings, StateEstimate
 from gridresponder.respond.evidence import (
     TIMEOUT_FEATURE_MS,
     EvidenceBuilder,

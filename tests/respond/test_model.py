@@ -17,7 +17,8 @@ from respond_truth import plant_truth
 
 from gridresponder.cases import Case, load_case
 from gridresponder.errors import InputError
-from gridresponder.respond.estimation import DeviceSettings, Measurement, StateEstimator
+from gridresponder.respond.estimate_types import DeviceSettings, Measurement
+from gridresponder.respond.estimation import StateEstimator
 from gridresponder.respond.model import GridModel, Prediction
 
 

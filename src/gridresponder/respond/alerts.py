@@ -25,7 +25,7 @@ import numpy.typing as npt
 
 from gridresponder.assess import StateAssessment
 from gridresponder.cases import Case
-from gridresponder.respond.estimation import StateEstimate
+from gridresponder.respond.estimate_types import StateEstimate
 from gridresponder.respond.payloads import AlertPayload
 from gridresponder.respond.reading import CyberReading, GridReading, settings_of
 

@@ -79,7 +79,8 @@ from gridresponder.respond.carry import (
     telemetry_json,
     telemetry_of,
 )
-from gridresponder.respond.estimation import StateEstimate, StateEstimator
+from gridresponder.respond.estimate_types import StateEstimate
+from gridresponder.respond.estimation import StateEstimator
 from gridresponder.respond.events import (
     CommandRecord,
     Plan,

@@ -27,130 +27,34 @@ from __future__ import annotations
 
 import logging
 import warnings
-from collections.abc import Collection, Sequence
+from collections.abc import Collection, Hashable, Sequence
 from dataclasses import dataclass
-from typing import Any, Literal, get_args
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 import pandas as pd
 from pandapower.estimation.algorithm.base import WLSAlgorithm
-from pandapower.estimation.ppc_conversion import pp2eppci
 from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.stats import chi2 as chi2_dist
 
 from gridresponder.cases import Case
 from gridresponder.errors import InputError
+from gridresponder.respond.estimate_types import (
+    DeviceSettings,
+    Measurement,
+    StateEstimate,
+    check_branches,
+    check_settings,
+)
 from gridresponder.respond.hat_diagonal import hat_diagonal
+from gridresponder.respond.wls_inputs import WlsInputs
 
 logger = logging.getLogger(__name__)
 
-MeasurementKind = Literal["v", "va", "p", "q"]
-ElementType = Literal["bus", "line", "trafo"]
-BranchSide = Literal["from", "to"]
-
 _PP_SIDE = {"line": {"from": "from", "to": "to"}, "trafo": {"from": "hv", "to": "lv"}}
 _INJECTORS = ("load", "gen", "sgen", "storage", "ext_grid", "ward", "xward", "motor")
-
-
-@dataclass(frozen=True, slots=True)
-class Measurement:
-    """One telemetered quantity.
-
-    Attributes:
-        kind: ``"v"`` |V| in pu, ``"va"`` angle in degrees, ``"p"`` MW, ``"q"`` MVAr.
-        element_type: ``"bus"``, ``"line"`` or ``"trafo"`` (``v`` / ``va`` only on a bus).
-        element: pandapower index of the bus / line / trafo.
-        side: branch end (``"from"`` = line ``from_bus`` / trafo ``hv_bus``); None for a bus.
-        value: the reading, in the unit of ``kind``; bus P/Q in generator convention; NaN means
-            not available (stale, never received) and the measurement is not used.
-        std_dev: its standard deviation, same unit, > 0.
-        label: a readable name for alerts, e.g. ``"Bus 7 vm_pu"``, ``"Line 4-5 p_mw"``.
-
-    Raises:
-        InputError: unknown kind / element type, a side inconsistent with the element type,
-            a non-positive or non-finite ``std_dev``, an infinite ``value``.
-    """
-
-    kind: MeasurementKind
-    element_type: ElementType
-    element: int
-    side: BranchSide | None
-    value: float
-    std_dev: float
-    label: str
-
-    def __post_init__(self) -> None:
-        bus = self.element_type == "bus"
-        for bad, why in (
-            (self.kind not in get_args(MeasurementKind), f"unknown measurement kind '{self.kind}'"),
-            (self.element_type not in get_args(ElementType), "unknown element type"),
-            (bus and self.side is not None, "a bus measurement takes side None"),
-            (not bus and self.side not in get_args(BranchSide), "a branch needs side from/to"),
-            (self.kind in ("v", "va") and not bus, f"'{self.kind}' is measured on a bus only"),
-            (not (np.isfinite(self.std_dev) and self.std_dev > 0), "std_dev must be > 0"),
-            (np.isinf(self.value), "infinite value"),
-        ):
-            if bad:
-                raise InputError(f"{self.label}: {why}")
-
-
-@dataclass(frozen=True, slots=True)
-class DeviceSettings:
-    """What the control centre believes the devices hold (from telemetry).
-
-    Attributes:
-        cap_on: (n_cap,) capacitor switched in, ``case.capacitors`` order.
-        tap_pos: (n_oltc,) tap positions, ``case.oltcs`` order.
-        battery_p_mw: (n_bat,) active power, generator convention (> 0 discharges).
-        battery_q_mvar: (n_bat,) reactive power, generator convention (> 0 injects).
-    """
-
-    cap_on: tuple[bool, ...]
-    tap_pos: tuple[int, ...]
-    battery_p_mw: tuple[float, ...]
-    battery_q_mvar: tuple[float, ...]
-
-
-@dataclass(frozen=True, slots=True)
-class StateEstimate:
-    """One WLS state estimate. Arrays are in ``case.bus_numbers`` order; NaN if not converged.
-
-    Attributes:
-        converged: the estimator met its tolerance on an observable measurement set.
-        vm_pu: (n_bus,) voltage magnitudes, pu (NaN at buses cut off from the slack).
-        va_degree: (n_bus,) voltage angles, degrees, slack reference.
-        bus_p_mw: (n_bus,) estimated net injection (generation − load, batteries included,
-            network shunts excluded), MW.
-        bus_q_mvar: (n_bus,) the same for reactive power, MVAr.
-        out_of_service: ``("line" | "trafo", index)`` branches the model took as open.
-        n_measurements: telemetered measurements used in the final estimate.
-        chi2: objective J(x) = Σ (r_i / σ_i)² at the final estimate (virtual ones included).
-        chi2_threshold: chi-squared critical value (dof = m − n); inf without redundancy.
-        normalized_residuals: |r_N| per telemetered measurement used, in input order.
-        flagged: labels of measurements detected as bad data and excluded, in removal order.
-        median_normalized_residual: median of ``normalized_residuals``.
-        max_normalized_residual: max of ``normalized_residuals``.
-        n_virtual: zero-injection virtual measurements added by the model.
-        iterations: WLS iterations of the final estimate.
-    """
-
-    converged: bool
-    vm_pu: npt.NDArray[np.float64]
-    va_degree: npt.NDArray[np.float64]
-    bus_p_mw: npt.NDArray[np.float64]
-    bus_q_mvar: npt.NDArray[np.float64]
-    out_of_service: frozenset[tuple[str, int]]
-    n_measurements: int
-    chi2: float
-    chi2_threshold: float
-    normalized_residuals: tuple[float, ...]
-    flagged: tuple[str, ...]
-    median_normalized_residual: float
-    max_normalized_residual: float
-    n_virtual: int = 0
-    iterations: int = 0
 
 
 @dataclass(frozen=True, slots=True)
@@ -166,36 +70,13 @@ class _Solve:
     iterations: int
 
 
-def check_settings(case: Case, settings: DeviceSettings) -> None:
-    """Check ``settings`` against the case's devices.
-
-    Raises:
-        InputError: a wrong number of entries, a tap outside its range, a non-finite power.
-    """
-    n_bat = len(case.batteries)
-    sizes = {"cap_on": len(case.capacitors), "tap_pos": len(case.oltcs)}
-    for name, n in {**sizes, "battery_p_mw": n_bat, "battery_q_mvar": n_bat}.items():
-        if len(getattr(settings, name)) != n:
-            msg = f"settings.{name}: expected {n} entries, got {len(getattr(settings, name))}"
-            raise InputError(msg)
-    for o, pos in zip(case.oltcs, settings.tap_pos, strict=True):
-        if not o.tap_min <= pos <= o.tap_max:
-            raise InputError(f"{o.name}: tap position {pos} outside [{o.tap_min}, {o.tap_max}]")
-    if not np.all(np.isfinite(settings.battery_p_mw + settings.battery_q_mvar)):
-        raise InputError("settings: battery P/Q must be finite")
+#: one row of pandapower's measurement table: name, type, element type, element, value, σ, side
+_Row = tuple[str, str, str, int, float, float, str | None]
 
 
-def check_branches(case: Case, branches: Collection[tuple[str, int]]) -> frozenset[tuple[str, int]]:
-    """Validate ``("line" | "trafo", pandapower index)`` pairs.
-
-    Raises:
-        InputError: an unknown element kind or index.
-    """
-    out = frozenset((str(k), int(i)) for k, i in branches)
-    for kind, idx in out:
-        if kind not in ("line", "trafo") or idx not in case.net[kind].index:
-            raise InputError(f"open branch ({kind}, {idx}) is not a line or trafo of the case")
-    return out
+def _identity(m: Measurement) -> tuple[str, str, int, str | None, float]:
+    """What a measurement is, without its reading (a key of the converted WLS input)."""
+    return (m.kind, m.element_type, int(m.element), m.side, m.std_dev)
 
 
 class StateEstimator:
@@ -241,6 +122,13 @@ class StateEstimator:
             "line": (net.line.from_bus.to_numpy(dtype=int), net.line.to_bus.to_numpy(dtype=int)),
             "trafo": (net.trafo.hv_bus.to_numpy(dtype=int), net.trafo.lv_bus.to_numpy(dtype=int)),
         }
+        self._elements = {k: frozenset(net[k].index.astype(int)) for k in ("bus", "line", "trafo")}
+        self._from_bus = {
+            k: dict(zip(net[k].index.astype(int).tolist(), self._ends[k][0].tolist(), strict=True))
+            for k in ("line", "trafo")
+        }
+        #: pandapower's converted WLS input per measurement structure (its hits and misses)
+        self.wls_inputs = WlsInputs()
 
     def estimate(
         self,
@@ -265,10 +153,11 @@ class StateEstimator:
         check_settings(self.case, settings)
         opened = check_branches(self.case, open_branches)
         energized = self._apply(settings, opened)
-        df = self._frame(measurements)
+        table, values = self._frame(measurements)
         usable = [i for i, m in enumerate(measurements) if self._usable(m, opened, energized)]
+        model = (settings.tap_pos, settings.cap_on, opened)
         flagged: list[int] = []
-        sol = self._solve(df.loc[usable], energized)
+        sol = self._solve(table, values, usable, measurements, energized, model)
         if sol is None:
             return self._result(None, opened, len(usable), ())
         for _ in range(self.max_removals):
@@ -279,7 +168,8 @@ class StateEstimator:
             if not real[worst] or sol.rn[worst] <= self.lnr_threshold:
                 break
             bad = int(sol.rows[worst])
-            retry = self._solve(df.loc[[i for i in usable if i != bad]], energized)
+            rest = [i for i in usable if i != bad]
+            retry = self._solve(table, values, rest, measurements, energized, model)
             if retry is None:
                 logger.warning(
                     "removing %s leaves the system unobservable", measurements[bad].label
@@ -321,12 +211,18 @@ class StateEstimator:
         live = {int(comp[self._bus_pos[int(b)]]) for b in self._slack_buses}
         return {int(b) for b, c in zip(self._bus_index, comp, strict=True) if int(c) in live}
 
-    def _frame(self, measurements: Sequence[Measurement]) -> pd.DataFrame:
-        """The measurements as pandapower's measurement table (index = input position)."""
+    def _frame(
+        self, measurements: Sequence[Measurement]
+    ) -> tuple[list[_Row], npt.NDArray[np.float64]]:
+        """Each measurement's row of pandapower's measurement table, and (n,) its reading there.
+
+        Raises:
+            InputError: an unknown element, a duplicated measurement.
+        """
         seen: dict[tuple[str, str, int, str | None], str] = {}
-        rows = []
+        rows: list[_Row] = []
         for m in measurements:
-            if int(m.element) not in self._net[m.element_type].index:
+            if int(m.element) not in self._elements[m.element_type]:
                 raise InputError(f"{m.label}: no {m.element_type} with index {m.element}")
             key = (m.kind, m.element_type, int(m.element), m.side)
             if key in seen:
@@ -337,10 +233,7 @@ class StateEstimator:
             value = -m.value if bus and m.kind in ("p", "q") else m.value
             side = None if m.side is None else _PP_SIDE[m.element_type][m.side]
             rows.append((m.label, m.kind, m.element_type, int(m.element), value, m.std_dev, side))
-        columns = ["name", "measurement_type", "element_type", "element", "value", "std_dev"]
-        df = pd.DataFrame(rows, columns=[*columns, "side"])
-        df["element"] = df["element"].astype(np.uint32)
-        return df
+        return rows, np.array([r[4] for r in rows], dtype=float)
 
     def _usable(
         self, m: Measurement, opened: frozenset[tuple[str, int]], energized: set[int]
@@ -349,53 +242,77 @@ class StateEstimator:
             return False
         if m.element_type == "bus":
             return int(m.element) in energized
-        k = self._net[m.element_type].index.get_loc(int(m.element))
-        return int(self._ends[m.element_type][0][k]) in energized
+        return self._from_bus[m.element_type][int(m.element)] in energized
 
     # -- one WLS run ----------------------------------------------------------------------
-    def _solve(self, meas: pd.DataFrame, energized: set[int]) -> _Solve | None:
-        """Run pandapower's WLS on ``meas``; None when it fails (unobservable, diverged)."""
-        if meas.empty:
+    def _solve(
+        self,
+        table: list[_Row],
+        values: npt.NDArray[np.float64],
+        rows: list[int],
+        measurements: Sequence[Measurement],
+        energized: set[int],
+        model: Hashable,
+    ) -> _Solve | None:
+        """Run pandapower's WLS on the ``rows`` of ``table``; None when it fails.
+
+        ``model`` names the network state :meth:`_apply` wrote (taps, capacitors, open
+        branches); with the rows' identities it keys the converted input (``WlsInputs``).
+        """
+        if not rows:
             return None
-        net = self._net
-        net.measurement = meas
-        bus_meas = meas[(meas.element_type == "bus") & meas.measurement_type.isin(["p", "q"])]
-        zero = sorted(energized - self._injecting - set(bus_meas.element.astype(int).tolist()))
+        used = [measurements[i] for i in rows]
+        metered = {int(m.element) for m in used if m.element_type == "bus" and m.kind in ("p", "q")}
+        zero = sorted(energized - self._injecting - metered)
+        structure = (model, tuple(zero), tuple((i, _identity(measurements[i])) for i in rows))
+        vm_start, va_start = self._start(rows, measurements, values)
         solver = WLSAlgorithm(self.tolerance, self.max_iterations, logger)
-        v_start, delta_start = self._start(meas)
+        convert = lambda: self._table(table, rows, measurements)  # noqa: E731 (a miss only)
         try:
+            wls = self.wls_inputs.get(
+                structure, self._net, convert, zero, values, vm_start, va_start
+            )
             with warnings.catch_warnings(), np.errstate(all="ignore"):
                 warnings.simplefilter("ignore")
-                _, _, eppci = pp2eppci(
-                    net, v_start, delta_start, zero_injection=zero, algorithm="wls"
-                )
-                eppci = solver.estimate(eppci)
+                eppci = solver.estimate(wls.eppci)
         except (UserWarning, ValueError, IndexError, np.linalg.LinAlgError) as exc:
             logger.debug("state estimation failed: %s", exc)
             return None
         if not solver.successful or eppci is False or not np.all(np.isfinite(eppci.V)):
             return None
-        return self._statistics(solver, eppci)
+        return self._statistics(solver, eppci, wls.bus_lookup)
 
-    def _start(self, meas: pd.DataFrame) -> tuple[pd.Series, pd.Series]:
+    @staticmethod
+    def _table(
+        table: list[_Row], rows: list[int], measurements: Sequence[Measurement]
+    ) -> tuple[pd.DataFrame, list[tuple[str, str, str | None]]]:
+        """The ``rows`` as pandapower's measurement table, and each input position's kind."""
+        columns = ["name", "measurement_type", "element_type", "element", "value", "std_dev"]
+        df = pd.DataFrame([table[i] for i in rows], columns=[*columns, "side"], index=rows)
+        df["element"] = df["element"].astype(np.uint32)
+        return df, [(m.kind, m.element_type, m.side) for m in measurements]
+
+    def _start(
+        self, rows: list[int], measurements: Sequence[Measurement], values: npt.NDArray[np.float64]
+    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
         """The WLS start: each bus at its own |V| and angle readings, the rest at their mean.
 
-        A start from this hour's readings takes about half the iterations of a flat start, and
-        depends on nothing but the hour's telemetry, so a resumed engine estimates exactly as
-        an uninterrupted one.
+        (n_bus,) pu and degrees, ``net.bus.index`` order. A start from this hour's readings
+        takes about half the iterations of a flat start, and depends on nothing but the hour's
+        telemetry, so a resumed engine estimates exactly as an uninterrupted one.
         """
-        index = self._net.bus.index
         out = []
         for kind, flat in (("v", 1.0), ("va", 0.0)):
-            rows = meas[meas.measurement_type == kind]
-            read = rows.groupby("element").value.mean()
-            fill = float(read.mean()) if len(read) else flat
-            start = pd.Series(fill, index=index, dtype=float)
-            start.loc[read.index.astype(int)] = read.to_numpy(dtype=float)
+            at = [i for i in rows if measurements[i].kind == kind]
+            read = values[at]
+            start = np.full(len(self._bus_index), float(read.mean()) if at else flat)
+            start[[self._bus_pos[int(measurements[i].element)] for i in at]] = read
             out.append(start)
         return out[0], out[1]
 
-    def _statistics(self, solver: WLSAlgorithm, e: Any) -> _Solve | None:
+    def _statistics(
+        self, solver: WLSAlgorithm, e: Any, lookup: npt.NDArray[np.int64]
+    ) -> _Solve | None:
         """Residuals, chi-squared and normalized residuals of a converged run."""
         v = np.asarray(e.V)
         z = np.asarray(e.z, dtype=float)
@@ -413,9 +330,6 @@ class StateEstimator:
         rn = np.where(ok, np.abs(r) / np.sqrt(np.where(ok, omega, 1.0)), 0.0)
         dof = len(z) - n_state
         threshold = float(chi2_dist.ppf(self.confidence, dof)) if dof > 0 else float("inf")
-        # pandapower exposes its pd->ppc bus lookup only as a private attribute
-        lookups = self._net._pd2ppc_lookups  # noqa: SLF001
-        lookup = np.asarray(lookups["bus"], dtype=np.int64)[self._bus_index]
         inside = (lookup >= 0) & (lookup < len(v))
         vb, sb = np.full((2, len(self._bus_index)), np.nan + 0j)
         vb[inside] = v[lookup[inside]]

@@ -79,7 +79,7 @@ from gridresponder.cyber.points import (
 from gridresponder.cyber.traffic import TrafficSummary
 from gridresponder.errors import InputError
 from gridresponder.fusion.features import CAUSES
-from gridresponder.respond.estimation import StateEstimate
+from gridresponder.respond.estimate_types import StateEstimate
 from gridresponder.respond.reading import GridReading, settings_of
 
 #: DNP3 application function codes counted one by one on the tap (READ, WRITE, SELECT,

@@ -1,6 +1,6 @@
 """The control centre's predictive grid model: what the grid will do after a set of commands.
 
-The operating point of the hour comes from a :class:`~.estimation.StateEstimate` (its bus
+The operating point of the hour comes from a :class:`~.estimate_types.StateEstimate` (its bus
 injections), never from the plant; the physics is the fast lightsim2grid power flow
 (:class:`~gridresponder.grid.powerflow.PowerFlow`) on the case's own network, with one
 zero-valued pseudo-load added at every PQ bus that has no load of its own.
@@ -44,7 +44,7 @@ from gridresponder.errors import InputError
 from gridresponder.grid.powerflow import PowerFlow
 from gridresponder.grid.reference import apply_to_net
 from gridresponder.grid.setpoints import Setpoints
-from gridresponder.respond.estimation import (
+from gridresponder.respond.estimate_types import (
     DeviceSettings,
     StateEstimate,
     check_branches,

@@ -21,7 +21,7 @@ import numpy.typing as npt
 from gridresponder.band import band_excess_pu as excess_between
 from gridresponder.cases import Case
 from gridresponder.cases.battery import BatteryLimits, feasible_range_mw
-from gridresponder.respond.estimation import DeviceSettings
+from gridresponder.respond.estimate_types import DeviceSettings
 from gridresponder.respond.model import GridModel
 from gridresponder.respond.reading import settings_of, with_settings
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gridresponder.cases import Case
-from gridresponder.respond.estimation import DeviceSettings
+from gridresponder.respond.estimate_types import DeviceSettings
 from gridresponder.respond.events import PlanItem, PredictedEffect, Why
 from gridresponder.respond.model import GridModel, Prediction
 from gridresponder.respond.plan import band_excess_pu, band_violations

@@ -32,7 +32,7 @@ from gridresponder.cyber.channel import CommandOutcome, Telemetry
 from gridresponder.cyber.ids import Alert
 from gridresponder.cyber.master import TransactionRecord
 from gridresponder.cyber.traffic import TrafficSummary
-from gridresponder.respond.estimation import DeviceSettings, Measurement
+from gridresponder.respond.estimate_types import DeviceSettings, Measurement
 
 
 class MasterWire(Protocol):

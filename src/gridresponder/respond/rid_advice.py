@@ -18,7 +18,7 @@ import numpy as np
 
 from gridresponder.cases import Case
 from gridresponder.errors import InputError
-from gridresponder.respond.estimation import DeviceSettings
+from gridresponder.respond.estimate_types import DeviceSettings
 from gridresponder.respond.model import GridModel
 from gridresponder.rid.case_report import case_rid_report
 from gridresponder.rid.situation import CaseRidResult, RidSettings, point_of, rid_at_point
