@@ -34,7 +34,6 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 import pandas as pd
-from pandapower.estimation.algorithm.base import WLSAlgorithm
 from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.stats import chi2 as chi2_dist
@@ -49,6 +48,7 @@ from gridresponder.respond.estimate_types import (
     check_settings,
 )
 from gridresponder.respond.hat_diagonal import hat_diagonal
+from gridresponder.respond.wls import SparseWLS
 from gridresponder.respond.wls_inputs import WlsInputs
 
 logger = logging.getLogger(__name__)
@@ -266,7 +266,7 @@ class StateEstimator:
         zero = sorted(energized - self._injecting - metered)
         structure = (model, tuple(zero), tuple((i, _identity(measurements[i])) for i in rows))
         vm_start, va_start = self._start(rows, measurements, values)
-        solver = WLSAlgorithm(self.tolerance, self.max_iterations, logger)
+        solver = SparseWLS(self.tolerance, self.max_iterations, logger)
         convert = lambda: self._table(table, rows, measurements)  # noqa: E731 (a miss only)
         try:
             wls = self.wls_inputs.get(
@@ -311,7 +311,7 @@ class StateEstimator:
         return out[0], out[1]
 
     def _statistics(
-        self, solver: WLSAlgorithm, e: Any, lookup: npt.NDArray[np.int64]
+        self, solver: SparseWLS, e: Any, lookup: npt.NDArray[np.int64]
     ) -> _Solve | None:
         """Residuals, chi-squared and normalized residuals of a converged run."""
         v = np.asarray(e.V)
@@ -323,7 +323,7 @@ class StateEstimator:
         r = z - np.asarray(solver.hx, dtype=float).ravel()
         w = 1.0 / sigma**2
         try:
-            omega = 1.0 / w - hat_diagonal(csr_matrix(solver.H, dtype=float), w)
+            omega = 1.0 / w - hat_diagonal(csr_matrix(solver.H), w)
         except np.linalg.LinAlgError:  # not positive definite: no statistics
             return None
         ok = omega > 1e-9 / w
