@@ -104,3 +104,15 @@ def test_current_magnitudes_are_estimated_as_pandapower_does() -> None:
     ours, e_ours, theirs, e_theirs = _both(eppci)
     np.testing.assert_array_equal(e_ours.E, e_theirs.E)
     assert not issparse(ours.H)
+
+
+def test_a_standard_deviation_below_pandapowers_floor_is_floored_as_pandapower_does() -> None:
+    net = pn.case9()
+    _measured(net, np.random.default_rng(4))
+    net.measurement.loc[net.measurement.index[0], "std_dev"] = 1e-8  # |V| at bus 0, pu
+    eppci = _input(net)
+    assert np.min(eppci.r_cov) < 1e-5
+    ours, e_ours, theirs, e_theirs = _both(eppci)
+    assert ours.successful and theirs.successful
+    np.testing.assert_array_equal(e_ours.E, e_theirs.E)
+    np.testing.assert_array_equal(ours.R_inv.diagonal(), np.diag(theirs.R_inv))

@@ -18,6 +18,7 @@ from respond_truth import plant_truth
 from test_estimation import settings_of, telemetry
 
 from gridresponder.cases import load_case
+from gridresponder.respond import wls_inputs
 from gridresponder.respond.estimate_types import DeviceSettings, Measurement
 from gridresponder.respond.estimation import StateEstimator
 from gridresponder.respond.wls_inputs import WlsInputs
@@ -42,11 +43,6 @@ def _table(net: pp.pandapowerNet, rng: np.random.Generator) -> None:
                     pp.create_measurement(net, mt, kind, v, 0.5, i, side=side)
 
 
-def _kinds(net: pp.pandapowerNet) -> list[tuple[str, str, str | None]]:
-    m = net.measurement
-    return list(zip(m.measurement_type, m.element_type, m.side, strict=True))
-
-
 def _converted(net: pp.pandapowerNet, zero: list[int]):  # noqa: ANN202 (pandapower's type)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -65,7 +61,7 @@ def test_a_refilled_input_is_pandapowers_conversion_of_the_hour() -> None:
         readings = net.measurement.value.to_numpy(dtype=float)
         vm0, va0 = rng.uniform(0.95, 1.05, n_bus), rng.uniform(-20, 20, n_bus)
         table = net.measurement.copy()
-        got = inputs.get("s", net, lambda t=table: (t, _kinds(net)), [], readings, vm0, va0)
+        got = inputs.get("s", net, lambda t=table: t, [], readings, vm0, va0)
         hours.append((table, vm0, va0, got))
     assert (inputs.misses, inputs.hits) == (1, 2)
     slack = net.ext_grid.bus.iloc[0]
@@ -86,18 +82,38 @@ def test_a_refilled_input_is_pandapowers_conversion_of_the_hour() -> None:
     assert later.delta is not first.delta
 
 
-def test_a_conversion_off_the_learned_factors_is_refused() -> None:
+def test_readings_of_one_kind_with_different_sigmas_refill_as_pandapower_converts() -> None:
+    """pandapower's factor for a kind depends on σ in its last digit: it is learned per row."""
+    case = load_case("ieee24")
+    net = plant_truth(case, settings_of(case))
+    _table(net, np.random.default_rng(4))
+    lines = net.measurement.index[net.measurement.element_type == "line"]
+    net.measurement.loc[lines[::3], "std_dev"] = 1.7  # 0.5 elsewhere
+    table = net.measurement.copy()
+    readings = table.value.to_numpy(dtype=float)
+    start = np.ones(len(net.bus)), np.zeros(len(net.bus))
+    for _ in range(2):  # a miss, then a hit
+        got = WlsInputs().get("s", net, lambda: table, [], readings, *start)
+        np.testing.assert_allclose(got.eppci.z, _converted(net, []).z, rtol=1e-13, atol=1e-16)
+
+
+def test_a_conversion_that_is_not_linear_in_its_readings_is_refused(monkeypatch) -> None:  # noqa: ANN001
     case = load_case("wscc9")
     net = plant_truth(case, settings_of(case))
     _table(net, np.random.default_rng(0))
-    inputs = WlsInputs()
-    readings = net.measurement.value.to_numpy(dtype=float)
-    vm0, va0 = np.ones(len(net.bus)), np.zeros(len(net.bus))
     table = net.measurement.copy()
-    inputs.get("a", net, lambda: (table, _kinds(net)), [], readings, vm0, va0)
-    inputs._factors[("p", "line", "from")] *= 1.5  # noqa: SLF001 (a pandapower that changed)
-    with pytest.raises(RuntimeError, match="another factor"):
-        inputs.get("b", net, lambda: (table, _kinds(net)), [], readings, vm0, va0)
+    real = wls_inputs._pp2eppci  # noqa: SLF001
+
+    def offset(net, zero):  # noqa: ANN001, ANN202 (a pandapower that adds to a reading)
+        e = real(net, zero)
+        if not (net.measurement.value == 1.0).all():  # the conversion, not the probe
+            e.z[0] += 1e-3
+        return e
+
+    monkeypatch.setattr(wls_inputs, "_pp2eppci", offset)
+    start = np.ones(len(net.bus)), np.zeros(len(net.bus))
+    with pytest.raises(RuntimeError, match="not linear"):
+        WlsInputs().get("a", net, lambda: table, [], table.value.to_numpy(dtype=float), *start)
 
 
 def test_the_least_recently_used_structure_is_dropped() -> None:
@@ -109,7 +125,7 @@ def test_the_least_recently_used_structure_is_dropped() -> None:
     start = np.ones(len(net.bus)), np.zeros(len(net.bus))
     table = net.measurement.copy()
     for key in ("a", "b", "a", "c", "a", "b"):  # "b" is dropped by "c"
-        inputs.get(key, net, lambda: (table, _kinds(net)), [], readings, *start)
+        inputs.get(key, net, lambda: table, [], readings, *start)
     assert (inputs.misses, inputs.hits) == (4, 2)
     with pytest.raises(ValueError, match="capacity"):
         WlsInputs(capacity=0)
@@ -133,12 +149,30 @@ def _falsified(meas: list[Measurement], label: str, by: float) -> list[Measureme
     ]
 
 
+def _sigma(meas: list[Measurement], kind: str, by: float) -> list[Measurement]:
+    """Every other reading of ``kind`` with its σ times ``by``."""
+    at = [i for i, m in enumerate(meas) if m.kind == kind][::2]
+    out = list(meas)
+    for i in at:
+        m = meas[i]
+        out[i] = Measurement(
+            m.kind, m.element_type, m.element, m.side, m.value, m.std_dev * by, m.label
+        )
+    return out
+
+
+def _unmetered(meas: list[Measurement], line: int) -> list[Measurement]:
+    return [m for m in meas if not (m.element_type == "line" and m.element == line)]
+
+
 def test_a_reused_estimator_estimates_exactly_as_a_fresh_one() -> None:
-    """Hours whose structures repeat (taps, batteries, a stale reading, bad data, an open line)."""
+    """Hours whose structures repeat or differ in one part only: taps, capacitors, batteries,
+    a stale reading, bad data, σ, an open line with and without its meters."""
     case = load_case("ieee24")
     rng = np.random.default_rng(5)
     base = settings_of(case, cap_on={0: True}, taps={0: 2})
     moved = settings_of(case, cap_on={0: True}, taps={0: 3})
+    capacitor = settings_of(case, cap_on={0: False}, taps={0: 2})
     charging = DeviceSettings(
         base.cap_on, base.tap_pos, (-5.0,) * len(case.batteries), (2.0,) * len(case.batteries)
     )
@@ -155,12 +189,21 @@ def test_a_reused_estimator_estimates_exactly_as_a_fresh_one() -> None:
             (base, ("false", "Bus 3 vm_pu"), ()),
             (base, None, (11,)),
             (base, None, ()),
+            (capacitor, None, ()),  # only a capacitor differs
+            (base, ("sigma", "p"), ()),  # only σ differs, of one kind, mixed
+            (base, ("sigma", "p"), ()),
+            (base, ("unmetered", 11), ()),
+            (base, ("unmetered", 11), (11,)),  # only the open branch differs
         ]
     ):
         truth = plant_truth(case, s, load_scale=1.0 + 0.02 * k, open_lines=opened)
         meas = telemetry(truth, rng)
         if edit and edit[0] == "stale":
             meas = _stale(meas, edit[1])
+        elif edit and edit[0] == "sigma":
+            meas = _sigma(meas, edit[1], 1.7)
+        elif edit and edit[0] == "unmetered":
+            meas = _unmetered(meas, edit[1])
         elif edit:
             meas = _falsified(meas, edit[1], 0.05)
         branches = [("line", i) for i in opened]
@@ -173,7 +216,7 @@ def test_a_reused_estimator_estimates_exactly_as_a_fresh_one() -> None:
         assert got.normalized_residuals == want.normalized_residuals
         hours.append(got)
     assert hours[5].flagged == ("Bus 3 vm_pu",)
-    assert reused.wls_inputs.hits >= 5  # hours 1, 2, 6 (twice), 8 met their structure before
+    assert reused.wls_inputs.hits >= 6  # hours 1, 2, 6 (twice), 8, 11 met theirs before
 
 
 def test_the_estimate_is_pandapowers_own_estimator_s() -> None:

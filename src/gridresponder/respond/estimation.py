@@ -149,6 +149,8 @@ class StateEstimator:
 
         Raises:
             InputError: invalid settings, an unknown element, a duplicated measurement.
+            RuntimeError: pandapower converts readings in a way :class:`WlsInputs` does not
+                know (a pandapower version this module was not written for).
         """
         check_settings(self.case, settings)
         opened = check_branches(self.case, open_branches)
@@ -267,7 +269,7 @@ class StateEstimator:
         structure = (model, tuple(zero), tuple((i, _identity(measurements[i])) for i in rows))
         vm_start, va_start = self._start(rows, measurements, values)
         solver = SparseWLS(self.tolerance, self.max_iterations, logger)
-        convert = lambda: self._table(table, rows, measurements)  # noqa: E731 (a miss only)
+        convert = lambda: self._table(table, rows)  # noqa: E731 (a miss only)
         try:
             wls = self.wls_inputs.get(
                 structure, self._net, convert, zero, values, vm_start, va_start
@@ -283,14 +285,12 @@ class StateEstimator:
         return self._statistics(solver, eppci, wls.bus_lookup)
 
     @staticmethod
-    def _table(
-        table: list[_Row], rows: list[int], measurements: Sequence[Measurement]
-    ) -> tuple[pd.DataFrame, list[tuple[str, str, str | None]]]:
-        """The ``rows`` as pandapower's measurement table, and each input position's kind."""
+    def _table(table: list[_Row], rows: list[int]) -> pd.DataFrame:
+        """The ``rows`` of ``table`` as pandapower's measurement table (index: input position)."""
         columns = ["name", "measurement_type", "element_type", "element", "value", "std_dev"]
         df = pd.DataFrame([table[i] for i in rows], columns=[*columns, "side"], index=rows)
         df["element"] = df["element"].astype(np.uint32)
-        return df, [(m.kind, m.element_type, m.side) for m in measurements]
+        return df
 
     def _start(
         self, rows: list[int], measurements: Sequence[Measurement], values: npt.NDArray[np.float64]

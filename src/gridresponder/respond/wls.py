@@ -9,9 +9,9 @@ the three ``toarray`` calls took about 0.55 s of a 1 s estimate. The estimator n
 :class:`SparseWLS` runs pandapower's own iteration, the same operations in the same order
 (its ``BaseAlgebra`` for ``r``, ``H`` and ``h(x)``, SuperLU for the step, the step scaled to
 at most 0.35, the same stopping rule), so the state is the one pandapower's class returns,
-and keeps ``H`` (m × n, CSR), ``Gm`` (n × n, CSR), ``R_inv`` (m × m diagonal, CSR) sparse and
-``r`` as an (m, 1) array. Measurement sets with current magnitudes (not used by the engine)
-go through pandapower's class unchanged.
+and keeps ``H`` (m × n, CSR), ``Gm`` (n × n) and ``R_inv`` (m × m diagonal) sparse, and
+``r`` as an (m, 1) array. When pandapower flags current-magnitude measurements
+(``any_i_meas``, dropped at its first iteration; the engine has none) its class runs unchanged.
 """
 
 from __future__ import annotations
