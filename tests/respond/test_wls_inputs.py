@@ -11,6 +11,7 @@ import warnings
 
 import numpy as np
 import pandapower as pp
+import pandas as pd
 import pytest
 from pandapower.estimation import estimate as pp_estimate
 from pandapower.estimation.ppc_conversion import pp2eppci
@@ -43,6 +44,13 @@ def _table(net: pp.pandapowerNet, rng: np.random.Generator) -> None:
                     pp.create_measurement(net, mt, kind, v, 0.5, i, side=side)
 
 
+def _identities(table: pd.DataFrame) -> list[tuple[object, ...]]:
+    """Each row's identity (what the measurement is, without its reading); index = position."""
+    assert list(table.index) == list(range(len(table)))
+    cols = ["measurement_type", "element_type", "element", "side", "std_dev"]
+    return [tuple(r) for r in table[cols].itertuples(index=False)]
+
+
 def _converted(net: pp.pandapowerNet, zero: list[int]):  # noqa: ANN202 (pandapower's type)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -61,7 +69,7 @@ def test_a_refilled_input_is_pandapowers_conversion_of_the_hour() -> None:
         readings = net.measurement.value.to_numpy(dtype=float)
         vm0, va0 = rng.uniform(0.95, 1.05, n_bus), rng.uniform(-20, 20, n_bus)
         table = net.measurement.copy()
-        got = inputs.get("s", net, lambda t=table: t, [], readings, vm0, va0)
+        got = inputs.get("s", net, lambda t=table: (t, _identities(t)), [], readings, vm0, va0)
         hours.append((table, vm0, va0, got))
     assert (inputs.misses, inputs.hits) == (1, 2)
     slack = net.ext_grid.bus.iloc[0]
@@ -92,8 +100,9 @@ def test_readings_of_one_kind_with_different_sigmas_refill_as_pandapower_convert
     table = net.measurement.copy()
     readings = table.value.to_numpy(dtype=float)
     start = np.ones(len(net.bus)), np.zeros(len(net.bus))
+    inputs = WlsInputs()
     for _ in range(2):  # a miss, then a hit
-        got = WlsInputs().get("s", net, lambda: table, [], readings, *start)
+        got = inputs.get("s", net, lambda: (table, _identities(table)), [], readings, *start)
         np.testing.assert_allclose(got.eppci.z, _converted(net, []).z, rtol=1e-13, atol=1e-16)
 
 
@@ -113,7 +122,33 @@ def test_a_conversion_that_is_not_linear_in_its_readings_is_refused(monkeypatch)
     monkeypatch.setattr(wls_inputs, "_pp2eppci", offset)
     start = np.ones(len(net.bus)), np.zeros(len(net.bus))
     with pytest.raises(RuntimeError, match="not linear"):
-        WlsInputs().get("a", net, lambda: table, [], table.value.to_numpy(dtype=float), *start)
+        WlsInputs().get(
+            "a",
+            net,
+            lambda: (table, _identities(table)),
+            [],
+            table.value.to_numpy(dtype=float),
+            *start,
+        )
+
+
+def test_a_factor_another_conversion_contradicts_is_refused() -> None:
+    case = load_case("wscc9")
+    net = plant_truth(case, settings_of(case))
+    _table(net, np.random.default_rng(0))
+    table = net.measurement.copy()
+    readings = table.value.to_numpy(dtype=float)
+    start = np.ones(len(net.bus)), np.zeros(len(net.bus))
+    inputs = WlsInputs()
+    inputs.get("a", net, lambda: (table, _identities(table)), [], readings, *start)
+    line_p = _identities(table)[int(np.flatnonzero(table.measurement_type == "p")[-1])]
+    inputs._factors[line_p] *= 1.5  # noqa: SLF001 (a pandapower that changed its conversion)
+    with pytest.raises(RuntimeError, match="not linear"):  # the same measurements
+        inputs.get("b", net, lambda: (table, _identities(table)), [], readings, *start)
+    wider = table.copy()
+    wider.loc[0, "std_dev"] *= 2  # one measurement not met before: a second conversion
+    with pytest.raises(RuntimeError, match=r"converts .* by .*, not"):
+        inputs.get("c", net, lambda: (wider, _identities(wider)), [], readings, *start)
 
 
 def test_the_least_recently_used_structure_is_dropped() -> None:
@@ -125,7 +160,7 @@ def test_the_least_recently_used_structure_is_dropped() -> None:
     start = np.ones(len(net.bus)), np.zeros(len(net.bus))
     table = net.measurement.copy()
     for key in ("a", "b", "a", "c", "a", "b"):  # "b" is dropped by "c"
-        inputs.get(key, net, lambda: table, [], readings, *start)
+        inputs.get(key, net, lambda: (table, _identities(table)), [], readings, *start)
     assert (inputs.misses, inputs.hits) == (4, 2)
     with pytest.raises(ValueError, match="capacity"):
         WlsInputs(capacity=0)

@@ -269,7 +269,7 @@ class StateEstimator:
         structure = (model, tuple(zero), tuple((i, _identity(measurements[i])) for i in rows))
         vm_start, va_start = self._start(rows, measurements, values)
         solver = SparseWLS(self.tolerance, self.max_iterations, logger)
-        convert = lambda: self._table(table, rows)  # noqa: E731 (a miss only)
+        convert = lambda: self._table(table, rows, measurements)  # noqa: E731 (a miss only)
         try:
             wls = self.wls_inputs.get(
                 structure, self._net, convert, zero, values, vm_start, va_start
@@ -285,12 +285,14 @@ class StateEstimator:
         return self._statistics(solver, eppci, wls.bus_lookup)
 
     @staticmethod
-    def _table(table: list[_Row], rows: list[int]) -> pd.DataFrame:
-        """The ``rows`` of ``table`` as pandapower's measurement table (index: input position)."""
+    def _table(
+        table: list[_Row], rows: list[int], measurements: Sequence[Measurement]
+    ) -> tuple[pd.DataFrame, list[tuple[str, str, int, str | None, float]]]:
+        """The ``rows`` as pandapower's measurement table, and each input position's identity."""
         columns = ["name", "measurement_type", "element_type", "element", "value", "std_dev"]
         df = pd.DataFrame([table[i] for i in rows], columns=[*columns, "side"], index=rows)
         df["element"] = df["element"].astype(np.uint32)
-        return df
+        return df, [_identity(m) for m in measurements]
 
     def _start(
         self, rows: list[int], measurements: Sequence[Measurement], values: npt.NDArray[np.float64]

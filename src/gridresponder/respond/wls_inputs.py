@@ -10,11 +10,13 @@ do. So the conversion is kept per *structure*: the model's taps, capacitors and 
 and the (position, kind, element, side, σ) of each usable measurement, with the zero-injection
 buses. A structure met again refills a copy of its template:
 
-* ``z``: each reading times its row's factor (p and q per unit of the base, with pandapower's
-  sign, angles in radians). The factors are pandapower's own: each conversion runs a second
-  time with every reading at 1, and its ``z`` is the factor of each row. (A kind's factor is
-  not one number: pandapower weights and unweights each reading, ``(w·v)·(1/w)`` with
-  w = 1/σ², and the rounding depends on σ.) The conversion's own ``z`` is checked against them.
+* ``z``: each reading times its measurement's factor (p and q per unit of the base, with
+  pandapower's sign, angles in radians). The factors are pandapower's own: when a conversion
+  holds a measurement not met before, it runs a second time with every reading at 1, and its
+  ``z`` is each measurement's factor. A factor is kept per measurement *identity* (kind,
+  element, side, σ), not per kind: pandapower weights and unweights each reading,
+  ``(w·v)·(1/w)`` with w = 1/σ², so the factor depends on σ in its last digit. Every
+  conversion's own ``z`` is checked against the factors.
 * the start state: each bus at this hour's start (``vm_pu``, ``va_degree``; buses of the
   internal model that no pandapower bus maps to at 1 pu, 0°).
 
@@ -27,7 +29,7 @@ from __future__ import annotations
 import copy
 import warnings
 from collections import OrderedDict
-from collections.abc import Callable, Hashable
+from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -77,6 +79,7 @@ class WlsInputs:
             raise ValueError(f"capacity must be >= 1, got {capacity}")
         self.capacity = capacity
         self._templates: OrderedDict[Hashable, _Template] = OrderedDict()
+        self._factors: dict[Hashable, float] = {}  # by measurement identity
         #: conversions run (misses) and structures met again (hits), for tests and logs
         self.misses = 0
         self.hits = 0
@@ -85,7 +88,7 @@ class WlsInputs:
         self,
         structure: Hashable,
         net: Any,
-        meas_of: Callable[[], pd.DataFrame],
+        meas_of: Callable[[], tuple[pd.DataFrame, Sequence[Hashable]]],
         zero_injection: list[int],
         readings: _F64,
         vm_start_pu: _F64,
@@ -99,7 +102,9 @@ class WlsInputs:
                 equal conversion.
             net: the estimator's pandapower network, in the state ``structure`` names.
             meas_of: pandapower's measurement table of the measurements used (index = input
-                position, readings in its conventions); called only to convert.
+                position, readings in its conventions), and each input position's identity
+                (what the measurement is without its reading: a reading of one identity is
+                always converted by the same factor); called only to convert.
             zero_injection: pandapower bus indices that get virtual P = Q = 0 measurements.
             readings: (n_input,) every input position's reading, pandapower's conventions.
             vm_start_pu: (n_bus_pd,) start magnitudes, ``net.bus.index`` order.
@@ -109,11 +114,12 @@ class WlsInputs:
             UserWarning, ValueError, IndexError, numpy.linalg.LinAlgError: pandapower could not
                 convert the input (the estimator's failures).
             RuntimeError: pandapower's conversion of a reading is not its reading times the
-                conversion of a 1 (a pandapower change this module does not know).
+                conversion of a 1, or not the same for one identity (a pandapower change this
+                module does not know).
         """
         template = self._templates.get(structure)
         if template is None:
-            template = self._convert(net, meas_of(), zero_injection)
+            template = self._convert(net, *meas_of(), zero_injection)
             self._templates[structure] = template
             if len(self._templates) > self.capacity:
                 self._templates.popitem(last=False)
@@ -124,30 +130,34 @@ class WlsInputs:
         return self._fill(template, readings, vm_start_pu, va_start_degree)
 
     # -- conversion (a miss) ---------------------------------------------------------------
-    def _convert(self, net: Any, meas: pd.DataFrame, zero: list[int]) -> _Template:
+    def _convert(
+        self, net: Any, meas: pd.DataFrame, identity: Sequence[Hashable], zero: list[int]
+    ) -> _Template:
         net.measurement = meas
         eppci = _pp2eppci(net, zero)
         rows = np.asarray(eppci.pp_meas_indices, dtype=np.int64)
         real = rows >= 0
+        keys = [identity[int(r)] for r in rows[real]]
+        if any(k not in self._factors for k in keys):
+            self._learn(net, meas, zero, rows, keys)
         factor = np.zeros(len(rows))
-        factor[real] = self._probe(net, meas, zero, rows)[real]
-        if np.any(factor[real] == 0.0):
-            raise RuntimeError("pandapower converts a reading of 1 to 0")
+        factor[real] = [self._factors[k] for k in keys]
         z = np.asarray(eppci.z, dtype=float)
         readings = meas["value"].to_numpy(dtype=float)[meas.index.get_indexer(rows[real])]
         want = factor[real] * readings
         if not np.allclose(z[real], want, rtol=1e-12, atol=1e-15):
-            worst = int(rows[real][np.argmax(np.abs(z[real] - want))])
-            raise RuntimeError(f"pandapower's conversion of reading {worst} is not linear")
+            worst = keys[int(np.argmax(np.abs(z[real] - want)))]
+            raise RuntimeError(f"pandapower's conversion of {worst} is not linear")
         lookup_all = np.asarray(net._pd2ppc_lookups["bus"], dtype=np.int64)  # noqa: SLF001
         lookup = lookup_all[np.asarray(net.bus.index, dtype=np.int64)]
         n_internal = eppci["bus"].shape[0]
         inside = np.flatnonzero((lookup >= 0) & (lookup < n_internal))
         return _Template(eppci, rows, factor, lookup, lookup[inside], inside)
 
-    @staticmethod
-    def _probe(net: Any, meas: pd.DataFrame, zero: list[int], rows: _I64) -> _F64:
-        """(m,) pandapower's conversion of a reading of 1 in each row of ``z``."""
+    def _learn(
+        self, net: Any, meas: pd.DataFrame, zero: list[int], rows: _I64, keys: list[Hashable]
+    ) -> None:
+        """Each measurement's factor: pandapower's conversion of a reading of 1."""
         ones = meas.copy()
         ones["value"] = 1.0
         net.measurement = ones
@@ -157,7 +167,12 @@ class WlsInputs:
             net.measurement = meas
         if not np.array_equal(np.asarray(probe.pp_meas_indices), rows):
             raise RuntimeError("pandapower orders the same measurements differently")
-        return np.asarray(probe.z, dtype=float)
+        z = np.asarray(probe.z, dtype=float)[rows >= 0]
+        for key, f in zip(keys, z.tolist(), strict=True):
+            if f == 0.0:
+                raise RuntimeError(f"pandapower converts a reading of 1 of {key} to 0")
+            if self._factors.setdefault(key, f) != f:
+                raise RuntimeError(f"pandapower converts {key} by {f}, not {self._factors[key]}")
 
     # -- refill (every hour) ---------------------------------------------------------------
     @staticmethod
