@@ -94,12 +94,16 @@ def test_attacker_injection_arrives_from_attacker_address(wscc9) -> None:  # typ
     assert p.wire().drain_alerts()  # the IDS on the tap saw a non-master DIRECT_OPERATE
 
 
-def test_oltc_out_of_range_refused_and_battery_limited_by_soc(wscc9) -> None:  # type: ignore[no-untyped-def]
+def test_oltc_out_of_range_refused_and_battery_limited_by_soc(wscc9, caplog) -> None:  # type: ignore[no-untyped-def]
     p = Plant(wscc9, get_scenario("wscc9", "normal"), day=9, seed=0, noise=OFF)
     wire = p.wire()
     p.begin_hour(0)
-    out = wire.send({"OLTC 1-4": 99.0})
+    with caplog.at_level("WARNING", logger="gridresponder.plant.plant"):
+        out = wire.send({"OLTC 1-4": 99.0})
     assert not out["OLTC 1-4"].delivered and p.log.commands[-1].status == 12  # OUT_OF_RANGE
+    o = wscc9.oltcs[0]
+    want = f"OLTC 1-4.tap_pos = 99 refused: out of range (taps {o.tap_min}..{o.tap_max})"
+    assert any(want in r.getMessage() for r in caplog.records)
     assert wire.send({"OLTC 1-4": 2.0})["OLTC 1-4"].delivered
     assert p.end_hour().settings["OLTC 1-4"] == 2.0
     # 85 MW for an hour from SoC 0.5 of 340 MWh at 95 %: the controller limits it

@@ -84,6 +84,25 @@ def test_scenario_files_run_end_to_end(tmp_path: Path, case: str, scenario: str)
     json.dumps(s.to_dict())
 
 
+def test_a_day_with_no_converged_plant_hour_is_scored_and_stored(tmp_path: Path) -> None:
+    """wscc9's generator 2 islanded all day: every plant hour diverges; the day still ends."""
+    path = tmp_path / "island.toml"
+    path.write_text(
+        'name = "island-gen2"\n[[event]]\nkind = "outage"\nelement = "trafo"\n'
+        "buses = [8, 2]\nstart_hour = 0\nend_hour = 24\n",
+        encoding="utf-8",
+    )
+    store = EventStore.open(tmp_path / "s.sqlite")
+    s = run_day(RunConfig(case="wscc9", scenario=str(path), day=TEST_DAYS[0]), store).summary
+    n_bus = len(load_case("wscc9").net.bus)
+    assert s.violations_with_engine == s.violations_without_engine == 24 * n_bus
+    assert np.isnan(s.loss_ratio_with_engine) and np.isnan(s.loss_ratio_without_engine)
+    report = store.latest(s.run_id, "report")
+    assert report is not None
+    assert report.payload["loss_ratio_with_engine"] is None  # JSON has no NaN: null
+    assert report.payload["violations_with_engine"] == 24 * n_bus
+
+
 def test_a_training_day_warns(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
     from gridresponder.cases.calendar import TRAIN_DAYS
 

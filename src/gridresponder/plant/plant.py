@@ -280,14 +280,14 @@ class Plant:
         elif device in self._oltc and point == "tap_pos":
             o = self.case.oltcs[self._oltc[device]]
             if not ok or value != round(value) or not o.tap_min <= value <= o.tap_max:
-                return CommandStatus.OUT_OF_RANGE
+                return _refused(device, point, value, f"taps {o.tap_min}..{o.tap_max}")
             taps = sp.tap_pos.copy()
             taps[self._oltc[device]] = round(value)
             self._sp = sp.with_(tap_pos=taps)
         elif device in self._bat and point == "setpoint_mw":
             k = self._bat[device]
             if not ok or abs(value) > self._limits[k].p_max_mw + 1e-9:
-                return CommandStatus.OUT_OF_RANGE
+                return _refused(device, point, value, f"|MW| <= {self._limits[k].p_max_mw:g}")
             self._cmd_mw[k] = value
             p = sp.battery_p_mw.copy()
             p[k] = self._bank.project(self._soc, self._cmd_mw)[k]
@@ -305,3 +305,9 @@ class Plant:
         log.info("plant: %s.%s = %g applied", device, point, value)
         self._stale_solve = True
         return CommandStatus.SUCCESS
+
+
+def _refused(device: str, point: str, value: float, limits: str) -> CommandStatus:
+    """A command the device refuses, logged: a scenario's injection may ask for it."""
+    log.warning("plant: %s.%s = %g refused: out of range (%s)", device, point, value, limits)
+    return CommandStatus.OUT_OF_RANGE

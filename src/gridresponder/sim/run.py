@@ -45,6 +45,7 @@ from gridresponder.respond.engine import (
     ResponseEngine,
 )
 from gridresponder.respond.events import RunIdentity
+from gridresponder.respond.payloads import finite
 from gridresponder.respond.policy_step import engine_policy_path
 from gridresponder.respond.reading import MasterWire
 from gridresponder.respond.store import EventStore
@@ -402,7 +403,7 @@ def _score(
         engine.run_id,
         HOURS - 1,
         "report",
-        {"msg": "day summary", **summary.to_dict()},
+        {"msg": "day summary", **finite(summary.to_dict())},  # NaN (no converged hour): null
         key="report",
     )
     if report_dir is not None:

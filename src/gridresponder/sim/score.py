@@ -46,7 +46,8 @@ class DaySummary:
         case, scenario, day: what was run.
         violations_with_engine: true bus-hours outside the band with the engine in control.
         violations_without_engine: the same day with every device left at neutral.
-        loss_ratio_with_engine, loss_ratio_without_engine: mean hourly losses / load.
+        loss_ratio_with_engine, loss_ratio_without_engine: mean hourly losses / load over the
+            converged hours (NaN, null in JSON, when none converged).
         reward_with_engine, reward_without_engine: the day's return ``R`` (the env's reward,
             :func:`~gridresponder.env.transition.day_return`) scored on the plant's truth,
             as a plant-mode episode on the same day and seed would return it.
