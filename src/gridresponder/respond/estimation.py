@@ -29,11 +29,11 @@ import logging
 import warnings
 from collections.abc import Collection, Hashable, Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 import pandas as pd
+from pandapower.estimation.ppc_conversion import ExtendedPPCI
 from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.stats import chi2 as chi2_dist
@@ -266,7 +266,8 @@ class StateEstimator:
         used = [measurements[i] for i in rows]
         metered = {int(m.element) for m in used if m.element_type == "bus" and m.kind in ("p", "q")}
         zero = sorted(energized - self._injecting - metered)
-        structure = (model, tuple(zero), tuple((i, _identity(measurements[i])) for i in rows))
+        # the zero-injection buses follow from the model's open branches and the rows used
+        structure = (model, tuple((i, _identity(measurements[i])) for i in rows))
         vm_start, va_start = self._start(rows, measurements, values)
         solver = SparseWLS(self.tolerance, self.max_iterations, logger)
         convert = lambda: self._table(table, rows, measurements)  # noqa: E731 (a miss only)
@@ -313,7 +314,7 @@ class StateEstimator:
         return out[0], out[1]
 
     def _statistics(
-        self, solver: SparseWLS, e: Any, lookup: npt.NDArray[np.int64]
+        self, solver: SparseWLS, e: ExtendedPPCI, lookup: npt.NDArray[np.int64]
     ) -> _Solve | None:
         """Residuals, chi-squared and normalized residuals of a converged run."""
         v = np.asarray(e.V)

@@ -16,11 +16,12 @@ and keeps ``H`` (m × n, CSR), ``Gm`` (n × n) and ``R_inv`` (m × m diagonal) s
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from pandapower.estimation.algorithm.base import WLSAlgorithm
 from pandapower.estimation.algorithm.matrix_base import BaseAlgebra
+from pandapower.estimation.ppc_conversion import ExtendedPPCI
 from scipy.sparse import csr_matrix
 from scipy.sparse.linalg import spsolve
 
@@ -31,7 +32,9 @@ _MAX_STEP = 0.35  # pandapower's cap on a step's largest state change (pu, rad)
 class SparseWLS(WLSAlgorithm):
     """:class:`WLSAlgorithm` without the dense copies of its final matrices (module doc)."""
 
-    def estimate(self, eppci: Any, debug_mode: bool = False, **kwargs: Any) -> Any:
+    def estimate(
+        self, eppci: ExtendedPPCI, debug_mode: bool = False, **kwargs: Any
+    ) -> ExtendedPPCI | Literal[False]:
         """Estimate the state of ``eppci`` in place; ``eppci``, or False on a LinAlgError."""
         if eppci.any_i_meas or debug_mode:
             return super().estimate(eppci, debug_mode=debug_mode, **kwargs)

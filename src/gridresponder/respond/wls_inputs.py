@@ -7,8 +7,8 @@ tables on every call, and that conversion (pandas work) took about 60 % of an es
 cProfile of the dataset generator on wscc9). Hour to hour only the readings and the start
 change; the network the control centre believes in and the set of usable measurements rarely
 do. So the conversion is kept per *structure*: the model's taps, capacitors and open branches,
-and the (position, kind, element, side, σ) of each usable measurement, with the zero-injection
-buses. A structure met again refills a copy of its template:
+and the (position, kind, element, side, σ) of each usable measurement (the zero-injection
+buses follow from these). A structure met again refills a copy of its template:
 
 * ``z``: each reading times its measurement's factor (p and q per unit of the base, with
   pandapower's sign, angles in radians). The factors are pandapower's own: when a conversion
@@ -31,12 +31,12 @@ import warnings
 from collections import OrderedDict
 from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+import pandapower as pp
 import pandas as pd
-from pandapower.estimation.ppc_conversion import pp2eppci
+from pandapower.estimation.ppc_conversion import ExtendedPPCI, pp2eppci
 
 _I64 = npt.NDArray[np.int64]
 _F64 = npt.NDArray[np.float64]
@@ -52,13 +52,13 @@ class WlsInput:
             internal model; outside ``[0, n_internal)`` for a bus the model left out.
     """
 
-    eppci: Any
+    eppci: ExtendedPPCI
     bus_lookup: _I64
 
 
 @dataclass(frozen=True, slots=True)
 class _Template:
-    eppci: Any  # never estimated on: each hour gets a copy
+    eppci: ExtendedPPCI  # never estimated on: each hour gets a copy
     rows: _I64  # (m,) input position of each z entry, -1 for a virtual measurement
     factor: _F64  # (m,) z = factor * reading on the real rows (0 on the virtual ones)
     bus_lookup: _I64
@@ -87,7 +87,7 @@ class WlsInputs:
     def get(
         self,
         structure: Hashable,
-        net: Any,
+        net: pp.pandapowerNet,
         meas_of: Callable[[], tuple[pd.DataFrame, Sequence[Hashable]]],
         zero_injection: list[int],
         readings: _F64,
@@ -97,9 +97,9 @@ class WlsInputs:
         """This hour's input.
 
         Args:
-            structure: identifies the model state, the measurements used (kind, element,
-                side, σ per input position) and ``zero_injection``; equal keys must mean an
-                equal conversion.
+            structure: identifies the model state and the measurements used (kind, element,
+                side, σ per input position), which fix ``zero_injection``; equal keys must mean
+                an equal conversion.
             net: the estimator's pandapower network, in the state ``structure`` names.
             meas_of: pandapower's measurement table of the measurements used (index = input
                 position, readings in its conventions), and each input position's identity
@@ -131,7 +131,11 @@ class WlsInputs:
 
     # -- conversion (a miss) ---------------------------------------------------------------
     def _convert(
-        self, net: Any, meas: pd.DataFrame, identity: Sequence[Hashable], zero: list[int]
+        self,
+        net: pp.pandapowerNet,
+        meas: pd.DataFrame,
+        identity: Sequence[Hashable],
+        zero: list[int],
     ) -> _Template:
         net.measurement = meas
         eppci = _pp2eppci(net, zero)
@@ -155,7 +159,12 @@ class WlsInputs:
         return _Template(eppci, rows, factor, lookup, lookup[inside], inside)
 
     def _learn(
-        self, net: Any, meas: pd.DataFrame, zero: list[int], rows: _I64, keys: list[Hashable]
+        self,
+        net: pp.pandapowerNet,
+        meas: pd.DataFrame,
+        zero: list[int],
+        rows: _I64,
+        keys: list[Hashable],
     ) -> None:
         """Each measurement's factor: pandapower's conversion of a reading of 1."""
         ones = meas.copy()
@@ -195,7 +204,7 @@ class WlsInputs:
         return WlsInput(e, t.bus_lookup)
 
 
-def _pp2eppci(net: Any, zero: list[int]) -> Any:
+def _pp2eppci(net: pp.pandapowerNet, zero: list[int]) -> ExtendedPPCI:
     with warnings.catch_warnings(), np.errstate(all="ignore"):
         warnings.simplefilter("ignore")
         _, _, eppci = pp2eppci(net, zero_injection=zero, algorithm="wls")
